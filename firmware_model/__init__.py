@@ -1,0 +1,9 @@
+"""firmware_model: what runs on the target processors and what it costs there.
+
+This package never imports rtemu. Its input is an :class:`OpCount`; its output is integer
+nanoseconds of target time.
+"""
+
+from firmware_model.ops import N_OP_KINDS, OP_KINDS, OpCount, new_counter
+
+__all__ = ["N_OP_KINDS", "OP_KINDS", "OpCount", "new_counter"]

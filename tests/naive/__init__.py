@@ -1,0 +1,1 @@
+"""Slow, obviously correct reference implementations, one module per area (style 7)."""
