@@ -1,0 +1,280 @@
+"""Reading a run directory for the HTML report: files, jobs, bus frames, the worst cycle."""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rtemu.errors import DataFileError
+
+#: Files a run directory must hold for a report (the design's "Outputs of a run").
+REQUIRED_FILES: tuple[str, ...] = (
+    "summary.json", "misses.jsonl", "jobs.csv", "frames.log", "trace.json",
+)
+JOB_COLUMNS: tuple[str, ...] = (
+    "cycle", "node", "task", "joint", "release_ns", "start_ns", "finish_ns",
+    "mul", "add", "div", "cost_ns",
+)
+SUMMARY_KEYS: tuple[str, ...] = ("verdict", "nodes", "bus", "joints")
+
+
+@dataclass(frozen=True)
+class Jobs:
+    """Every job of a run as columns (``finish_ns`` is -1 for a job that never finished)."""
+
+    cycle: np.ndarray
+    node: np.ndarray
+    task: np.ndarray
+    joint: np.ndarray
+    release_ns: np.ndarray
+    start_ns: np.ndarray
+    finish_ns: np.ndarray
+    cost_ns: np.ndarray
+
+    @property
+    def response_ns(self) -> np.ndarray:
+        """Release to finish of every finished job (-1 where it never finished)."""
+        return np.where(self.finish_ns >= 0, self.finish_ns - self.release_ns, -1)
+
+
+@dataclass(frozen=True)
+class Span:
+    """One bar on a timeline: a job on a processor or a frame on the bus (emulated ns)."""
+
+    track: str
+    label: str
+    start_ns: int
+    end_ns: int
+
+
+@dataclass(frozen=True)
+class RunData:
+    """A run directory's contents, parsed."""
+
+    path: Path
+    summary: dict
+    misses: list[dict]
+    jobs: Jobs
+    bus_frames: list[Span]
+    period_ns: int
+    extra: dict
+
+
+def check_run_dir(path: Path) -> None:
+    """Raise :class:`DataFileError` naming every required file missing from ``path``."""
+    path = Path(path)
+    if not path.is_dir():
+        raise DataFileError(f"run directory {str(path)!r}: not a directory")
+    missing = [f for f in REQUIRED_FILES if not (path / f).is_file()]
+    if missing:
+        raise DataFileError(
+            f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
+            f"(a run directory holds {', '.join(REQUIRED_FILES)})"
+        )
+
+
+def _read_json(path: Path) -> object:
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise DataFileError(f"{path}: not valid JSON ({exc})") from None
+
+
+def _read_misses(path: Path) -> list[dict]:
+    out = []
+    for n, line in enumerate(path.read_text().splitlines(), start=1):
+        if line.strip():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError as exc:
+                raise DataFileError(f"{path}: line {n} is not JSON ({exc})") from None
+    return out
+
+
+def _int(text: str) -> int:
+    return int(text) if text not in ("", "None", "null") else -1
+
+
+def _read_jobs(path: Path) -> Jobs:
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        header = tuple(reader.fieldnames or ())
+        missing = [c for c in JOB_COLUMNS if c not in header]
+        if missing:
+            raise DataFileError(
+                f"{path}: missing column(s) {missing}; expected header {','.join(JOB_COLUMNS)}"
+            )
+        rows = list(reader)
+    def col(name: str, conv=_int, dtype=np.int64) -> np.ndarray:
+        return np.array([conv(r[name]) for r in rows], dtype=dtype)
+    return Jobs(
+        cycle=col("cycle"),
+        node=col("node", str, object),
+        task=col("task", str, object),
+        joint=col("joint"),
+        release_ns=col("release_ns"),
+        start_ns=col("start_ns"),
+        finish_ns=col("finish_ns"),
+        cost_ns=col("cost_ns"),
+    )
+
+
+def _read_bus_frames(path: Path) -> list[Span]:
+    """Frames on the bus track(s) of a Chrome trace: complete ('X') events on a bus track."""
+    doc = _read_json(path)
+    events = doc.get("traceEvents", []) if isinstance(doc, dict) else doc
+    if not isinstance(events, list):
+        raise DataFileError(f"{path}: expected a list of trace events or {{'traceEvents': [...]}}")
+    names: dict[tuple[str, object], str] = {}
+    for ev in events:
+        if ev.get("ph") == "M" and ev.get("name") in ("process_name", "thread_name"):
+            key = ("pid", ev.get("pid")) if ev["name"] == "process_name" else (
+                "tid", (ev.get("pid"), ev.get("tid")))
+            names[key] = str(ev.get("args", {}).get("name", ""))
+    spans = []
+    for ev in events:
+        if ev.get("ph") != "X":
+            continue
+        track = names.get(("tid", (ev.get("pid"), ev.get("tid"))), "")
+        proc = names.get(("pid", ev.get("pid")), "")
+        if "bus" not in f"{proc} {track} {ev.get('cat', '')}".lower():
+            continue
+        # Chrome trace times are microseconds (floats); emulated time is integer ns.
+        start = round(float(ev.get("ts", 0.0)) * 1000)
+        end = start + round(float(ev.get("dur", 0.0)) * 1000)
+        spans.append(Span(track=track or proc or "bus", label=str(ev.get("name", "")),
+                          start_ns=start, end_ns=end))
+    spans.sort(key=lambda s: (s.start_ns, s.end_ns))
+    return spans
+
+
+def _period_ns(summary: dict, jobs: Jobs) -> int:
+    for key in ("period_ns",):
+        if isinstance(summary.get(key), int) and summary[key] > 0:
+            return int(summary[key])
+    # Otherwise the release spacing of consecutive cycles of one task.
+    if len(jobs.cycle) > 1:
+        order = np.lexsort((jobs.cycle, jobs.task, jobs.node))
+        c, r = jobs.cycle[order], jobs.release_ns[order]
+        dc, dr = np.diff(c), np.diff(r)
+        ok = dc > 0
+        if np.any(ok):
+            return int(np.median(dr[ok] // dc[ok]))
+    cycles = int(summary.get("cycles", 0) or 0)
+    if cycles > 0 and summary.get("emulated_s"):
+        return round(float(summary["emulated_s"]) * 1e9 / cycles)
+    return 1_000_000
+
+
+def load_run(path: Path) -> RunData:
+    """Read and check a run directory; raise :class:`DataFileError` naming what is wrong."""
+    path = Path(path)
+    check_run_dir(path)
+    summary = _read_json(path / "summary.json")
+    if not isinstance(summary, dict):
+        raise DataFileError(f"{path / 'summary.json'}: expected a JSON object")
+    absent = [k for k in SUMMARY_KEYS if k not in summary]
+    if absent:
+        raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
+    jobs = _read_jobs(path / "jobs.csv")
+    extra = {}
+    for name in ("joints.csv",):
+        if (path / name).is_file():
+            extra[name] = path / name
+    return RunData(
+        path=path,
+        summary=summary,
+        misses=_read_misses(path / "misses.jsonl"),
+        jobs=jobs,
+        bus_frames=_read_bus_frames(path / "trace.json"),
+        period_ns=_period_ns(summary, jobs),
+        extra=extra,
+    )
+
+
+@dataclass(frozen=True)
+class WorstCycle:
+    """The cycle the report draws as a timeline, and why it is the worst."""
+
+    cycle: int
+    start_ns: int
+    deadline_ns: int
+    end_ns: int
+    reason: str
+    miss: dict | None
+    culprit: Span | None
+
+
+def worst_cycle(run: RunData) -> WorstCycle | None:
+    """The cycle with the latest deadline miss, or (no misses) the one with the slowest job."""
+    jobs = run.jobs
+    if len(jobs.cycle) == 0:
+        return None
+    miss = None
+    if run.misses:
+        miss = max(run.misses, key=lambda m: (m.get("lateness_ns") or 0, -m.get("cycle", 0)))
+        cycle = int(miss["cycle"])
+    else:
+        resp = jobs.response_ns
+        cycle = int(jobs.cycle[int(np.argmax(resp))])
+    in_cycle = jobs.cycle == cycle
+    start = int(jobs.release_ns[in_cycle].min())
+    deadline = int(miss["deadline_ns"]) if miss else start + run.period_ns
+    finishes = jobs.finish_ns[in_cycle]
+    last = max([deadline, int(finishes.max())] + [
+        s.end_ns for s in run.bus_frames if start <= s.end_ns <= deadline + run.period_ns
+    ])
+    end = last + max(run.period_ns // 20, 1)
+    culprit = None
+    if miss is None:
+        k = int(np.argmax(np.where(in_cycle, jobs.response_ns, -1)))
+        culprit = Span(str(jobs.node[k]), str(jobs.task[k]), int(jobs.start_ns[k]),
+                       int(jobs.finish_ns[k]))
+        reason = (f"no deadline misses; cycle {cycle} has the slowest job "
+                  f"({jobs.task[k]} on {jobs.node[k]}, "
+                  f"{(jobs.finish_ns[k] - jobs.release_ns[k]) / 1e3:.1f} us from release)")
+        return WorstCycle(cycle, start, deadline, end, reason, None, culprit)
+    cause = str(miss.get("cause"))
+    finish = miss.get("finish_ns")
+    if cause == "bus" and finish is not None:
+        near = [s for s in run.bus_frames if s.end_ns <= int(finish) + 1]
+        culprit = max(near, key=lambda s: s.end_ns) if near else None
+    elif cause in ("compute", "blocked"):
+        sel = (in_cycle & (jobs.node == miss.get("node")) & (jobs.task == miss.get("task")))
+        if miss.get("joint") is not None:
+            sel &= jobs.joint == int(miss["joint"])
+        idx = np.flatnonzero(sel)
+        if idx.size:
+            k = int(idx[0])
+            culprit = Span(str(jobs.node[k]), str(jobs.task[k]), int(jobs.start_ns[k]),
+                           int(jobs.finish_ns[k]))
+    late = (miss.get("lateness_ns") or 0) / 1e3
+    what = f"joint {miss.get('joint')} {miss.get('task')} on {miss.get('node')}"
+    if finish is None:
+        reason = f"cycle {cycle}: {what} never arrived (cause {cause})"
+    else:
+        reason = f"cycle {cycle}: {what} late by {late:.1f} us (cause {cause})"
+    return WorstCycle(cycle, start, deadline, end, reason, miss, culprit)
+
+
+def bus_load_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+    """Bus busy fraction per sampling period: (period start in s, load 0..1)."""
+    frames = run.bus_frames
+    if not frames:
+        return np.zeros(0), np.zeros(0)
+    T = run.period_ns
+    t_end = max(s.end_ns for s in frames)
+    n = t_end // T + 1
+    busy = np.zeros(n, dtype=np.int64)
+    for s in frames:
+        a, b = s.start_ns, s.end_ns
+        k = a // T
+        while a < b:
+            edge = min(b, (k + 1) * T)
+            busy[k] += edge - a
+            a, k = edge, k + 1
+    return np.arange(n) * T / 1e9, busy / T

@@ -1,0 +1,133 @@
+"""The run report's pictures: worst-cycle Gantt, response times, bus load, joints (PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from rtemu.report.html_data import RunData, WorstCycle, bus_load_series
+
+
+def _pyplot():
+    # Imported lazily: importing the report module must not load matplotlib.
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    _pyplot().close(fig)
+    return path
+
+
+def plot_gantt(run: RunData, wc: WorstCycle, path: Path) -> Path:
+    """Timeline of the worst cycle: one row per processor and one per bus, the culprit in red."""
+    plt = _pyplot()
+    jobs = run.jobs
+    lo, hi = wc.start_ns, wc.end_ns
+    sel = (jobs.finish_ns >= lo) & (jobs.start_ns <= hi) & (jobs.finish_ns >= 0)
+    nodes = sorted(set(jobs.node.tolist()))
+    frames = [s for s in run.bus_frames if s.end_ns >= lo and s.start_ns <= hi]
+    bus_tracks = sorted({s.track for s in frames}) or ["bus"]
+    rows = nodes + bus_tracks
+    fig, ax = plt.subplots(figsize=(10, 0.6 * len(rows) + 1.8))
+    us = lambda t: (t - lo) / 1e3  # noqa: E731 - microseconds from the cycle start
+    def is_culprit(track: str, a: int, b: int) -> bool:
+        c = wc.culprit
+        return c is not None and c.track == track and c.start_ns == a and c.end_ns == b
+    for k in np.flatnonzero(sel):
+        y = rows.index(str(jobs.node[k]))
+        a, b = int(jobs.start_ns[k]), int(jobs.finish_ns[k])
+        own = int(jobs.cycle[k]) == wc.cycle
+        color = "tab:red" if is_culprit(str(jobs.node[k]), a, b) else (
+            "tab:blue" if own else "0.7")
+        ax.barh(y, us(b) - us(a), left=us(a), height=0.6, color=color, edgecolor="k", lw=0.4)
+        if (b - a) > (hi - lo) / 30:
+            label = str(jobs.task[k]) + (f" j{jobs.joint[k]}" if jobs.joint[k] >= 0 else "")
+            ax.text(us(a) + (us(b) - us(a)) / 2, y, label, ha="center", va="center",
+                    fontsize=7, color="w" if own else "k", clip_on=True)
+    for s in frames:
+        y = rows.index(s.track)
+        color = "tab:red" if is_culprit(s.track, s.start_ns, s.end_ns) else "tab:green"
+        ax.barh(y, max(us(s.end_ns) - us(s.start_ns), 0.2), left=us(s.start_ns), height=0.6,
+                color=color, edgecolor="k", lw=0.3)
+    ax.axvline(us(wc.deadline_ns), color="tab:red", ls="--", lw=1.2, label="deadline")
+    ax.axvline(0, color="k", ls=":", lw=1.0, label="release")
+    ax.set_yticks(range(len(rows)), rows)
+    ax.invert_yaxis()
+    ax.set_xlim(us(lo) - (hi - lo) / 1e3 * 0.02, us(hi))
+    ax.set_xlabel(f"time from the start of cycle {wc.cycle} (us)")
+    ax.set_title(f"Worst cycle {wc.cycle}: blue = this cycle's jobs, grey = other cycles, "
+                 "green = bus frames, red = what made it late", fontsize=9)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_response(run: RunData, path: Path) -> Path:
+    """Response time (release to finish) distribution of every task, with the period marked."""
+    plt = _pyplot()
+    jobs = run.jobs
+    keys = sorted({(str(n), str(t)) for n, t in zip(jobs.node, jobs.task, strict=True)})
+    resp = jobs.response_ns
+    data, labels = [], []
+    for n, t in keys:
+        sel = (jobs.node == n) & (jobs.task == t) & (resp >= 0)
+        data.append(resp[sel] / 1e3)
+        labels.append(f"{n}: {t}")
+    fig, ax = plt.subplots(figsize=(10, 0.45 * len(keys) + 1.6))
+    if keys:
+        ax.boxplot(data, orientation="horizontal", whis=(0, 100), widths=0.6)
+        ax.set_yticks(range(1, len(keys) + 1), labels)
+    ax.axvline(run.period_ns / 1e3, color="tab:red", ls="--", lw=1.0, label="period")
+    ax.invert_yaxis()
+    ax.set_xlabel("response time, release to finish (us)")
+    ax.set_title("Response-time distribution per task (box: quartiles, whiskers: min/max)")
+    ax.legend(fontsize=8)
+    ax.grid(axis="x", alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_bus_load(run: RunData, path: Path) -> Path:
+    """Bus busy fraction per sampling period over the run."""
+    plt = _pyplot()
+    t, load = bus_load_series(run)
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    if t.size:
+        ax.plot(t, 100 * load, lw=0.8, drawstyle="steps-post")
+    else:
+        ax.text(0.5, 0.5, "no bus frames in trace.json", ha="center", transform=ax.transAxes)
+    ax.set_xlabel("emulated time (s)")
+    ax.set_ylabel("bus load (% of period)")
+    ax.set_title(f"Bus load per {run.period_ns / 1e6:g} ms period")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_joints(run: RunData, path: Path) -> Path:
+    """RMS tracking error and final identification loss per joint (from summary.json)."""
+    plt = _pyplot()
+    joints = run.summary.get("joints", {})
+    names = list(joints)
+    err = [float(joints[j].get("rms_tracking_error_rad") or np.nan) for j in names]
+    loss = [float(joints[j].get("final_loss") or np.nan) for j in names]
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.4))
+    labels = [f"joint {j}\n{joints[j].get('structure', '')}" for j in names]
+    a1.bar(labels, err, color="tab:blue")
+    a1.set_ylabel("RMS tracking error (rad)")
+    a1.set_title("Tracking error per joint")
+    a2.bar(labels, loss, color="tab:orange")
+    a2.set_ylabel("final cumulative loss (rad$^2$)")
+    if all(v > 0 for v in loss if np.isfinite(v)) and any(np.isfinite(loss)):
+        a2.set_yscale("log")
+    a2.set_title("Identification loss per joint")
+    for ax in (a1, a2):
+        ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
