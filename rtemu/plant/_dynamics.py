@@ -1,0 +1,294 @@
+"""Compiled rigid-body dynamics of a 6-joint standard-DH arm: RNE, mass matrix, forward dynamics.
+
+Kernels take the packed parameter array ``P`` (one row per joint, columns ``C_*``) built by
+:func:`pack`, and preallocated work arrays from :func:`new_work`, so that the plant simulator can
+call them from its own compiled loop without allocating.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rtemu._numba import njit
+
+# Columns of the packed per-joint parameter array P.
+C_D, C_A, C_SA, C_CA, C_M = 0, 1, 2, 3, 4
+C_RX, C_RY, C_RZ, C_IXX, C_IYY, C_IZZ = 5, 6, 7, 8, 9, 10
+C_ARM = 11  # armature Jm G^2 (joint-referred motor inertia)
+C_VISC = 12  # viscous B G^2
+C_CPOS, C_CNEG = 13, 14  # Coulomb |G| Tc+ (>= 0) and |G| Tc- (<= 0)
+C_QLO, C_QHI = 15, 16  # hard joint limits
+C_BPOS, C_BNEG = 17, 18  # breakaway magnitudes (>= 0) for motion in + and - direction
+C_GRAV = 19  # gravity magnitude (same on every row)
+C_IXY, C_IYZ, C_IXZ = 20, 21, 22  # products of inertia (0 for the bare PUMA; a payload adds them)
+N_COLS = 23
+NJ = 6
+
+
+def pack(table: dict, payload_kg: float = 0.0, payload_com=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Pack a parameter table (``{name: Param}``) into the kernels' ``(6, N_COLS)`` array.
+
+    A payload is a point mass at ``payload_com`` in the link-6 (flange) frame, combined with link
+    6 by the parallel-axis theorem, as the toolbox's ``payload(m, p)`` does.
+    """
+    def a(n):
+        return table[n].array()
+    P = np.zeros((NJ, N_COLS))
+    P[:, C_D], P[:, C_A] = a("d"), a("a")
+    P[:, C_SA], P[:, C_CA] = np.sin(a("alpha")), np.cos(a("alpha"))
+    P[:, C_M] = a("mass")
+    P[:, C_RX:C_RZ + 1] = a("com")
+    P[:, C_IXX:C_IZZ + 1] = a("inertia")
+    if payload_kg > 0.0:
+        m0, r0, i0 = P[5, C_M], P[5, C_RX:C_RZ + 1].copy(), np.diag(P[5, C_IXX:C_IZZ + 1])
+        p = np.asarray(payload_com, dtype=np.float64)
+        mc = m0 + payload_kg
+        rc = (m0 * r0 + payload_kg * p) / mc
+        d0, dp, eye = r0 - rc, p - rc, np.eye(3)
+        ic = (i0 + m0 * (d0 @ d0 * eye - np.outer(d0, d0))
+              + payload_kg * (dp @ dp * eye - np.outer(dp, dp)))
+        P[5, C_M] = mc
+        P[5, C_RX:C_RZ + 1] = rc
+        P[5, C_IXX], P[5, C_IYY], P[5, C_IZZ] = ic[0, 0], ic[1, 1], ic[2, 2]
+        P[5, C_IXY], P[5, C_IYZ], P[5, C_IXZ] = ic[0, 1], ic[1, 2], ic[0, 2]
+    G = a("G")
+    P[:, C_ARM] = a("Jm") * G**2
+    P[:, C_VISC] = a("B") * G**2
+    P[:, C_CPOS] = np.abs(G) * a("Tc_pos")
+    P[:, C_CNEG] = np.abs(G) * a("Tc_neg")
+    P[:, C_QLO], P[:, C_QHI] = a("qlim_lower"), a("qlim_upper")
+    ratio = a("breakaway_ratio")[0]
+    P[:, C_BPOS] = ratio * P[:, C_CPOS]
+    P[:, C_BNEG] = -ratio * P[:, C_CNEG]
+    P[:, C_GRAV] = a("gravity")[0]
+    return P
+
+
+def new_work() -> tuple:
+    """Work arrays for the kernels: (R, pstar, F, N, M, L, h, b)."""
+    return (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
+            np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
+
+
+@njit
+def _links(q, P, R, pstar):
+    """Fill R[j] = Rz(q_j) Rx(alpha_j) and pstar[j] (O_{j-1} to O_j in frame j)."""
+    for j in range(NJ):
+        c, s = math.cos(q[j]), math.sin(q[j])
+        sa, ca, d = P[j, C_SA], P[j, C_CA], P[j, C_D]
+        R[j, 0, 0], R[j, 0, 1], R[j, 0, 2] = c, -s * ca, s * sa
+        R[j, 1, 0], R[j, 1, 1], R[j, 1, 2] = s, c * ca, -c * sa
+        R[j, 2, 0], R[j, 2, 1], R[j, 2, 2] = 0.0, sa, ca
+        pstar[j, 0], pstar[j, 1], pstar[j, 2] = P[j, C_A], d * sa, d * ca
+
+
+@njit
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+@njit
+def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
+    """Rigid-body + armature joint torques for given link rotations (no friction).
+
+    Standard-DH Newton-Euler in link coordinates, as the toolbox's ``rne_python`` /
+    ``frne``: forward pass for velocities and accelerations, backward pass for forces.
+    """
+    wx = wy = wz = 0.0
+    ax = ay = az = 0.0  # angular acceleration
+    vx, vy, vz = 0.0, 0.0, grav  # base acceleration = -gravity (gravity is -z)
+    for j in range(NJ):
+        # wd = Rt (wd + z0 qdd + w x z0 qd); w = Rt (w + z0 qd)
+        t0 = ax + wy * qd[j]
+        t1 = ay - wx * qd[j]
+        t2 = az + qdd[j]
+        ax = R[j, 0, 0] * t0 + R[j, 1, 0] * t1 + R[j, 2, 0] * t2
+        ay = R[j, 0, 1] * t0 + R[j, 1, 1] * t1 + R[j, 2, 1] * t2
+        az = R[j, 0, 2] * t0 + R[j, 1, 2] * t1 + R[j, 2, 2] * t2
+        t2 = wz + qd[j]
+        wx, wy, wz = (R[j, 0, 0] * wx + R[j, 1, 0] * wy + R[j, 2, 0] * t2,
+                      R[j, 0, 1] * wx + R[j, 1, 1] * wy + R[j, 2, 1] * t2,
+                      R[j, 0, 2] * wx + R[j, 1, 2] * wy + R[j, 2, 2] * t2)
+        # vd = wd x p* + w x (w x p*) + Rt vd
+        px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
+        c0, c1, c2 = _cross(wx, wy, wz, px, py, pz)
+        e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
+        d0, d1, d2 = _cross(ax, ay, az, px, py, pz)
+        rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
+        rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
+        rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
+        vx, vy, vz = d0 + e0 + rv0, d1 + e1 + rv1, d2 + e2 + rv2
+        # COM acceleration and the link's inertial force and moment
+        rx, ry, rz = P[j, C_RX], P[j, C_RY], P[j, C_RZ]
+        c0, c1, c2 = _cross(wx, wy, wz, rx, ry, rz)
+        e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
+        d0, d1, d2 = _cross(ax, ay, az, rx, ry, rz)
+        m = P[j, C_M]
+        F[j, 0], F[j, 1], F[j, 2] = m * (d0 + e0 + vx), m * (d1 + e1 + vy), m * (d2 + e2 + vz)
+        ix, iy, iz = P[j, C_IXX], P[j, C_IYY], P[j, C_IZZ]
+        ixy, iyz, ixz = P[j, C_IXY], P[j, C_IYZ], P[j, C_IXZ]
+        g0, g1, g2 = _cross(wx, wy, wz, ix * wx + ixy * wy + ixz * wz,
+                            ixy * wx + iy * wy + iyz * wz, ixz * wx + iyz * wy + iz * wz)
+        N[j, 0] = ix * ax + ixy * ay + ixz * az + g0
+        N[j, 1] = ixy * ax + iy * ay + iyz * az + g1
+        N[j, 2] = ixz * ax + iyz * ay + iz * az + g2
+    fx = fy = fz = 0.0
+    nx = ny = nz = 0.0
+    for j in range(NJ - 1, -1, -1):
+        if j < NJ - 1:
+            k = j + 1  # rotate the outer link's force and moment into frame j
+            fx, fy, fz = (R[k, 0, 0] * fx + R[k, 0, 1] * fy + R[k, 0, 2] * fz,
+                          R[k, 1, 0] * fx + R[k, 1, 1] * fy + R[k, 1, 2] * fz,
+                          R[k, 2, 0] * fx + R[k, 2, 1] * fy + R[k, 2, 2] * fz)
+            nx, ny, nz = (R[k, 0, 0] * nx + R[k, 0, 1] * ny + R[k, 0, 2] * nz,
+                          R[k, 1, 0] * nx + R[k, 1, 1] * ny + R[k, 1, 2] * nz,
+                          R[k, 2, 0] * nx + R[k, 2, 1] * ny + R[k, 2, 2] * nz)
+        px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
+        c0, c1, c2 = _cross(px, py, pz, fx, fy, fz)
+        d0, d1, d2 = _cross(px + P[j, C_RX], py + P[j, C_RY], pz + P[j, C_RZ],
+                            F[j, 0], F[j, 1], F[j, 2])
+        nx, ny, nz = nx + c0 + d0 + N[j, 0], ny + c1 + d1 + N[j, 1], nz + c2 + d2 + N[j, 2]
+        fx, fy, fz = fx + F[j, 0], fy + F[j, 1], fz + F[j, 2]
+        # joint axis z_{j-1} in frame j is the last row of R[j]
+        tau[j] = (nx * R[j, 2, 0] + ny * R[j, 2, 1] + nz * R[j, 2, 2]
+                  + P[j, C_ARM] * qdd[j])
+
+
+@njit
+def _mass_matrix(R, pstar, P, F, N, M, h):
+    """M(q) column by column: RNE with qd = 0, qdd = e_k and no gravity (armature included)."""
+    z = np.zeros(NJ)
+    e = np.zeros(NJ)
+    for k in range(NJ):
+        e[k] = 1.0
+        _rne_core(R, pstar, P, z, e, 0.0, F, N, h)
+        for i in range(NJ):
+            M[i, k] = h[i]
+        e[k] = 0.0
+    for i in range(NJ):  # symmetrise: the columns agree to rounding, make it exact
+        for k in range(i + 1, NJ):
+            s = 0.5 * (M[i, k] + M[k, i])
+            M[i, k] = s
+            M[k, i] = s
+
+
+@njit
+def _friction(P, j, qd_j, dirn):
+    """Joint-referred viscous + Coulomb friction torque; Coulomb side chosen by ``dirn``."""
+    f = -P[j, C_VISC] * qd_j
+    if dirn > 0.0:
+        f -= P[j, C_CPOS]
+    elif dirn < 0.0:
+        f -= P[j, C_CNEG]
+    return f
+
+
+@njit
+def _solve_free(M, b, held, L, x):
+    """Solve M_FF x_F = b_F by Cholesky on the free joints; x = 0 on held joints."""
+    idx = np.empty(NJ, dtype=np.int64)
+    nf = 0
+    for i in range(NJ):
+        x[i] = 0.0
+        if held[i] == 0:
+            idx[nf] = i
+            nf += 1
+    for a in range(nf):
+        for c in range(a + 1):
+            s = M[idx[a], idx[c]]
+            for k in range(c):
+                s -= L[a, k] * L[c, k]
+            if a == c:
+                L[a, a] = math.sqrt(s)
+            else:
+                L[a, c] = s / L[c, c]
+    y = np.empty(NJ)
+    for a in range(nf):
+        s = b[idx[a]]
+        for k in range(a):
+            s -= L[a, k] * y[k]
+        y[a] = s / L[a, a]
+    for a in range(nf - 1, -1, -1):
+        s = y[a]
+        for k in range(a + 1, nf):
+            s -= L[k, a] * y[k]
+        y[a] = s / L[a, a]
+        x[idx[a]] = y[a]
+
+
+@njit
+def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
+    """Accelerations with the ``held`` joints fixed (qdd = 0) and friction on the free ones.
+
+    ``drive`` receives, for each held joint, the net torque (applied minus bias minus coupling)
+    that its brake/stop/stiction must absorb to keep it still; 0 for free joints.
+    """
+    _links(q, P, R, pstar)
+    zero = np.zeros(NJ)
+    _rne_core(R, pstar, P, qd, zero, P[0, C_GRAV], F, N, h)
+    _mass_matrix(R, pstar, P, F, N, M, b)
+    for i in range(NJ):
+        b[i] = tau[i] - h[i]
+        if held[i] == 0:
+            b[i] += _friction(P, i, qd[i], dirn[i])
+    _solve_free(M, b, held, L, qdd)
+    for i in range(NJ):
+        drive[i] = 0.0
+        if held[i] != 0:
+            s = b[i]
+            for k in range(NJ):
+                s -= M[i, k] * qdd[k]
+            drive[i] = s
+
+
+@njit
+def _sign(x):
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@njit
+def _fd_batch(q, qd, tau, P, qdd):
+    """Toolbox-style forward dynamics over rows: friction sign from qd, every joint free."""
+    R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
+    F, N, M, L = np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, NJ)), np.zeros((NJ, NJ))
+    h, b, drive, dirn = np.zeros(NJ), np.zeros(NJ), np.zeros(NJ), np.zeros(NJ)
+    held = np.zeros(NJ, dtype=np.int64)
+    for r in range(q.shape[0]):
+        for i in range(NJ):
+            dirn[i] = _sign(qd[r, i])
+        _forward(q[r], qd[r], tau[r], held, dirn, P, R, pstar, F, N, M, L, h, b, qdd[r], drive)
+
+
+@njit
+def _rne_batch(q, qd, qdd, P, grav_scale, with_friction, tau):
+    """Inverse dynamics over rows (friction as the toolbox: sign of qd, 0 at qd = 0)."""
+    R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
+    F, N = np.zeros((NJ, 3)), np.zeros((NJ, 3))
+    for r in range(q.shape[0]):
+        _links(q[r], P, R, pstar)
+        _rne_core(R, pstar, P, qd[r], qdd[r], grav_scale * P[0, C_GRAV], F, N, tau[r])
+        if with_friction:
+            for i in range(NJ):
+                tau[r, i] -= _friction(P, i, qd[r, i], _sign(qd[r, i]))
+
+
+@njit
+def _inertia_batch(q, P, M):
+    """Mass matrices over rows."""
+    R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
+    F, N, h = np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros(NJ)
+    for r in range(q.shape[0]):
+        _links(q[r], P, R, pstar)
+        _mass_matrix(R, pstar, P, F, N, M[r], h)
+
+
+@njit
+def _drive_torque(D, j, v):
+    """Joint torque of command ``v`` on joint ``j``: DAC code (round half up, clipped),
+    amplifier saturation at +-Vmax, then G Km Ka. ``D`` comes from ``robot.drive_table``."""
+    code = math.floor(v / D[j, 0] + 0.5)
+    code = min(max(code, D[j, 1]), D[j, 2])
+    vs = min(max(code * D[j, 0], -D[j, 3]), D[j, 3])
+    return D[j, 4] * vs
