@@ -1,0 +1,181 @@
+"""The deadline monitor: every job and every voltage frame against its deadline, misses with causes.
+
+Causes: ``compute`` (the job alone does not fit between the sampling instant and its deadline),
+``blocked`` (it would have fitted had earlier jobs on its processor not delayed it), ``bus`` (the
+job was on time, or its inputs came late, but a frame waited or took too long on the bus) and
+``lost`` (the voltage frame never arrived). One record per job miss and per voltage frame of a
+cycle and joint: a late job is not counted a second time when its frame then arrives late.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+CAUSES = ("compute", "bus", "blocked", "lost")
+
+
+@dataclass(frozen=True, slots=True)
+class Miss:
+    """One deadline miss.
+
+    Parameters
+    ----------
+    cycle : int
+        Sampling cycle k (release t_k = k * period).
+    node, task : str
+        Where it happened: the node and its task (``host``, ``j2``, ...).
+    joint : int or None
+        The joint (1..6) whose voltage was late, None for a job without a joint.
+    release_ns, deadline_ns : int
+        The job's release and the deadline it had to meet.
+    finish_ns : int or None
+        When the job finished (compute, blocked) or the frame arrived (bus); None if never.
+    lateness_ns : int or None
+        ``finish_ns - deadline_ns``; None when it never finished.
+    cause : str
+        One of :data:`CAUSES`.
+    """
+
+    cycle: int
+    node: str
+    task: str
+    joint: int | None
+    release_ns: int
+    deadline_ns: int
+    finish_ns: int | None
+    lateness_ns: int | None
+    cause: str
+
+    def as_dict(self) -> dict[str, object]:
+        """The record as the ``misses.jsonl`` object (keys in schema order)."""
+        return asdict(self)
+
+
+def classify(
+    *, cycle_start_ns: int, release_ns: int, start_ns: int, cost_ns: int, deadline_ns: int
+) -> str:
+    """Cause of a job that finished after its deadline.
+
+    ``compute`` when even released at the sampling instant and started at once it would not
+    fit; ``blocked`` when started at its own release it would have fitted; otherwise its
+    inputs arrived too late, which is the bus's doing: ``bus``.
+    """
+    if cycle_start_ns + cost_ns > deadline_ns:
+        return "compute"
+    if start_ns > release_ns and release_ns + cost_ns <= deadline_ns:
+        return "blocked"
+    return "bus"
+
+
+class DeadlineMonitor:
+    """Collects misses and tracks, per cycle and joint, whether the voltage frame arrived.
+
+    Parameters
+    ----------
+    sink : callable
+        Called with every :class:`Miss` as it is found (the run directory writer).
+    grace_ns : int
+        How long after its deadline a voltage frame may still arrive (late) before it counts
+        as lost; one period is the natural choice.
+    """
+
+    __slots__ = ("_grace_ns", "_pending", "_sink", "by_cause", "count", "skipped")
+
+    def __init__(self, sink: Callable[[Miss], None], *, grace_ns: int) -> None:
+        self._sink = sink
+        self._grace_ns = int(grace_ns)
+        # (cycle, joint) -> [node, task, release_ns, deadline_ns, already_counted]
+        self._pending: dict[tuple[int, int], list] = {}
+        self.count = 0
+        self.skipped = 0
+        self.by_cause = dict.fromkeys(CAUSES, 0)
+
+    def _record(self, miss: Miss) -> None:
+        self.count += 1
+        self.by_cause[miss.cause] += 1
+        self._sink(miss)
+
+    def expect(
+        self, cycle: int, joint: int, node: str, task: str, release_ns: int, deadline_ns: int
+    ) -> None:
+        """A voltage frame for (cycle, joint) must arrive by ``deadline_ns``."""
+        self._pending[(cycle, joint)] = [node, task, release_ns, deadline_ns, False]
+
+    def skip(self, cycle: int, joint: int) -> None:
+        """The overrun policy skipped this release on purpose: nothing is expected."""
+        if self._pending.pop((cycle, joint), None) is not None:
+            self.skipped += 1
+
+    def job_finished(
+        self,
+        *,
+        cycle: int,
+        node: str,
+        task: str,
+        joint: int | None,
+        cycle_start_ns: int,
+        release_ns: int,
+        start_ns: int,
+        finish_ns: int,
+        cost_ns: int,
+        deadline_ns: int,
+    ) -> bool:
+        """Check a finished job; record and return True when it missed its deadline."""
+        if finish_ns <= deadline_ns:
+            return False
+        cause = classify(
+            cycle_start_ns=cycle_start_ns,
+            release_ns=release_ns,
+            start_ns=start_ns,
+            cost_ns=cost_ns,
+            deadline_ns=deadline_ns,
+        )
+        if joint is not None:
+            entry = self._pending.get((cycle, joint))
+            if entry is not None:
+                entry[4] = True
+        self._record(
+            Miss(cycle, node, task, joint, release_ns, deadline_ns, finish_ns,
+                 finish_ns - deadline_ns, cause)
+        )
+        return True
+
+    def frame_arrived(self, cycle: int, joint: int, end_ns: int) -> bool:
+        """A voltage frame arrived; record a ``bus`` miss when it is late and nothing explains it.
+
+        Returns True when the frame was late (whatever the cause).
+        """
+        entry = self._pending.pop((cycle, joint), None)
+        if entry is None:
+            return False  # already swept as lost, or never expected (skipped)
+        node, task, release_ns, deadline_ns, counted = entry
+        if end_ns <= deadline_ns:
+            return False
+        if not counted:
+            self._record(
+                Miss(cycle, node, task, joint, release_ns, deadline_ns, end_ns,
+                     end_ns - deadline_ns, "bus")
+            )
+        return True
+
+    def sweep(self, now_ns: int) -> None:
+        """Declare lost every expected frame whose deadline plus grace lies before ``now_ns``."""
+        if not self._pending:
+            return
+        limit = now_ns - self._grace_ns
+        gone = [key for key, entry in self._pending.items() if entry[3] < limit]
+        for key in gone:
+            self._lost(key, self._pending.pop(key))
+
+    def finalize(self, end_ns: int) -> None:
+        """At the end of a run: frames whose deadline has passed and never came are lost."""
+        gone = [key for key, entry in self._pending.items() if entry[3] < end_ns]
+        for key in sorted(gone):
+            self._lost(key, self._pending.pop(key))
+
+    def _lost(self, key: tuple[int, int], entry: list) -> None:
+        node, task, release_ns, deadline_ns, counted = entry
+        if counted:
+            return  # the job's miss is already on record; its frame then never came
+        self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None, None, "lost"))

@@ -1,0 +1,201 @@
+"""A processor of the emulated computer: runs jobs one at a time and accounts for their time.
+
+:meth:`Processor.run_job` does the invariant work (start time, the job's compiled work, its cost
+on the processor profile, finish event, accounting, deadline check, tracing); the job's
+``work`` hook does the variation. Non-preemptive, first come first served: a node submits its
+jobs in the fixed order it wants them to run.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from firmware_model import OpCount
+from rtemu.engine.core import PRIO_FINISH, PRIO_START, Environment
+from rtemu.engine.monitor import DeadlineMonitor
+
+
+@dataclass(slots=True)
+class Job:
+    """One release of a task on a processor.
+
+    Parameters
+    ----------
+    cycle : int
+        The sampling cycle k.
+    task : str
+        Task name, unique on its node (``host``, ``j1``, ...).
+    joint : int or None
+        The joint (1..6) the job serves, or None.
+    cycle_start_ns, release_ns, deadline_ns : int
+        Sampling instant t_k, release (inputs available) and deadline.
+    work : callable
+        ``work(job) -> ops``: runs the job's compiled work when it starts and returns its
+        ``int64`` op counter array (mul, add, div, sqrt, cmp).
+    on_finish : callable
+        ``on_finish(job)`` at the finish instant: the job's outputs become visible.
+    extra_ns : int
+        Time on top of the op cost that the job always spends (frame I/O through the
+        node's bus interface).
+    """
+
+    cycle: int
+    task: str
+    joint: int | None
+    cycle_start_ns: int
+    release_ns: int
+    deadline_ns: int
+    work: Callable[[Job], np.ndarray]
+    on_finish: Callable[[Job], None]
+    extra_ns: int = 0
+    start_ns: int = -1
+    finish_ns: int = -1
+    cost_ns: int = 0
+    ops: tuple[int, ...] = field(default=())
+    missed: bool = False
+
+
+@dataclass(slots=True)
+class TaskStats:
+    """Per-task accounting: responses (finish - release) and misses."""
+
+    jobs: int = 0
+    total_response_ns: int = 0
+    worst_response_ns: int = 0
+    worst_cost_ns: int = 0
+    misses: int = 0
+
+    @property
+    def mean_response_ns(self) -> float:
+        """Mean response time in ns (0 without jobs)."""
+        return self.total_response_ns / self.jobs if self.jobs else 0.0
+
+
+class Processor:
+    """One processor: a FIFO of released jobs, executed back to back.
+
+    Parameters
+    ----------
+    env : Environment
+        The event queue.
+    node : str
+        Name of the node the processor belongs to.
+    model : firmware_model ProcessorModel
+        Its cost profile; ``model.cost_ns(OpCount)`` gives the duration of a job.
+    monitor : DeadlineMonitor
+        Where deadline misses go.
+    period_ns, n_cycles : int
+        Sampling period and run length, for utilisation per cycle.
+    on_job : callable, optional
+        ``on_job(node, job)`` for every finished job (jobs.csv, trace).
+    """
+
+    def __init__(
+        self,
+        env: Environment,
+        node: str,
+        model,
+        *,
+        monitor: DeadlineMonitor,
+        period_ns: int,
+        n_cycles: int,
+        on_job: Callable[[str, Job], None] | None = None,
+    ) -> None:
+        self.env = env
+        self.node = node
+        self.model = model
+        self.monitor = monitor
+        self.period_ns = int(period_ns)
+        self.queue: deque[Job] = deque()
+        self.busy = False
+        self.stats: dict[str, TaskStats] = {}
+        #: Busy nanoseconds per sampling window [k T, (k + 1) T).
+        self.busy_ns = np.zeros(max(int(n_cycles), 1) + 1, dtype=np.int64)
+        self._on_job = on_job
+        # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
+        # the cost model runs once per distinct count, not once per job.
+        self._costs: dict[tuple[int, ...], int] = {}
+
+    def submit(self, job: Job) -> None:
+        """Release ``job`` now; it starts when every job submitted before it has finished."""
+        self.queue.append(job)
+        if not self.busy:
+            self.busy = True
+            self.env.schedule(self.env.now, PRIO_START, self._start_next)
+
+    def cost_ns(self, ops: tuple[int, ...]) -> int:
+        """Cost in ns of a job with these op counts on this processor (cached)."""
+        cost = self._costs.get(ops)
+        if cost is None:
+            cost = int(self.model.cost_ns(OpCount.from_array(ops)))
+            self._costs[ops] = cost
+        return cost
+
+    def _start_next(self) -> None:
+        if not self.queue:
+            self.busy = False
+            return
+        self.run_job(self.queue.popleft())
+
+    def run_job(self, job: Job) -> None:
+        """Start ``job`` now: run its work, cost it, and schedule its finish."""
+        now = self.env.now
+        job.start_ns = now
+        ops = tuple(int(v) for v in job.work(job))
+        job.ops = ops
+        job.cost_ns = self.cost_ns(ops) + job.extra_ns
+        job.finish_ns = now + job.cost_ns
+        self.env.schedule(job.finish_ns, PRIO_FINISH, lambda: self._finish(job))
+
+    def _finish(self, job: Job) -> None:
+        response = job.finish_ns - job.release_ns
+        stats = self.stats.get(job.task)
+        if stats is None:
+            stats = self.stats[job.task] = TaskStats()
+        stats.jobs += 1
+        stats.total_response_ns += response
+        if response > stats.worst_response_ns:
+            stats.worst_response_ns = response
+        if job.cost_ns > stats.worst_cost_ns:
+            stats.worst_cost_ns = job.cost_ns
+        self._account_busy(job.start_ns, job.finish_ns)
+        job.missed = self.monitor.job_finished(
+            cycle=job.cycle,
+            node=self.node,
+            task=job.task,
+            joint=job.joint,
+            cycle_start_ns=job.cycle_start_ns,
+            release_ns=job.release_ns,
+            start_ns=job.start_ns,
+            finish_ns=job.finish_ns,
+            cost_ns=job.cost_ns,
+            deadline_ns=job.deadline_ns,
+        )
+        if job.missed:
+            stats.misses += 1
+        if self._on_job is not None:
+            self._on_job(self.node, job)
+        job.on_finish(job)
+        self._start_next()
+
+    def _account_busy(self, start: int, finish: int) -> None:
+        period = self.period_ns
+        last = len(self.busy_ns) - 1
+        k = start // period
+        while start < finish and k <= last:
+            edge = (k + 1) * period
+            end = finish if finish < edge else edge
+            self.busy_ns[k] += end - start
+            start = end
+            k += 1
+
+    def utilization(self, n_cycles: int) -> tuple[float, float]:
+        """Mean and maximum busy share of the sampling windows of the first ``n_cycles``."""
+        if n_cycles <= 0:
+            return 0.0, 0.0
+        share = self.busy_ns[:n_cycles] / self.period_ns
+        return float(share.mean()), float(share.max())

@@ -1,0 +1,79 @@
+"""The event core: ordering, ties, run(until=), and the wall-clock pacing layer."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from rtemu.engine.core import EmptySchedule, Environment
+from rtemu.engine.rt import FellBehind, RealtimeEnvironment
+from rtemu.errors import InputError
+
+
+def test_events_run_in_time_then_priority_then_fifo_order() -> None:
+    env = Environment()
+    got = []
+    for time_ns, prio, tag in [(30, 0, "c"), (10, 5, "b2"), (10, 1, "b1"), (10, 5, "b3"),
+                               (0, 9, "a")]:
+        env.schedule(time_ns, prio, lambda tag=tag: got.append((env.now, tag)))
+    env.run()
+    assert got == [(0, "a"), (10, "b1"), (10, "b2"), (10, "b3"), (30, "c")]
+
+
+def test_run_until_stops_before_and_sets_clock() -> None:
+    env = Environment()
+    seen = []
+    env.schedule(5, 0, lambda: seen.append(5))
+    env.schedule(10, 0, lambda: seen.append(10))
+    env.run(until=10)
+    assert seen == [5]
+    assert env.now == 10
+    assert env.peek() == 10
+    env.step()
+    assert seen == [5, 10]
+    with pytest.raises(EmptySchedule):
+        env.step()
+
+
+def test_callbacks_may_schedule_at_now() -> None:
+    env = Environment()
+    got = []
+
+    def first() -> None:
+        got.append("first")
+        env.schedule(env.now, 0, lambda: got.append("second"))
+
+    env.schedule(7, 0, first)
+    env.run()
+    assert got == ["first", "second"] and env.now == 7
+
+
+@pytest.mark.parametrize(
+    ("call", "message"),
+    [
+        (lambda env: env.schedule(-1, 0, lambda: None), "in the past"),
+        (lambda env: env.run(until=-5), "before now"),
+        (lambda env: Environment(1.5), "initial_ns"),
+    ],
+)
+def test_bad_input(call, message: str) -> None:
+    with pytest.raises(InputError, match=message):
+        call(Environment())
+
+
+def test_realtime_paces_against_the_wall_clock() -> None:
+    env = RealtimeEnvironment(factor=1.0)
+    env.schedule(20_000_000, 0, lambda: None)  # 20 ms
+    t0 = time.monotonic()
+    env.run()
+    assert time.monotonic() - t0 >= 0.019
+    assert env.now == 20_000_000
+
+
+def test_realtime_strict_raises_when_behind() -> None:
+    env = RealtimeEnvironment(factor=1e-3, strict=True, slack_ns=0)
+    env.schedule(1_000_000, 0, lambda: time.sleep(0.01))
+    env.schedule(2_000_000, 0, lambda: None)
+    with pytest.raises(FellBehind, match="behind the wall clock"):
+        env.run()

@@ -1,0 +1,123 @@
+"""Processor accounting and the deadline monitor, with small fake jobs (no compiled work)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from firmware_model.ops import N_OP_KINDS, OpCount
+from rtemu.engine.core import Environment
+from rtemu.engine.monitor import DeadlineMonitor, Miss, classify
+from rtemu.engine.processor import Job, Processor
+
+PERIOD = 1_000_000
+
+
+class FakeModel:
+    """A processor profile stand-in: 100 ns per multiply, 10 ns per add, 500 ns overhead."""
+
+    def cost_ns(self, ops: OpCount) -> int:
+        return 500 + 100 * ops.mul + 10 * ops.add
+
+
+def _ops(mul: int, add: int = 0) -> np.ndarray:
+    ops = np.zeros(N_OP_KINDS, dtype=np.int64)
+    ops[0], ops[1] = mul, add
+    return ops
+
+
+def _setup():
+    env = Environment()
+    misses: list[Miss] = []
+    monitor = DeadlineMonitor(misses.append, grace_ns=PERIOD)
+    jobs = []
+    proc = Processor(env, "dsp", FakeModel(), monitor=monitor, period_ns=PERIOD, n_cycles=10,
+                     on_job=lambda node, job: jobs.append(job))
+    return env, monitor, proc, misses, jobs
+
+
+def _job(cycle, task, joint, release, mul, *, finished=None, deadline=None):
+    return Job(
+        cycle=cycle, task=task, joint=joint, cycle_start_ns=cycle * PERIOD, release_ns=release,
+        deadline_ns=deadline if deadline is not None else (cycle + 1) * PERIOD,
+        work=lambda job: _ops(mul),
+        on_finish=(lambda job: finished.append((job.task, job.finish_ns))) if finished is not None
+        else (lambda job: None),
+    )
+
+
+def test_jobs_run_back_to_back_and_are_costed() -> None:
+    env, _, proc, misses, jobs = _setup()
+    finished: list = []
+    env.schedule(0, 3, lambda: proc.submit(_job(0, "a", 1, 0, 10, finished=finished)))
+    env.schedule(100, 3, lambda: proc.submit(_job(0, "b", 2, 100, 20, finished=finished)))
+    env.run()
+    # a: 500 + 1000 = 1500 ns from 0; b waits for a, then 500 + 2000
+    assert finished == [("a", 1500), ("b", 4000)]
+    assert [j.start_ns for j in jobs] == [0, 1500]
+    assert proc.stats["b"].worst_response_ns == 3900
+    assert misses == []
+    mean, peak = proc.utilization(1)
+    assert mean == pytest.approx(4000 / PERIOD) and peak == mean
+
+
+@pytest.mark.parametrize(
+    ("cycle_start", "release", "start", "cost", "deadline", "expected"),
+    [
+        (0, 0, 0, 1200, 1000, "compute"),  # does not fit even alone
+        (0, 0, 500, 800, 1000, "blocked"),  # waited for the processor
+        (0, 400, 400, 800, 1000, "bus"),  # fits from t_k, inputs came too late
+        (0, 400, 500, 800, 1000, "bus"),  # late inputs and a little blocking
+    ],
+)
+def test_classify(cycle_start, release, start, cost, deadline, expected) -> None:
+    got = classify(cycle_start_ns=cycle_start, release_ns=release, start_ns=start,
+                   cost_ns=cost, deadline_ns=deadline)
+    assert got == expected
+
+
+def test_overrunning_job_is_a_compute_miss_and_its_frame_not_counted_twice() -> None:
+    env, monitor, proc, misses, _ = _setup()
+    monitor.expect(0, 1, "dsp", "j1", 0, PERIOD)
+    env.schedule(0, 3, lambda: proc.submit(_job(0, "j1", 1, 0, 10_005)))
+    env.run()
+    assert [m.cause for m in misses] == ["compute"]
+    assert misses[0].lateness_ns == 500 + 1_000_500 - PERIOD
+    assert monitor.frame_arrived(0, 1, 1_100_000) is True
+    assert len(misses) == 1
+
+
+def test_blocked_job() -> None:
+    env, monitor, proc, misses, _ = _setup()
+    env.schedule(0, 3, lambda: proc.submit(_job(0, "j1", 1, 0, 6000)))  # 600.5 us
+    env.schedule(0, 3, lambda: proc.submit(_job(0, "j2", 2, 0, 6000)))
+    env.run()
+    assert [(m.task, m.cause) for m in misses] == [("j2", "blocked")]
+
+
+def test_late_frame_is_bus_and_missing_frame_is_lost() -> None:
+    _, monitor, _, misses, _ = _setup()
+    monitor.expect(0, 1, "dsp1", "j1", 0, PERIOD)
+    monitor.expect(0, 2, "dsp2", "j2", 0, PERIOD)
+    monitor.expect(1, 1, "dsp1", "j1", PERIOD, 2 * PERIOD)
+    assert monitor.frame_arrived(0, 1, PERIOD + 5) is True
+    assert monitor.frame_arrived(1, 1, 2 * PERIOD) is False  # on the deadline is on time
+    monitor.sweep(2 * PERIOD + 1)  # deadline + grace passed for cycle 0
+    assert [(m.cause, m.joint, m.finish_ns, m.lateness_ns) for m in misses] == [
+        ("bus", 1, PERIOD + 5, 5), ("lost", 2, None, None)]
+    assert monitor.by_cause == {"compute": 0, "bus": 1, "blocked": 0, "lost": 1}
+
+
+def test_skipped_release_is_not_a_miss() -> None:
+    _, monitor, _, misses, _ = _setup()
+    monitor.expect(3, 1, "dsp1", "j1", 3 * PERIOD, 4 * PERIOD)
+    monitor.skip(3, 1)
+    monitor.finalize(10 * PERIOD)
+    assert misses == [] and monitor.skipped == 1
+
+
+def test_busy_time_splits_across_windows() -> None:
+    env, _, proc, _, _ = _setup()
+    env.schedule(PERIOD - 1000, 3, lambda: proc.submit(_job(0, "a", 1, PERIOD - 1000, 25)))
+    env.run()
+    assert proc.busy_ns[0] == 1000 and proc.busy_ns[1] == 2000
