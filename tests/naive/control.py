@@ -1,0 +1,324 @@
+"""Slow references for the control laws: Sylvester solve in numpy, op-counted pole placement.
+
+``sylvester_design`` solves the full Diophantine system with ``numpy.linalg.solve``;
+``CountedStpp`` runs the self-tuning pole-placement step on :class:`Counted` floats so that
+every multiply, add, divide and compare it performs is counted (sign changes are free).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# ------------------------------------------------------------------ numpy design reference
+
+
+def plant_polys(a, b, nk):
+    """A(q^-1) = 1 - a1 q^-1 - ..., B(q^-1) = q^-nk (b1 + b2 q^-1 + ...)."""
+    return np.r_[1.0, -np.asarray(a, float)], np.r_[np.zeros(nk), np.asarray(b, float)]
+
+
+def sylvester_design(a, b, nk, ac, ao, am1, integral):
+    """R, S, T with A R + B S = Ac, R = (1 - q^-1) R' if integral, T = Am(1)/B(1) Ao."""
+    A, B = plant_polys(a, b, nk)
+    Ap = np.convolve(A, [1.0, -1.0]) if integral else A
+    n_a, n_b = len(Ap) - 1, len(B) - 1
+    n = n_a + n_b
+    M = np.zeros((n, n))
+    for j in range(n_b):  # columns of R'_j: shifted copies of A'
+        M[j:j + n_a + 1, j] = Ap
+    for i in range(n_a):  # columns of S_i: shifted copies of B
+        M[i:i + n_b + 1, n_b + i] = B
+    rhs = np.zeros(n)
+    rhs[:len(ac)] = ac
+    x = np.linalg.solve(M, rhs)
+    Rp, S = x[:n_b], x[n_b:]
+    R = np.convolve(Rp, [1.0, -1.0]) if integral else Rp
+    T = am1 / np.sum(b) * np.asarray(ao, float)
+    return R, S, T, M
+
+
+def closed_loop(a, b, nk, R, S):
+    """Closed-loop characteristic polynomial A R + B S."""
+    A, B = plant_polys(a, b, nk)
+    ar, bs = np.convolve(A, R), np.convolve(B, S)
+    out = np.zeros(max(len(ar), len(bs)))
+    out[:len(ar)] += ar
+    out[:len(bs)] += bs
+    return out
+
+
+def simulate_plant(a, b, nk, u, y_hist, u_hist, d=0.0):
+    """One step of y(k) = sum a_i y(k-i) + sum b_j u(k-nk-j+1) + d (histories newest first)."""
+    y = d + sum(ai * y_hist[i] for i, ai in enumerate(a))
+    return y + sum(bj * u_hist[nk - 1 + j] for j, bj in enumerate(b))
+
+
+# ------------------------------------------------------------------ op-counting float
+
+
+@dataclass
+class Counter:
+    """Counts of operations performed on :class:`Counted` values."""
+
+    mul: int = 0
+    add: int = 0
+    div: int = 0
+    sqrt: int = 0
+    cmp: int = 0
+
+    def as_tuple(self):
+        return (self.mul, self.add, self.div, self.sqrt, self.cmp)
+
+
+class Counted:
+    """A float that counts the arithmetic and compares it takes part in."""
+
+    __slots__ = ("c", "v")
+
+    def __init__(self, value, counter):
+        self.v = np.float64(value)  # IEEE semantics: x / 0 is inf or nan, as in the kernel
+        self.c = counter
+
+    def _op(self, value, kind):
+        setattr(self.c, kind, getattr(self.c, kind) + 1)
+        return Counted(value, self.c)
+
+    def _cmp(self, result):
+        self.c.cmp += 1
+        return result
+
+    def __add__(self, o):
+        return self._op(self.v + val(o), "add")
+
+    __radd__ = __add__
+
+    def __sub__(self, o):
+        return self._op(self.v - val(o), "add")
+
+    def __rsub__(self, o):
+        return self._op(val(o) - self.v, "add")
+
+    def __mul__(self, o):
+        return self._op(self.v * val(o), "mul")
+
+    __rmul__ = __mul__
+
+    def __truediv__(self, o):
+        return self._op(self.v / val(o), "div")
+
+    def __rtruediv__(self, o):
+        return self._op(val(o) / self.v, "div")
+
+    def __neg__(self):
+        return Counted(-self.v, self.c)
+
+    def __abs__(self):
+        return Counted(abs(self.v), self.c)
+
+    def __lt__(self, o):
+        return self._cmp(self.v < val(o))
+
+    def __le__(self, o):
+        return self._cmp(self.v <= val(o))
+
+    def __gt__(self, o):
+        return self._cmp(self.v > val(o))
+
+    def __ge__(self, o):
+        return self._cmp(self.v >= val(o))
+
+
+def val(x):
+    return x.v if isinstance(x, Counted) else np.float64(x)
+
+
+def counted(x, c):
+    """``x`` as a counted value (plain constants become counted operands)."""
+    return x if isinstance(x, Counted) else Counted(x, c)
+
+
+# ------------------------------------------------------------------ counted step
+
+
+class CountedStpp:
+    """The self-tuning pole-placement step of ``rtemu.control.stpp``, on counted floats.
+
+    Same algorithm (forward substitution for the first nk coefficients of R', pivoted
+    elimination on the rest, Hadamard-scaled determinant, Schur-Cohn test on R', guard with
+    hold and release), written plainly over lists. ``step`` returns ``(u, code, counter)``.
+    """
+
+    def __init__(self, ctl):
+        self.na, self.nb, self.nk = ctl.na, ctl.nb, ctl.nk
+        self.integral, self.check_r = ctl.integral, ctl.check_r_stable
+        lay = ctl.layout
+        self.warmup, self.max_hold, self.release = int(lay[6]), int(lay[7]), int(lay[8])
+        p = ctl.params
+        self.rho_min, self.bsum_min, self.cmax, self.u_max, self.am1 = (float(x) for x in p[:5])
+        self.ac = np.convolve(ctl.am, ctl.ao)
+        self.ao = ctl.ao
+        self.k = 0
+        self.active = False
+        self.good = self.bad = 0
+        self.design = None  # (t0, R, S) of the last accepted design
+        # newest first, unbounded, zero before the first sample (as the kernel's state)
+        self.yh, self.uh, self.rh = [0.0] * 32, [0.0] * 32, [0.0] * 32
+
+    def solve(self, theta, c):
+        """Return (t0, R, S, reasons) for theta with every operation counted into ``c``."""
+        na, nb, nk = self.na, self.nb, self.nk
+        th = [Counted(t, c) for t in theta]
+        A = [1.0] + [-t for t in th[:na]]
+        if self.integral:  # A (1 - q^-1)
+            Ap = [1.0] + [A[i] - A[i - 1] for i in range(1, na + 1)] + [-A[na]]
+        else:
+            Ap = A
+        n_a = len(Ap) - 1
+        B = [0.0] * nk + th[na:na + nb]
+        n_b = len(B) - 1
+        n = n_a + n_b
+        ac = [float(x) for x in self.ac]
+
+        def ap(i):
+            return Ap[i] if 0 <= i <= n_a else None
+
+        # R'_0 = 1, then the rows with no S term: R'_p = Ac_p - sum_j A'_(p-j) R'_j
+        Rp = [1.0]
+        rows = []
+        for p in range(1, n):
+            acc = ac[p]
+            for j in range(min(p, nk)):
+                if ap(p - j) is None:
+                    continue
+                acc = acc - (ap(p - j) if j == 0 else ap(p - j) * Rp[j])
+            if p < nk:
+                Rp.append(acc)
+            else:
+                rows.append((p, acc))
+        m = len(rows)
+        # every entry counted, structural zeros too: the dense elimination works on them
+        M = [[Counted(0.0, c) for _ in range(m)] for _ in range(m)]
+        rhs = [counted(acc, c) for _, acc in rows]
+        for r, (p, _) in enumerate(rows):
+            for cc in range(nb - 1):
+                if ap(p - nk - cc) is not None:
+                    M[r][cc] = counted(ap(p - nk - cc), c)
+            for i in range(n_a):
+                if 0 <= p - i <= n_b:
+                    M[r][nb - 1 + i] = counted(B[p - i], c)
+        inv, det = [], None
+        for k in range(m):
+            piv = k
+            for i in range(k + 1, m):
+                if abs(M[i][k]) > abs(M[piv][k]):
+                    piv = i
+            M[k], M[piv] = M[piv], M[k]
+            rhs[k], rhs[piv] = rhs[piv], rhs[k]
+            det = M[k][k] if det is None else det * M[k][k]
+            inv.append(1.0 / M[k][k])
+            for i in range(k + 1, m):
+                f = M[i][k] * inv[k]
+                for j in range(k + 1, m):
+                    M[i][j] = M[i][j] - f * M[k][j]
+                rhs[i] = rhs[i] - f * rhs[k]
+        x = [None] * m
+        for i in reversed(range(m)):
+            acc = rhs[i]
+            for j in range(i + 1, m):
+                acc = acc - M[i][j] * x[j]
+            x[i] = acc * inv[i]
+        Rp += x[:nb - 1]
+        S = x[nb - 1:]
+        reasons = set()
+        na2 = 1.0
+        for coef in Ap[1:]:
+            na2 = coef * coef + na2
+        bs = B[nk:]
+        nb2, bsum = bs[0] * bs[0], bs[0]
+        for bj in bs[1:]:
+            nb2 = nb2 + bj * bj
+            bsum = bsum + bj
+        pa = na2
+        for _ in range(n_b - 1):
+            pa = pa * na2
+        pb = nb2
+        for _ in range(n_a - 1):
+            pb = pb * nb2
+        if not det * det >= (pa * pb) * self.rho_min:
+            reasons.add("ill-conditioned")
+        if not abs(bsum) >= self.bsum_min:
+            reasons.add("small-b-sum")
+        t0 = self.am1 / bsum
+        bounded = True
+        for coef in [*x, t0]:
+            bounded = (abs(coef) <= self.cmax) and bounded
+        if not bounded:
+            reasons.add("coefficient-bound")
+        if self.check_r:  # Schur-Cohn recursion on z^d R'(1/z)
+            cf = [counted(x, c) for x in Rp]
+            for j in range(len(cf) - 1, 0, -1):
+                if not abs(cf[j]) < abs(cf[0]):
+                    reasons.add("unstable-R")
+                if j > 1:
+                    cf = [cf[0] * cf[i] - cf[j] * cf[j - i] for i in range(j)]
+        if self.integral:
+            R = [1.0] + [Rp[i] - Rp[i - 1] for i in range(1, n_b)] + [-Rp[n_b - 1]]
+        else:
+            R = Rp
+        return t0, R, S, reasons
+
+    def law(self, y, r, c):
+        t0, R, S = self.design
+        yv, uv, rv = [y, *self.yh], [0.0, *self.uh], [r, *self.rh]
+        v = Counted(r, c)
+        for i in range(1, len(self.ao)):
+            v = v + float(self.ao[i]) * Counted(rv[i], c)
+        u = Counted(t0, c) * v
+        for i in range(len(S)):
+            u = u - Counted(S[i], c) * yv[i]
+        for i in range(1, len(R)):
+            u = u - Counted(R[i], c) * uv[i]
+        return u
+
+    def step(self, theta, y, r, u_fallback):
+        with np.errstate(all="ignore"):
+            return self._step(theta, y, r, u_fallback)
+
+    def _step(self, theta, y, r, u_fallback):
+        c = Counter()
+        u, code = u_fallback, None
+        if self.k < self.warmup:
+            code, self.active = "warmup", False
+        else:
+            t0, R, S, reasons = self.solve(theta, c)
+            if reasons:
+                self.good, self.bad = 0, self.bad + 1
+            else:
+                # stored as plain numbers: a later step counts into its own counter
+                self.design = (val(t0), [val(x) for x in R], [val(x) for x in S])
+                self.good, self.bad = self.good + 1, 0
+            use = False
+            if self.active and not reasons:
+                use, code = True, "adaptive"
+            elif self.active and self.bad <= self.max_hold:
+                use, code = True, "held"
+            elif self.active:
+                self.active, code = False, "rejected"
+            elif not reasons:
+                use = self.good >= self.release
+                code = "adaptive" if use else "pending"
+            else:
+                code = "rejected"
+            if use:
+                v = self.law(y, r, c)
+                if abs(v) <= self.u_max:
+                    u, self.active = val(v), True
+                else:
+                    self.active, code, self.good = False, "saturated", 0
+        self.k += 1
+        self.yh.insert(0, float(y))
+        self.uh.insert(0, float(u))
+        self.rh.insert(0, float(r))
+        return float(u), code, c
