@@ -2,5 +2,7 @@
 
 from rtemu.plant.params import Param
 from rtemu.plant.robot import QN, QR, QS, QZ, Puma560
+from rtemu.plant.sim import DEFAULT_SUBSTEP_NS, LimitEvent, PlantSim, PlantState
 
-__all__ = ["QN", "QR", "QS", "QZ", "Param", "Puma560"]
+__all__ = ["DEFAULT_SUBSTEP_NS", "QN", "QR", "QS", "QZ", "LimitEvent", "Param", "PlantSim",
+           "PlantState", "Puma560"]

@@ -158,15 +158,52 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
 
 @njit
 def _mass_matrix(R, pstar, P, F, N, M, h):
-    """M(q) column by column: RNE with qd = 0, qdd = e_k and no gravity (armature included)."""
-    z = np.zeros(NJ)
-    e = np.zeros(NJ)
+    """M(q) column by column: RNE with qd = 0, qdd = e_k and no gravity (armature included).
+
+    Specialised for speed: with qd = 0 every angular velocity is 0, and links before k do not
+    move, so the forward pass starts at link k and drops the velocity terms. ``h`` is unused
+    scratch kept for the signature.
+    """
     for k in range(NJ):
-        e[k] = 1.0
-        _rne_core(R, pstar, P, z, e, 0.0, F, N, h)
-        for i in range(NJ):
-            M[i, k] = h[i]
-        e[k] = 0.0
+        ax = ay = az = 0.0
+        vx = vy = vz = 0.0
+        for j in range(k, NJ):
+            t2 = az + (1.0 if j == k else 0.0)
+            ax, ay, az = (R[j, 0, 0] * ax + R[j, 1, 0] * ay + R[j, 2, 0] * t2,
+                          R[j, 0, 1] * ax + R[j, 1, 1] * ay + R[j, 2, 1] * t2,
+                          R[j, 0, 2] * ax + R[j, 1, 2] * ay + R[j, 2, 2] * t2)
+            d0, d1, d2 = _cross(ax, ay, az, pstar[j, 0], pstar[j, 1], pstar[j, 2])
+            rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
+            rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
+            rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
+            vx, vy, vz = d0 + rv0, d1 + rv1, d2 + rv2
+            d0, d1, d2 = _cross(ax, ay, az, P[j, C_RX], P[j, C_RY], P[j, C_RZ])
+            m = P[j, C_M]
+            F[j, 0], F[j, 1], F[j, 2] = m * (d0 + vx), m * (d1 + vy), m * (d2 + vz)
+            ixy, iyz, ixz = P[j, C_IXY], P[j, C_IYZ], P[j, C_IXZ]
+            N[j, 0] = P[j, C_IXX] * ax + ixy * ay + ixz * az
+            N[j, 1] = ixy * ax + P[j, C_IYY] * ay + iyz * az
+            N[j, 2] = ixz * ax + iyz * ay + P[j, C_IZZ] * az
+        fx = fy = fz = 0.0
+        nx = ny = nz = 0.0
+        for j in range(NJ - 1, -1, -1):
+            if j < NJ - 1:
+                i = j + 1
+                fx, fy, fz = (R[i, 0, 0] * fx + R[i, 0, 1] * fy + R[i, 0, 2] * fz,
+                              R[i, 1, 0] * fx + R[i, 1, 1] * fy + R[i, 1, 2] * fz,
+                              R[i, 2, 0] * fx + R[i, 2, 1] * fy + R[i, 2, 2] * fz)
+                nx, ny, nz = (R[i, 0, 0] * nx + R[i, 0, 1] * ny + R[i, 0, 2] * nz,
+                              R[i, 1, 0] * nx + R[i, 1, 1] * ny + R[i, 1, 2] * nz,
+                              R[i, 2, 0] * nx + R[i, 2, 1] * ny + R[i, 2, 2] * nz)
+            c0, c1, c2 = _cross(pstar[j, 0], pstar[j, 1], pstar[j, 2], fx, fy, fz)
+            nx, ny, nz = nx + c0, ny + c1, nz + c2
+            if j >= k:
+                d0, d1, d2 = _cross(pstar[j, 0] + P[j, C_RX], pstar[j, 1] + P[j, C_RY],
+                                    pstar[j, 2] + P[j, C_RZ], F[j, 0], F[j, 1], F[j, 2])
+                nx, ny, nz = nx + d0 + N[j, 0], ny + d1 + N[j, 1], nz + d2 + N[j, 2]
+                fx, fy, fz = fx + F[j, 0], fy + F[j, 1], fz + F[j, 2]
+            M[j, k] = nx * R[j, 2, 0] + ny * R[j, 2, 1] + nz * R[j, 2, 2]
+        M[k, k] += P[k, C_ARM]
     for i in range(NJ):  # symmetrise: the columns agree to rounding, make it exact
         for k in range(i + 1, NJ):
             s = 0.5 * (M[i, k] + M[k, i])
@@ -187,35 +224,38 @@ def _friction(P, j, qd_j, dirn):
 
 @njit
 def _solve_free(M, b, held, L, x):
-    """Solve M_FF x_F = b_F by Cholesky on the free joints; x = 0 on held joints."""
-    idx = np.empty(NJ, dtype=np.int64)
-    nf = 0
-    for i in range(NJ):
-        x[i] = 0.0
-        if held[i] == 0:
-            idx[nf] = i
-            nf += 1
-    for a in range(nf):
+    """Solve M_FF x_F = b_F by Cholesky on the free joints; x = 0 on held joints.
+
+    Works on the full 6x6 index range, treating a held row/column as the identity with a zero
+    right-hand side: no index gathering and no allocation (this runs 5 times per sub-step).
+    """
+    for a in range(NJ):
+        if held[a] != 0:
+            for c in range(a + 1):
+                L[a, c] = 0.0
+            L[a, a] = 1.0
+            continue
         for c in range(a + 1):
-            s = M[idx[a], idx[c]]
+            if held[c] != 0:
+                L[a, c] = 0.0
+                continue
+            s = M[a, c]
             for k in range(c):
                 s -= L[a, k] * L[c, k]
             if a == c:
                 L[a, a] = math.sqrt(s)
             else:
                 L[a, c] = s / L[c, c]
-    y = np.empty(NJ)
-    for a in range(nf):
-        s = b[idx[a]]
+    for a in range(NJ):
+        s = 0.0 if held[a] != 0 else b[a]
         for k in range(a):
-            s -= L[a, k] * y[k]
-        y[a] = s / L[a, a]
-    for a in range(nf - 1, -1, -1):
-        s = y[a]
-        for k in range(a + 1, nf):
-            s -= L[k, a] * y[k]
-        y[a] = s / L[a, a]
-        x[idx[a]] = y[a]
+            s -= L[a, k] * x[k]
+        x[a] = s / L[a, a]
+    for a in range(NJ - 1, -1, -1):
+        s = x[a]
+        for k in range(a + 1, NJ):
+            s -= L[k, a] * x[k]
+        x[a] = s / L[a, a]
 
 
 @njit
@@ -226,8 +266,9 @@ def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
     that its brake/stop/stiction must absorb to keep it still; 0 for free joints.
     """
     _links(q, P, R, pstar)
-    zero = np.zeros(NJ)
-    _rne_core(R, pstar, P, qd, zero, P[0, C_GRAV], F, N, h)
+    for i in range(NJ):
+        drive[i] = 0.0  # doubles as the zero qdd of the bias pass; filled at the end
+    _rne_core(R, pstar, P, qd, drive, P[0, C_GRAV], F, N, h)
     _mass_matrix(R, pstar, P, F, N, M, b)
     for i in range(NJ):
         b[i] = tau[i] - h[i]
@@ -235,7 +276,6 @@ def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
             b[i] += _friction(P, i, qd[i], dirn[i])
     _solve_free(M, b, held, L, qdd)
     for i in range(NJ):
-        drive[i] = 0.0
         if held[i] != 0:
             s = b[i]
             for k in range(NJ):

@@ -1,0 +1,207 @@
+"""`PlantSim`: the voltage-driven PUMA 560 in emulated time (the engine's plant node owns one).
+
+Inputs are queued with their instants and integrated in one compiled call per ``advance``;
+sub-steps split exactly at every input instant. See ``_integrate`` for the friction scheme.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from rtemu.errors import InputError
+from rtemu.plant._integrate import LOCKED, MODE_NAMES, SLIP, _advance
+from rtemu.plant.params import N_JOINTS
+from rtemu.plant.robot import Puma560, as_rows, drive_table
+
+#: Default integration sub-step: 200 us, 5 per 1 ms cycle. Classical RK4 at this step conserves
+#: the energy of the frictionless, unforced arm to ~1e-10 relative over 2 s (test_plant_sim),
+#: and costs ~4 forward-dynamics evaluations (~10 us) per sub-step.
+DEFAULT_SUBSTEP_NS = 200_000
+_EV_CAP = 64
+
+
+class PlantState(NamedTuple):
+    """Exact joint state: positions ``q`` (rad) and velocities ``qd`` (rad/s), shape (6,)."""
+
+    q: np.ndarray
+    qd: np.ndarray
+
+
+@dataclass(frozen=True, slots=True)
+class LimitEvent:
+    """A joint hit a hard limit and was stopped there.
+
+    Parameters
+    ----------
+    joint : int
+        Joint number, 1..6.
+    time_ns : int
+        End of the sub-step in which the limit was crossed.
+    position : float
+        The limit position the joint was put on, rad.
+    limit : str
+        ``"lower"`` or ``"upper"``.
+    """
+
+    joint: int
+    time_ns: int
+    position: float
+    limit: str
+
+
+class PlantSim:
+    """Fixed-sub-step simulation of the voltage-driven arm with stick-slip friction and limits.
+
+    Parameters
+    ----------
+    robot : Puma560
+        Parameters and drive chain.
+    q0 : array_like, shape (6,)
+        Initial positions, rad (inside the joint limits).
+    qd0 : array_like, shape (6,), optional
+        Initial velocities of the active joints, rad/s (default 0).
+    substep_ns : int
+        Integration sub-step, ns (> 0). Choose a divisor of the sampling period.
+    active_joints : sequence of int
+        Joints (1..6) that move; the others are locked at ``q0`` (brakes on) and their
+        voltages are ignored, e.g. ``(1, 2, 3)`` for the major-axes setup.
+    t0_ns : int
+        Emulated time of ``q0``.
+    """
+
+    def __init__(self, robot: Puma560, q0, *, qd0=None, substep_ns: int = DEFAULT_SUBSTEP_NS,
+                 active_joints=(1, 2, 3, 4, 5, 6), t0_ns: int = 0) -> None:
+        if not isinstance(robot, Puma560):
+            raise InputError(f"robot must be a Puma560, got {type(robot).__name__}")
+        if isinstance(substep_ns, bool) or not isinstance(substep_ns, (int, np.integer)) \
+                or substep_ns <= 0:
+            raise InputError(f"substep_ns must be a positive integer (ns), got {substep_ns!r}")
+        if isinstance(t0_ns, bool) or not isinstance(t0_ns, (int, np.integer)) or t0_ns < 0:
+            raise InputError(f"t0_ns must be an integer >= 0, got {t0_ns!r}")
+        active = tuple(active_joints)
+        if not active or len(set(active)) != len(active) or not all(
+                isinstance(j, (int, np.integer)) and 1 <= j <= N_JOINTS for j in active):
+            raise InputError(f"active_joints must be distinct joint numbers 1..6, got {active!r}")
+        q, single = as_rows(q0, "q0")
+        if not single:
+            raise InputError(f"q0 must have shape (6,), got {np.shape(q0)}")
+        lo, hi = robot.param("qlim_lower"), robot.param("qlim_upper")
+        if np.any(q[0] < lo) or np.any(q[0] > hi):
+            raise InputError(f"q0 must lie within the joint limits [{lo.tolist()}, "
+                             f"{hi.tolist()}], got {q[0].tolist()}")
+        qd = np.zeros(N_JOINTS) if qd0 is None else as_rows(qd0, "qd0")[0][0].copy()
+        if qd.shape != (N_JOINTS,):
+            raise InputError(f"qd0 must have shape (6,), got {np.shape(qd0)}")
+        self.robot = robot
+        self.substep_ns = int(substep_ns)
+        self.active_joints = tuple(int(j) for j in sorted(active))
+        self._P = robot.packed
+        self._D = drive_table(robot)
+        self._dac_range = float(robot.param("dac_range")[0])
+        self._cpr = robot.counts_per_rad
+        self._q = q[0].copy()
+        self._qd = qd
+        self._mode = np.full(N_JOINTS, LOCKED, dtype=np.int64)
+        for j in self.active_joints:
+            self._mode[j - 1] = SLIP
+        self._qd[self._mode == LOCKED] = 0.0
+        self._dirn = np.zeros(N_JOINTS)
+        self._tau = np.zeros(N_JOINTS)
+        self._volts = np.zeros(N_JOINTS)
+        self._t = int(t0_ns)
+        # input queue (grown on demand), consumed in order by the compiled loop
+        self._in_t = np.zeros(16, dtype=np.int64)
+        self._in_j = np.zeros(16, dtype=np.int64)
+        self._in_v = np.zeros(16)
+        self._n_in = 0
+        self._ev = (np.zeros(_EV_CAP, dtype=np.int64), np.zeros(_EV_CAP, dtype=np.int64),
+                    np.zeros(_EV_CAP), np.zeros(_EV_CAP, dtype=np.int64))
+        #: Joint-limit hits, in time order.
+        self.events: list[LimitEvent] = []
+
+    # ---- inputs ---------------------------------------------------------------------------
+    @property
+    def time_ns(self) -> int:
+        """Emulated time of :meth:`state`, ns."""
+        return self._t
+
+    def set_voltage(self, joint: int, volts: float, t_ns: int) -> None:
+        """Command ``volts`` on ``joint`` (1..6) from instant ``t_ns`` on (zero-order hold).
+
+        ``t_ns`` must not precede the plant time nor an input queued before; the step is split
+        there when the plant is next advanced. Voltages of locked joints are ignored.
+        """
+        if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) \
+                or not 1 <= joint <= N_JOINTS:
+            raise InputError(f"joint must be a joint number 1..6, got {joint!r}")
+        v = float(volts)
+        if not math.isfinite(v) or abs(v) > self._dac_range:
+            raise InputError(f"volts for joint {joint} must be finite and within the DAC range "
+                             f"+-{self._dac_range} V, got {volts!r}")
+        last = self._in_t[self._n_in - 1] if self._n_in else self._t
+        if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)) \
+                or t_ns < max(last, self._t):
+            raise InputError(f"t_ns must be an integer >= {max(last, self._t)} (plant time or the "
+                             f"last queued input), got {t_ns!r}")
+        if self._n_in == len(self._in_t):
+            self._in_t = np.concatenate([self._in_t, np.zeros_like(self._in_t)])
+            self._in_j = np.concatenate([self._in_j, np.zeros_like(self._in_j)])
+            self._in_v = np.concatenate([self._in_v, np.zeros_like(self._in_v)])
+        n = self._n_in
+        self._in_t[n], self._in_j[n], self._in_v[n] = t_ns, joint - 1, v
+        self._n_in = n + 1
+        if self._mode[joint - 1] != LOCKED:
+            self._volts[joint - 1] = v
+
+    def advance(self, t_ns: int) -> None:
+        """Integrate up to ``t_ns`` (one compiled call), applying the queued inputs on the way."""
+        if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)) or t_ns < self._t:
+            raise InputError(f"t_ns must be an integer >= the plant time {self._t}, got {t_ns!r}")
+        # A locked joint's torque reaches only its brake (held joints never feed back), so
+        # the kernel may apply every queued input blindly.
+        pos = 0
+        ev_j, ev_t, ev_q, ev_k = self._ev
+        while True:
+            t, pos, n_ev = _advance(self._P, self._D, self._q, self._qd, self._mode, self._dirn,
+                                    self._tau, self._t, int(t_ns), self.substep_ns, self._in_t,
+                                    self._in_j, self._in_v, pos, self._n_in, ev_j, ev_t, ev_q,
+                                    ev_k, _EV_CAP)
+            self._t = int(t)
+            for k in range(n_ev):
+                self.events.append(LimitEvent(int(ev_j[k]) + 1, int(ev_t[k]), float(ev_q[k]),
+                                              "lower" if ev_k[k] == 0 else "upper"))
+            if self._t >= t_ns:
+                break
+        rest = self._n_in - pos
+        if pos:
+            self._in_t[:rest] = self._in_t[pos:self._n_in]
+            self._in_j[:rest] = self._in_j[pos:self._n_in]
+            self._in_v[:rest] = self._in_v[pos:self._n_in]
+        self._n_in = rest
+
+    # ---- outputs --------------------------------------------------------------------------
+    def encoders(self) -> np.ndarray:
+        """Quantised motor-encoder positions at :attr:`time_ns`, int64 counts (floor)."""
+        return np.floor(self._q * self._cpr).astype(np.int64)
+
+    def state(self) -> PlantState:
+        """Exact positions and velocities at :attr:`time_ns` (copies)."""
+        return PlantState(self._q.copy(), self._qd.copy())
+
+    @property
+    def joint_torque(self) -> np.ndarray:
+        """Drive torques currently applied at the joints, N m (after DAC, saturation, gear)."""
+        return self._tau.copy()
+
+    @property
+    def voltages(self) -> np.ndarray:
+        """Last commanded voltage per joint (queued commands included), V."""
+        return self._volts.copy()
+
+    def joint_modes(self) -> tuple[str, ...]:
+        """Friction/limit state per joint: slip, stuck, at_lower, at_upper or locked."""
+        return tuple(MODE_NAMES[m] for m in self._mode)
