@@ -1,0 +1,189 @@
+"""Frame codec: ``scenarios/rtemu.dbc`` through cantools, with a precompiled fast path.
+
+cantools is the definition and the decoder of record; the fast path is derived from the loaded
+cantools database (bit positions, scaling, ranges) for little-endian signals and agrees with it
+(tests/test_bus_codec.py checks both ways with hypothesis).
+"""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+from typing import Any
+
+import can
+
+from rtemu.errors import DbcError, InputError
+
+_new_message = can.Message.__new__
+
+
+def load_dbc(path: str | Path | None = None) -> Any:
+    """Load a DBC file with cantools (the shipped ``rtemu.dbc`` when ``path`` is None).
+
+    Raises
+    ------
+    DbcError
+        If the file is missing or cantools cannot parse it.
+    """
+    import cantools
+
+    if path is None:
+        from rtemu.resources import dbc_path
+
+        path = dbc_path()
+    path = Path(path)
+    if not path.is_file():
+        raise DbcError(f"dbc_path: frame database {str(path)!r} does not exist")
+    try:
+        return cantools.database.load_file(str(path), database_format="dbc", strict=True)
+    except Exception as exc:  # cantools raises ParseError, UnsupportedDatabaseFormatError, ...
+        raise DbcError(f"dbc_path: {str(path)!r} is not a valid DBC file: {exc}") from exc
+
+
+class _Plan:
+    """Everything the fast path needs for one message, taken from its cantools object."""
+
+    __slots__ = ("ext", "fd", "frame_id", "length", "message", "signals")
+
+    def __init__(self, message: Any) -> None:
+        self.message = message
+        self.frame_id = message.frame_id
+        self.ext = message.is_extended_frame
+        self.fd = message.is_fd
+        self.length = message.length
+        sigs = []
+        for s in message.signals:
+            if s.byte_order != "little_endian" or s.multiplexer_ids or s.is_multiplexer:
+                self.signals = None  # not supported here: cantools handles this message
+                return
+            conv = s.conversion
+            identity = conv.scale == 1 and conv.offset == 0
+            tol = abs(conv.scale) * 1e-6
+            lo = None if s.minimum is None else s.minimum - tol
+            hi = None if s.maximum is None else s.maximum + tol
+            sigs.append((s.name, s.start, (1 << s.length) - 1, s.length, s.is_signed, s.is_float,
+                         identity, conv.numeric_scaled_to_raw, conv.scale, conv.offset, lo, hi))
+        self.signals = tuple(sigs)
+
+
+class FrameCodec:
+    """Encode and decode the frames of a DBC file.
+
+    Parameters
+    ----------
+    dbc_path : str or Path, optional
+        The DBC file; the shipped ``scenarios/rtemu.dbc`` when omitted.
+    fast : bool
+        Use the precompiled path (cantools is used for any message it cannot handle).
+
+    Examples
+    --------
+    >>> codec = FrameCodec()
+    >>> msg = codec.encode("VOLT_J1", {"dac": 1.5, "cycle": 7})
+    >>> codec.decode(msg)[0]
+    'VOLT_J1'
+    """
+
+    def __init__(self, dbc_path: str | Path | None = None, *, fast: bool = True) -> None:
+        self.db = load_dbc(dbc_path)
+        self.fast = fast
+        self._by_name = {m.name: _Plan(m) for m in self.db.messages}
+        self._by_id = {(p.frame_id, p.ext): p for p in self._by_name.values()}
+
+    @property
+    def names(self) -> list[str]:
+        """Message names in the database, in file order."""
+        return [m.name for m in self.db.messages]
+
+    def message(self, name: str) -> Any:
+        """The cantools ``Message`` called ``name`` (DbcError if absent)."""
+        return self._plan(name).message
+
+    def _plan(self, name: str) -> _Plan:
+        plan = self._by_name.get(name)
+        if plan is None:
+            raise DbcError(f"name: no message {name!r} in the frame database; "
+                           f"known: {', '.join(sorted(self._by_name))}")
+        return plan
+
+    def encode(self, name: str, signals: dict[str, float]) -> can.Message:
+        """Build the ``can.Message`` for message ``name`` from physical signal values."""
+        plan = self._plan(name)
+        if self.fast and plan.signals is not None:
+            data = self._fast_encode(plan, signals)
+        else:
+            try:
+                data = plan.message.encode(signals, scaling=True, strict=True)
+            except Exception as exc:
+                raise InputError(f"signals: cannot encode {name}: {exc}") from exc
+        msg = _new_message(can.Message)
+        msg.timestamp = 0.0
+        msg.arbitration_id = plan.frame_id
+        msg.is_extended_id = plan.ext
+        msg.is_remote_frame = False
+        msg.is_error_frame = False
+        msg.channel = None
+        msg.dlc = can.util.len2dlc(plan.length) if plan.fd else plan.length
+        msg.data = bytearray(data)
+        msg.is_fd = plan.fd
+        msg.is_rx = False
+        msg.bitrate_switch = plan.fd
+        msg.error_state_indicator = False
+        return msg
+
+    @staticmethod
+    def _fast_encode(plan: _Plan, signals: dict[str, float]) -> bytes:
+        word = 0
+        for (sname, start, mask, nbits, _signed, is_float, identity, to_raw, _scale, _offset,
+             lo, hi) in plan.signals:
+            try:
+                value = signals[sname]
+            except KeyError:
+                raise InputError(f"signals: {plan.message.name} needs signal {sname!r}; "
+                                 f"given {sorted(signals)}") from None
+            if (lo is not None and value < lo) or (hi is not None and value > hi):
+                raise InputError(f"signals: {plan.message.name}.{sname} must be in "
+                                 f"[{lo}, {hi}], found {value!r}")
+            if is_float:
+                fmt = "<f" if nbits == 32 else "<d"
+                raw = int.from_bytes(struct.pack(fmt, value), "little")
+            else:
+                raw = round(value) if identity else to_raw(value)
+            word |= (raw & mask) << start
+        return word.to_bytes(plan.length, "little")
+
+    def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
+        """Return the message name and its physical signal values (choices not applied).
+
+        Raises
+        ------
+        DbcError
+            If the identifier is not in the database.
+        """
+        plan = self._by_id.get((msg.arbitration_id, bool(msg.is_extended_id)))
+        if plan is None:
+            width = 8 if msg.is_extended_id else 3
+            raise DbcError(f"msg: identifier 0x{msg.arbitration_id:0{width}X} is not in the "
+                           f"frame database")
+        if self.fast and plan.signals is not None and len(msg.data) >= plan.length:
+            word = int.from_bytes(msg.data[: plan.length], "little")
+            out = {}
+            for (sname, start, mask, nbits, signed, is_float, identity, _to_raw, scale, offset,
+                 _lo, _hi) in plan.signals:
+                raw = (word >> start) & mask
+                if is_float:
+                    fmt = "<f" if nbits == 32 else "<d"
+                    out[sname] = struct.unpack(fmt, raw.to_bytes(nbits // 8, "little"))[0] \
+                        * scale + offset
+                    continue
+                if signed and raw >> (nbits - 1):
+                    raw -= 1 << nbits
+                out[sname] = raw if identity else raw * scale + offset
+            return plan.message.name, out
+        try:
+            values = plan.message.decode(bytes(msg.data), decode_choices=False, scaling=True)
+        except Exception as exc:
+            raise DbcError(f"msg: cannot decode 0x{msg.arbitration_id:X} as "
+                           f"{plan.message.name}: {exc}") from exc
+        return plan.message.name, dict(values)

@@ -1,0 +1,148 @@
+"""The python-can interface ``rtemu``: one node's bus on an emulated :class:`~rtemu.bus.Medium`.
+
+``can.Bus(interface="rtemu", channel=NAME)`` attaches to the open medium registered under NAME
+(``rtemu.bus.Medium(timing, channel=NAME)``); there is no implicit medium creation.
+"""
+
+from __future__ import annotations
+
+import itertools
+import threading
+from collections import deque
+from typing import Any
+
+import can
+from can import CanProtocol
+
+from rtemu.errors import BusError
+
+_auto_names = itertools.count(1)
+
+
+class RtemuBus(can.BusABC):
+    """A node on an emulated medium.
+
+    Parameters
+    ----------
+    channel : str
+        Name of the medium to join.
+    can_filters : list of dict, optional
+        python-can filters (``can_id``, ``can_mask``, optional ``extended``), applied at
+        delivery like a controller's acceptance filter.
+    medium : Medium, optional
+        The medium itself (``Medium.bus`` passes it); looked up by ``channel`` otherwise.
+    node_name : str, optional
+        Name of the node in deliveries and statistics; ``node<N>`` when omitted.
+    receive_own_messages : bool
+        Also deliver this node's own frames to it (``is_rx=False``).
+
+    Notes
+    -----
+    ``recv`` timeouts are wall-clock seconds, as everywhere in python-can; emulated time moves
+    only through ``Medium.advance``. A single-threaded script advances the medium and then
+    calls ``recv(timeout=0)``.
+    """
+
+    def __init__(
+        self,
+        channel: Any = None,
+        can_filters: can.typechecking.CanFilters | None = None,
+        *,
+        medium: Any = None,
+        node_name: str | None = None,
+        receive_own_messages: bool = False,
+        **kwargs: object,
+    ) -> None:
+        if medium is None:
+            from rtemu.bus.medium import get_medium
+
+            if channel is None:
+                raise BusError("channel: expected the name of an rtemu medium, found None")
+            medium = get_medium(str(channel))
+        self._medium = medium
+        self.channel = medium.channel
+        self.node_name = node_name if node_name is not None else f"node{next(_auto_names)}"
+        self.receive_own_messages = bool(receive_own_messages)
+        self.channel_info = f"rtemu medium {self.channel!r}, node {self.node_name!r}"
+        self._queue: deque[can.Message] = deque()
+        self._cond = threading.Condition()
+        self._waiting = 0
+        self._filter_list: list[tuple[int, int, bool | None]] | None = None
+        from rtemu.bus.timing import CanFdTiming
+
+        fd = isinstance(medium.timing, CanFdTiming)
+        self._can_protocol = CanProtocol.CAN_FD if fd else CanProtocol.CAN_20
+        super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
+        medium._attach(self)
+
+    # --- filters (applied by the medium at delivery) ---------------------------------------
+
+    def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
+        if not filters:
+            self._filter_list = None
+            return
+        self._filter_list = [
+            (int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters
+        ]
+
+    def _accepts(self, msg: can.Message) -> bool:
+        ident = msg.arbitration_id
+        for can_id, mask, ext in self._filter_list or ():
+            if ext is not None and ext != msg.is_extended_id:
+                continue
+            if (can_id ^ ident) & mask == 0:
+                return True
+        return False
+
+    # --- python-can verbs ----------------------------------------------------------------
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Queue ``msg`` for transmission at the medium's current emulated time."""
+        if self._is_shutdown:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        self._medium._send(self, msg)
+
+    def _deliver(self, msg: can.Message) -> None:
+        self._queue.append(msg)
+        if self._waiting:
+            with self._cond:
+                self._cond.notify_all()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        queue = self._queue
+        if queue:
+            return queue.popleft(), True
+        if self._is_shutdown:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        if timeout is not None and timeout <= 0:
+            return None, True
+        # Wait (wall clock) for another thread to advance the medium.
+        with self._cond:
+            self._waiting += 1
+            try:
+                while not queue and not self._is_shutdown:
+                    if not self._cond.wait(timeout):
+                        break
+            finally:
+                self._waiting -= 1
+        if queue:
+            return queue.popleft(), True
+        return None, True
+
+    def flush_tx_buffer(self) -> None:
+        """Discard this node's frames that have not started transmission."""
+        self._medium._flush_node(self)
+
+    def shutdown(self) -> None:
+        """Leave the medium; queued received frames are discarded. Safe to call twice."""
+        if self._is_shutdown:
+            return
+        super().shutdown()
+        self._medium._detach(self)
+        with self._cond:
+            self._cond.notify_all()
+
+    @property
+    def medium(self) -> Any:
+        """The :class:`~rtemu.bus.Medium` this node is attached to."""
+        return self._medium

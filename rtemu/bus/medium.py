@@ -1,0 +1,383 @@
+"""The emulated medium: arbitration, non-preemptive transmission and delivery in emulated time.
+
+One :class:`Medium` per channel name; nodes join it as python-can buses
+(:mod:`rtemu.bus.interface`).
+Nothing moves unless :meth:`Medium.advance` is called (by the engine or a script).
+"""
+
+from __future__ import annotations
+
+import heapq
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import can
+import numpy as np
+
+from rtemu.bus.stats import StatsCollector
+from rtemu.errors import BusError, InputError
+
+if TYPE_CHECKING:
+    from rtemu.bus.interface import RtemuBus
+    from rtemu.bus.stats import BusStats
+    from rtemu.bus.timing import TimingModel
+
+_MEDIA: dict[str, Medium] = {}
+_MEDIA_LOCK = threading.Lock()
+
+_new_message = can.Message.__new__
+
+
+@dataclass(slots=True)
+class Delivery:
+    """One finished frame.
+
+    Attributes
+    ----------
+    msg : can.Message
+        The frame as received (``timestamp`` = ``end_ns / 1e9``).
+    sender : str
+        Node name of the transmitter.
+    queued_ns, start_ns, end_ns : int
+        When ``send`` queued it, when its last attempt started (SOF) and when it completed
+        (end of intermission).
+    attempts : int
+        Transmission attempts (1 + retransmissions after bit errors).
+    dropped : bool
+        The frame used the medium but no node received it (fault injection).
+    """
+
+    msg: can.Message
+    sender: str
+    queued_ns: int
+    start_ns: int
+    end_ns: int
+    attempts: int
+    dropped: bool
+
+
+def open_media() -> list[Medium]:
+    """Every medium not yet closed (the tests' leak check uses this)."""
+    with _MEDIA_LOCK:
+        return list(_MEDIA.values())
+
+
+def get_medium(channel: str) -> Medium:
+    """Return the open medium registered under ``channel``.
+
+    Raises
+    ------
+    BusError
+        If no medium exists under that channel name (media are never created implicitly).
+    """
+    with _MEDIA_LOCK:
+        medium = _MEDIA.get(channel)
+    if medium is None:
+        known = sorted(_MEDIA) or "none"
+        raise BusError(
+            f"channel: no rtemu medium named {channel!r} (open media: {known}); create one first "
+            f"with rtemu.bus.Medium(timing, channel={channel!r})"
+        )
+    return medium
+
+
+def _arbitration_key(msg: can.Message) -> int:
+    # The arbitration field as an integer, dominant (0) bits winning: base ID, then RTR/SRR,
+    # then IDE, then the ID extension and RTR. A standard frame beats an extended one with the
+    # same base identifier.
+    rtr = 1 if msg.is_remote_frame else 0
+    if msg.is_extended_id:
+        ident = msg.arbitration_id
+        return ((ident >> 18) << 21) | (3 << 19) | ((ident & 0x3FFFF) << 1) | rtr
+    return (msg.arbitration_id << 21) | (rtr << 20)
+
+
+class Medium:
+    """A shared CAN (or backplane) medium driven by emulated time.
+
+    Parameters
+    ----------
+    timing : TimingModel
+        ``CanTiming``, ``CanFdTiming``, ``BackplaneTiming`` or ``IdealTiming``.
+    channel : str
+        Name under which ``can.Bus(interface="rtemu", channel=...)`` finds this medium.
+    seed : int
+        Seed of the fault-injection generator (``numpy.random.default_rng``).
+    drop_prob : float
+        Probability that a transmitted frame reaches no receiver (it still uses the medium).
+    error_prob : float
+        Probability that a transmission attempt is destroyed by a bit error: the medium is busy
+        up to the bit in error plus an error frame, then the frame re-enters arbitration.
+    stats_window_ns : int
+        Width of the windows over which bus load is reported.
+    """
+
+    def __init__(
+        self,
+        timing: TimingModel,
+        *,
+        channel: str = "rtemu0",
+        seed: int = 0,
+        drop_prob: float = 0.0,
+        error_prob: float = 0.0,
+        stats_window_ns: int = 1_000_000,
+    ) -> None:
+        for name, p, top in (("drop_prob", drop_prob, 1.0), ("error_prob", error_prob, 0.999)):
+            if not (isinstance(p, (int, float)) and 0.0 <= p <= top):
+                raise InputError(f"{name}: expected a probability in [0, {top}], found {p!r}")
+        if not hasattr(timing, "frame_ns") or not hasattr(timing, "arbitration"):
+            raise InputError(f"timing: expected a timing model with frame_ns(), found {timing!r}")
+        if not isinstance(channel, str) or not channel:
+            raise InputError(f"channel: expected a non-empty string, found {channel!r}")
+        self.timing = timing
+        self.channel = channel
+        self.seed = seed
+        self.drop_prob = float(drop_prob)
+        self.error_prob = float(error_prob)
+        self.now_ns = 0
+        self._rng = np.random.default_rng(seed)
+        self._fifo = timing.arbitration == "fifo"
+        self._frame_ns = timing.frame_ns
+        # heap of (key, seq, msg, sender_bus, queued_ns, dur, attempts)
+        self._pending: list[tuple] = []
+        self._seq = 0
+        self._flight: tuple | None = None  # (entry, start_ns, end_ns, failed)
+        self._idle_at = 0
+        self._nodes: list[RtemuBus] = []
+        self._listeners: list[Callable[[Delivery], None]] = []
+        self._closers: list[Callable[[], None]] = []
+        self._lock = threading.RLock()
+        self._stats = StatsCollector(stats_window_ns)
+        self._closed = False
+        with _MEDIA_LOCK:
+            if channel in _MEDIA:
+                raise BusError(
+                    f"channel: a medium named {channel!r} is already open; close it first"
+                )
+            _MEDIA[channel] = self
+
+    # --- nodes ---------------------------------------------------------------------------
+
+    def bus(self, node_name: str, **kwargs: object) -> RtemuBus:
+        """Attach a node: return a python-can bus (``RtemuBus``) on this medium.
+
+        ``kwargs`` are python-can bus arguments (``receive_own_messages``, ``can_filters``).
+        """
+        from rtemu.bus.interface import RtemuBus
+
+        return RtemuBus(self.channel, medium=self, node_name=node_name, **kwargs)
+
+    @property
+    def nodes(self) -> list[str]:
+        """Names of the attached nodes, in attach order."""
+        return [b.node_name for b in self._nodes]
+
+    def _attach(self, bus: RtemuBus) -> None:
+        if self._closed:
+            raise BusError(f"channel: medium {self.channel!r} is closed")
+        with self._lock:
+            if any(b.node_name == bus.node_name for b in self._nodes):
+                raise BusError(
+                    f"node_name: {bus.node_name!r} is already attached to medium {self.channel!r}"
+                )
+            self._nodes.append(bus)
+
+    def _detach(self, bus: RtemuBus) -> None:
+        with self._lock:
+            if bus in self._nodes:
+                self._nodes.remove(bus)
+
+    def add_listener(self, fn: Callable[[Delivery], None]) -> None:
+        """Call ``fn(delivery)`` for every frame that finishes (dropped ones included)."""
+        self._listeners.append(fn)
+
+    def _add_closer(self, fn: Callable[[], None]) -> None:
+        self._closers.append(fn)
+
+    # --- transmit path -------------------------------------------------------------------
+
+    def _send(self, bus: RtemuBus, msg: can.Message) -> None:
+        # Called by RtemuBus.send: queue a snapshot of msg at the current emulated time.
+        dur = self._frame_ns(msg)  # validates the payload for this timing model
+        copy = _new_message(can.Message)
+        copy.arbitration_id = msg.arbitration_id
+        copy.is_extended_id = msg.is_extended_id
+        copy.is_remote_frame = msg.is_remote_frame
+        copy.is_error_frame = msg.is_error_frame
+        copy.dlc = msg.dlc
+        copy.data = bytearray(msg.data)
+        copy.is_fd = msg.is_fd
+        copy.bitrate_switch = msg.bitrate_switch
+        copy.error_state_indicator = msg.error_state_indicator
+        copy.channel = self.channel
+        copy.timestamp = 0.0
+        copy.is_rx = True
+        with self._lock:
+            self._seq += 1
+            key = self._seq if self._fifo else _arbitration_key(msg)
+            heapq.heappush(self._pending, (key, self._seq, copy, bus, self.now_ns, dur, 1))
+
+    def _flush_node(self, bus: RtemuBus) -> None:
+        with self._lock:
+            self._pending = [e for e in self._pending if e[3] is not bus]
+            heapq.heapify(self._pending)
+
+    def next_completion_ns(self) -> int | None:
+        """When the frame in flight, or else the frame that wins the next arbitration, completes
+        if nothing else is queued (a later bit error may postpone it); None when idle."""
+        with self._lock:
+            if self._flight is not None:
+                return self._flight[2]
+            if not self._pending:
+                return None
+            return max(self._idle_at, self.now_ns) + self._pending[0][5]
+
+    def advance(self, t_ns: int) -> int:
+        """Move emulated time to ``t_ns`` and deliver every frame that completes up to it.
+
+        Returns the number of frames that finished (dropped ones included).
+        """
+        if t_ns < self.now_ns:
+            raise InputError(f"t_ns: cannot move time back from {self.now_ns} to {t_ns}")
+        if self._closed:
+            raise BusError(f"medium {self.channel!r} is closed")
+        finished = 0
+        with self._lock:
+            pending = self._pending
+            while True:
+                flight = self._flight
+                if flight is None:
+                    if not pending:
+                        break
+                    start = self._idle_at if self._idle_at > self.now_ns else self.now_ns
+                    head = pending[0]
+                    # Commit arbitration only once no other frame can still join it: strictly
+                    # before t_ns, or at t_ns for a zero-length frame.
+                    if start > t_ns or (start == t_ns and head[5] > 0):
+                        break
+                    heapq.heappop(pending)
+                    flight = self._start(head, start)
+                if flight[2] > t_ns:
+                    break
+                self._flight = None
+                end = flight[2]
+                self._idle_at = end
+                self.now_ns = end
+                self._finish(flight)
+                finished += 1 if not flight[3] else 0
+            self.now_ns = t_ns
+        return finished
+
+    def _start(self, entry: tuple, start: int) -> tuple:
+        dur = entry[5]
+        failed = False
+        if self.error_prob and self._rng.random() < self.error_prob:
+            failed = True
+            dur = self.timing.error_ns(entry[2], float(self._rng.random()))
+        flight = (entry, start, start + dur, failed)
+        self._flight = flight
+        return flight
+
+    def _finish(self, flight: tuple) -> None:
+        entry, start, end, failed = flight
+        key, seq, msg, sender, queued, dur, attempts = entry
+        if failed:
+            self._stats.error(start, end)
+            heapq.heappush(self._pending, (key, seq, msg, sender, queued, dur, attempts + 1))
+            return
+        dropped = bool(self.drop_prob) and self._rng.random() < self.drop_prob
+        msg.timestamp = end / 1e9
+        if not dropped:
+            for bus in self._nodes:
+                if bus is sender and not bus.receive_own_messages:
+                    continue
+                flt = bus._filter_list
+                if flt is not None and not bus._accepts(msg):
+                    continue
+                out = _new_message(can.Message)
+                out.arbitration_id = msg.arbitration_id
+                out.is_extended_id = msg.is_extended_id
+                out.is_remote_frame = msg.is_remote_frame
+                out.is_error_frame = msg.is_error_frame
+                out.dlc = msg.dlc
+                out.data = bytearray(msg.data)
+                out.is_fd = msg.is_fd
+                out.bitrate_switch = msg.bitrate_switch
+                out.error_state_indicator = msg.error_state_indicator
+                out.channel = msg.channel
+                out.timestamp = msg.timestamp
+                out.is_rx = bus is not sender
+                bus._deliver(out)
+        self._stats.frame(msg.arbitration_id, queued, start, end, dropped)
+        if self._listeners:
+            record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)
+            for fn in self._listeners:
+                fn(record)
+
+    def advance_until_idle(self, limit_ns: int | None = None) -> int:
+        """Advance until nothing is queued or in flight (or ``limit_ns``); return frames done."""
+        done = 0
+        while True:
+            nxt = self.next_completion_ns()
+            if nxt is None or (limit_ns is not None and nxt > limit_ns):
+                break
+            done += self.advance(nxt)
+        return done
+
+    # --- outputs -------------------------------------------------------------------------
+
+    def stats(self) -> BusStats:
+        """Bus load per window, per-identifier counts, worst queuing delay so far."""
+        return self._stats.snapshot(self.now_ns)
+
+    def log_to(self, path: str, **kwargs: object) -> None:
+        """Write every delivered frame to ``path`` through python-can's writer for its suffix
+        (``.log`` candump format by default, ``.asc``, ``.blf``), emulated timestamps."""
+        from rtemu.bus.log import FrameLog
+
+        log = FrameLog(path, channel=self.channel, **kwargs)
+        self.add_listener(log)
+        self._add_closer(log.close)
+
+    def mirror_to(self, interface: str, channel: object, **kwargs: object) -> None:
+        """Copy every delivered frame onto another python-can bus; fails now if it cannot open."""
+        from rtemu.bus.mirror import Mirror
+
+        mirror = Mirror(interface, channel, **kwargs)
+        self.add_listener(mirror)
+        self._add_closer(mirror.close)
+
+    @property
+    def closed(self) -> bool:
+        """True once :meth:`close` ran."""
+        return self._closed
+
+    def close(self) -> None:
+        """Shut down every node bus, flush and close logs and mirrors, free the channel name."""
+        if self._closed:
+            return
+        self._closed = True
+        for bus in list(self._nodes):
+            bus.shutdown()
+        errors = []
+        for fn in self._closers:
+            try:
+                fn()
+            except Exception as exc:  # close everything even if one closer fails
+                errors.append(exc)
+        with _MEDIA_LOCK:
+            if _MEDIA.get(self.channel) is self:
+                del _MEDIA[self.channel]
+        if errors:
+            raise BusError(f"medium {self.channel!r}: closing failed: {errors[0]}") from errors[0]
+
+    def __enter__(self) -> Medium:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Medium({self.timing!r}, channel={self.channel!r}, now_ns={self.now_ns})"

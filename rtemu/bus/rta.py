@@ -1,0 +1,193 @@
+"""Worst-case response-time analysis of periodic frames on classic CAN (Davis, Burns, Bril,
+Lukkien 2007, revised analysis with the busy period; recurrences in reference/hardware.md 4.3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from fractions import Fraction
+
+import can
+
+from rtemu.bus.frame import frame_phase_bits
+from rtemu.errors import InputError
+
+_MAX_ITER = 100_000
+
+
+@dataclass(frozen=True, slots=True)
+class RtaFrame:
+    """One periodic message of a frame set.
+
+    Attributes
+    ----------
+    name : str
+        Label in the result table.
+    arbitration_id : int
+        Identifier (its priority: lower wins).
+    n_bytes : int
+        Payload length, 0..8.
+    period_ns : int
+        Minimum time between releases (> 0).
+    jitter_ns : int
+        Queuing jitter: latest queuing after the nominal release.
+    deadline_ns : int, optional
+        Deadline after the nominal release; the period when omitted.
+    extended : bool
+        29-bit identifier.
+    """
+
+    name: str
+    arbitration_id: int
+    n_bytes: int
+    period_ns: int
+    jitter_ns: int = 0
+    deadline_ns: int | None = None
+    extended: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class RtaResult:
+    """Analysis of one message. Times are ns; ``response_ns`` is None when unbounded.
+
+    Attributes
+    ----------
+    frame : RtaFrame
+        The input.
+    c_ns : int
+        Worst-case transmission time C_m (worst-case stuffing, intermission included).
+    blocking_ns : int
+        B_m, the longest lower-priority frame.
+    queuing_ns : int or None
+        Worst queuing delay w_m(q) - q·T_m of the worst instance.
+    response_ns : int or None
+        R_m = J_m + queuing + C_m; None when the higher-or-equal priority load is >= 1.
+    deadline_ns : int
+        D_m.
+    instances : int
+        Q_m, instances examined in the busy period (0 when unbounded).
+    utilisation : float
+        Σ C_k/T_k over higher-or-equal priority messages.
+    schedulable : bool
+        R_m <= D_m.
+    """
+
+    frame: RtaFrame
+    c_ns: int
+    blocking_ns: int
+    queuing_ns: int | None
+    response_ns: int | None
+    deadline_ns: int
+    instances: int
+    utilisation: float
+    schedulable: bool
+
+    @property
+    def unbounded(self) -> bool:
+        """True when the response time grows without bound."""
+        return self.response_ns is None
+
+
+def _ceil_div(a: int, b: int) -> int:
+    return -(-a // b)
+
+
+def _check(frames: Sequence[RtaFrame]) -> None:
+    seen: dict[tuple[int, bool], str] = {}
+    for f in frames:
+        if not isinstance(f, RtaFrame):
+            raise InputError(f"frames: expected RtaFrame items, found {f!r}")
+        if not 0 <= f.n_bytes <= 8:
+            raise InputError(f"frames[{f.name}].n_bytes: classic CAN carries 0..8 bytes, "
+                             f"found {f.n_bytes}")
+        if f.period_ns <= 0:
+            raise InputError(f"frames[{f.name}].period_ns: expected > 0, found {f.period_ns}")
+        if f.jitter_ns < 0:
+            raise InputError(f"frames[{f.name}].jitter_ns: expected >= 0, found {f.jitter_ns}")
+        if f.deadline_ns is not None and f.deadline_ns <= 0:
+            raise InputError(f"frames[{f.name}].deadline_ns: expected > 0, found {f.deadline_ns}")
+        key = (f.arbitration_id, f.extended)
+        if key in seen:
+            raise InputError(f"frames: {f.name} and {seen[key]} share identifier "
+                             f"0x{f.arbitration_id:X}; CAN identifiers must be unique")
+        seen[key] = f.name
+
+
+def worst_case_ns(frame: RtaFrame, timing: object) -> int:
+    """C_m of ``frame``: worst-case stuffing at the timing model's bit rate."""
+    msg = can.Message(arbitration_id=frame.arbitration_id, is_extended_id=frame.extended,
+                      data=bytes(frame.n_bytes))
+    return timing.bits_ns(frame_phase_bits(msg, stuffing="worst").total)
+
+
+def utilisation(frames: Sequence[RtaFrame], timing: object) -> float:
+    """Σ C_m / T_m over the frame set."""
+    _check(frames)
+    return float(sum(Fraction(worst_case_ns(f, timing), f.period_ns) for f in frames))
+
+
+def response_times(frames: Sequence[RtaFrame], timing: object) -> list[RtaResult]:
+    """Worst-case response time of every message of a periodic frame set on classic CAN.
+
+    Parameters
+    ----------
+    frames : sequence of RtaFrame
+        The frame set (unique identifiers).
+    timing : CanTiming
+        Gives the bit time; C_m always uses worst-case stuffing whatever ``timing.stuffing``.
+
+    Returns
+    -------
+    list of RtaResult
+        In priority order (highest first).
+    """
+    if not hasattr(timing, "bits_ns"):
+        raise InputError(f"timing: response-time analysis needs classic CAN (CanTiming), "
+                         f"found {timing!r}")
+    _check(frames)
+    from rtemu.bus.medium import _arbitration_key
+
+    def key(f: RtaFrame) -> int:
+        return _arbitration_key(can.Message(arbitration_id=f.arbitration_id,
+                                            is_extended_id=f.extended))
+
+    order = sorted(frames, key=key)
+    cost = [worst_case_ns(f, timing) for f in order]
+    tau = timing.bits_ns(1)
+    results = []
+    for m, fm in enumerate(order):
+        c_m, t_m, j_m = cost[m], fm.period_ns, fm.jitter_ns
+        d_m = fm.deadline_ns if fm.deadline_ns is not None else t_m
+        b_m = max(cost[m + 1 :], default=0)
+        hep = range(m + 1)
+        u = sum(Fraction(cost[k], order[k].period_ns) for k in hep)
+        if u >= 1:
+            results.append(RtaResult(fm, c_m, b_m, None, None, d_m, 0, float(u), False))
+            continue
+        # Busy period: t = B + Σ_hep ceil((t + J_k)/T_k) C_k, from t = C_m.
+        t = c_m
+        for _ in range(_MAX_ITER):
+            nxt = b_m + sum(_ceil_div(t + order[k].jitter_ns, order[k].period_ns) * cost[k]
+                            for k in hep)
+            if nxt == t:
+                break
+            t = nxt
+        q_count = _ceil_div(t + j_m, t_m)
+        worst_r, worst_w = -1, 0
+        for q in range(q_count):
+            w = b_m + q * c_m
+            for _ in range(_MAX_ITER):
+                nxt = b_m + q * c_m + sum(
+                    _ceil_div(w + order[k].jitter_ns + tau, order[k].period_ns) * cost[k]
+                    for k in range(m)
+                )
+                if nxt == w:
+                    break
+                w = nxt
+            r = j_m + w - q * t_m + c_m
+            if r > worst_r:
+                worst_r, worst_w = r, w - q * t_m
+        results.append(RtaResult(fm, c_m, b_m, worst_w, worst_r, d_m, q_count, float(u),
+                                 worst_r <= d_m))
+    return results
