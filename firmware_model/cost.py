@@ -314,12 +314,13 @@ def _parse_clock(r: Reader, clk: Mapping[str, Any], clock: Fraction | None,
     default = r.number(clk, "mhz", "clock", positive=True).value
     choices = _parse_choices(r, clk)
     if default not in choices:
+        offered = ", ".join(format_fraction(c) for c in choices)
         raise r.fail("clock.mhz", f"default {format_fraction(default)} MHz is not among "
-                                  f"clock.choices_mhz {[format_fraction(c) for c in choices]}")
+                                  f"clock.choices_mhz [{offered}]")
     mhz = default if clock is None else clock
     if mhz not in choices:
-        raise ProfileError(f"load_processor: profile {name!r} offers clocks "
-                           f"{[format_fraction(c) for c in choices]} MHz, "
+        offered = ", ".join(format_fraction(c) for c in choices)
+        raise ProfileError(f"load_processor: profile {name!r} offers clocks [{offered}] MHz, "
                            f"not {format_fraction(mhz)} MHz")
     return Fraction(1000) / mhz, mhz, default
 
