@@ -251,7 +251,7 @@ def fd_stuff_count_field(n_stuff: int) -> str:
 
 def fd_bitstream(arbitration_id: int, ext: bool, brs: bool, esi: bool, data: bytes) -> str:
     """SOF..CRC sequence of an FD frame as sent: dynamic stuff bits in SOF..data, then the stuff
-    count and CRC with the fixed stuff bits (one before the stuff count, then every 4 bits).
+    count and CRC with the fixed stuff bits (one before the stuff count, then one every 4 bits).
 
     The CRC-17/21 covers SOF..data including the dynamic stuff bits and the stuff count, with
     the register initialised to a leading 1 (ISO 11898-1:2015). The CRC value never changes the
@@ -273,7 +273,6 @@ def fd_bitstream(arbitration_id: int, ext: bool, brs: bool, esi: bool, data: byt
         chunk = tail[i : i + 4]
         fixed.append(fsb + chunk)
         prev = chunk[-1]
-    fixed.append("1" if prev == "0" else "0")  # the last fixed stuff bit, before the delimiter
     return stuffed + "".join(fixed)
 
 

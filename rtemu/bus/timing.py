@@ -141,7 +141,8 @@ class BackplaneTiming:
     """The PC/AT (ISA) backplane: FIFO, a per-frame overhead plus the words moved.
 
     A frame moves ``header_words`` 16-bit words (identifier and length; one more for a 29-bit
-    identifier) and its payload as 16-bit words, an odd last byte as one 8-bit transfer.
+    identifier) and its payload as 16-bit words; an odd last byte goes as one 8-bit transfer or
+    a padded 16-bit word, whichever is faster.
 
     Parameters
     ----------
@@ -191,7 +192,8 @@ class BackplaneTiming:
         """Overhead + header words + payload words (+ one byte transfer for an odd length)."""
         n = payload_length(msg)
         words = self.header_words + (1 if msg.is_extended_id else 0) + n // 2
-        return self.frame_overhead_ns + words * self.word16_ns + (n % 2) * self.byte_ns
+        odd = min(self.byte_ns, self.word16_ns) if n % 2 else 0
+        return self.frame_overhead_ns + words * self.word16_ns + odd
 
     def error_ns(self, msg: can.Message, fraction: float) -> int:
         """A failed transfer costs the part moved before the error plus the overhead again."""

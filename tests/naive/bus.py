@@ -1,0 +1,96 @@
+"""Slow references for the bus: bit-by-bit CAN frame construction, CRC register, bit stuffing,
+and a brute-force CAN schedule."""
+
+from __future__ import annotations
+
+
+def int_bits(value: int, width: int) -> list[int]:
+    return [(value >> (width - 1 - i)) & 1 for i in range(width)]
+
+
+def crc_register(bits: list[int], width: int, poly: int, init: int = 0) -> int:
+    """The ISO 11898-1 CRC shift register, one bit at a time."""
+    crc = init
+    for bit in bits:
+        nxt = bit ^ ((crc >> (width - 1)) & 1)
+        crc = (crc << 1) & ((1 << width) - 1)
+        if nxt:
+            crc ^= poly
+    return crc
+
+
+def classic_frame(arbitration_id: int, ext: bool, rtr: bool, dlc: int, data: bytes) -> list[int]:
+    """SOF..CRC sequence, unstuffed, field by field."""
+    bits = [0]  # SOF
+    if ext:
+        bits += int_bits(arbitration_id >> 18, 11)
+        bits += [1, 1]  # SRR, IDE
+        bits += int_bits(arbitration_id & 0x3FFFF, 18)
+        bits += [int(rtr), 0, 0]  # RTR, r1, r0
+    else:
+        bits += int_bits(arbitration_id, 11)
+        bits += [int(rtr), 0, 0]  # RTR, IDE, r0
+    bits += int_bits(dlc, 4)
+    for byte in data:
+        bits += int_bits(byte, 8)
+    return bits + int_bits(crc_register(bits, 15, 0x4599), 15)
+
+
+def stuff(bits: list[int]) -> list[int]:
+    """Insert a complementary bit after every 5 equal bits (stuff bits count in the run)."""
+    out: list[int] = []
+    run_value, run = None, 0
+    for bit in bits:
+        out.append(bit)
+        if bit == run_value:
+            run += 1
+        else:
+            run_value, run = bit, 1
+        if run == 5:
+            out.append(1 - bit)
+            run_value, run = 1 - bit, 1
+    return out
+
+
+def classic_frame_bits_exact(arbitration_id: int, ext: bool, rtr: bool, dlc: int,
+                             data: bytes) -> int:
+    """Stuffed SOF..CRC plus CRC delimiter, ACK 2, EOF 7, intermission 3."""
+    return len(stuff(classic_frame(arbitration_id, ext, rtr, dlc, data))) + 13
+
+
+def fd_region(arbitration_id: int, ext: bool, brs: bool, esi: bool, dlc: int,
+              data: bytes) -> list[int]:
+    bits = [0]
+    if ext:
+        bits += int_bits(arbitration_id >> 18, 11) + [1, 1] + int_bits(arbitration_id & 0x3FFFF, 18)
+    else:
+        bits += int_bits(arbitration_id, 11)
+    bits += [0]  # RRS
+    if not ext:
+        bits += [0]  # IDE
+    bits += [1, 0, int(brs), int(esi)]  # FDF, res, BRS, ESI
+    bits += int_bits(dlc, 4)
+    for byte in data:
+        bits += int_bits(byte, 8)
+    return bits
+
+
+def simulate_schedule(frames: list[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
+    """Non-preemptive priority schedule: frames (id, release_ns, c_ns) -> (id, start, end).
+
+    At each idle instant, the lowest id among released frames starts; if none is released, the
+    bus waits for the earliest release.
+    """
+    pending = sorted(frames, key=lambda f: (f[1], f[0]))
+    out = []
+    t = 0
+    while pending:
+        ready = [f for f in pending if f[1] <= t]
+        if not ready:
+            t = min(f[1] for f in pending)
+            continue
+        best = min(ready, key=lambda f: f[0])
+        pending.remove(best)
+        out.append((best[0], t, t + best[2]))
+        t += best[2]
+    return out

@@ -1,0 +1,272 @@
+"""The emulated medium: arbitration, timing, no preemption, listeners, faults, statistics."""
+
+from __future__ import annotations
+
+import can
+import pytest
+from naive import bus as naive
+
+from rtemu.bus import BackplaneTiming, CanTiming, Delivery, IdealTiming, Medium
+from rtemu.bus.timing import ERROR_FRAME_BITS
+from rtemu.errors import BusError, InputError
+
+US = 1000
+
+
+def _msg(ident: int, n: int = 8, ext: bool = False, remote: bool = False) -> can.Message:
+    return can.Message(arbitration_id=ident, is_extended_id=ext, is_remote_frame=remote,
+                       data=b"" if remote else bytes(n), dlc=n)
+
+
+def _drain(bus) -> list[can.Message]:
+    out = []
+    while (msg := bus.recv(timeout=0)) is not None:
+        out.append(msg)
+    return out
+
+
+@pytest.fixture
+def medium():
+    with Medium(CanTiming(1_000_000), channel="test-medium") as m:
+        yield m
+
+
+# (frames queued at the same instant as (sender index, id, extended, remote),
+#  expected delivery order as indices into that list)
+ARBITRATION = [
+    ([(0, 0x300, False, False), (1, 0x100, False, False), (2, 0x200, False, False)], [1, 2, 0]),
+    ([(0, 0x100, True, False), (1, 0x100, False, False)], [0, 1]),  # 29-bit 0x100: base ID 0
+    ([(0, 0x10 << 18, True, False), (1, 0x10, False, False)], [1, 0]),  # same base ID: std wins
+    ([(0, 0x10, False, True), (1, 0x10, False, False)], [1, 0]),  # data frame beats remote
+    ([(0, 0x10 << 18, True, False), (1, 0x10, False, True)], [1, 0]),  # std remote beats ext
+    ([(0, 0x7FF, False, False), (0, 0x001, False, False), (1, 0x400, False, False)], [1, 2, 0]),
+    ([(0, 0x1FFFFFFF, True, False), (1, 0x7FF, False, False), (2, 0x0, True, False)], [2, 1, 0]),
+]
+
+
+@pytest.mark.parametrize(("frames", "order"), ARBITRATION)
+def test_arbitration_order(medium, frames, order):
+    nodes = [medium.bus(f"n{i}") for i in range(3)]
+    listener = medium.bus("listener")
+    for sender, ident, ext, remote in frames:
+        nodes[sender].send(_msg(ident, 2, ext, remote))
+    medium.advance(10_000 * US)
+    got = [(m.arbitration_id, m.is_extended_id, m.is_remote_frame) for m in _drain(listener)]
+    assert got == [frames[i][1:] for i in order]
+
+
+def test_burst_back_to_back_with_exact_timestamps(medium):
+    a, b, c, rx = (medium.bus(n) for n in ("a", "b", "c", "rx"))
+    medium.advance(5 * US)
+    a.send(_msg(0x30, 8))
+    b.send(_msg(0x10, 0))
+    c.send(_msg(0x20, 3))
+    assert medium.next_completion_ns() == 5 * US + 55 * US
+    medium.advance(1_000 * US)
+    got = [(m.arbitration_id, round(m.timestamp * 1e9)) for m in _drain(rx)]
+    assert got == [(0x10, 60 * US), (0x20, 145 * US), (0x30, 280 * US)]
+
+
+def test_frame_queued_while_busy_waits_and_is_not_preempted(medium):
+    low, high, rx = medium.bus("low"), medium.bus("high"), medium.bus("rx")
+    low.send(_msg(0x700, 8))  # 135 us
+    medium.advance(10 * US)
+    assert medium.next_completion_ns() == 135 * US
+    high.send(_msg(0x001, 0))  # queued during the low-priority frame: waits for it
+    medium.advance(134 * US)
+    assert _drain(rx) == []
+    medium.advance(135 * US)
+    assert [m.arbitration_id for m in _drain(rx)] == [0x700]
+    assert medium.next_completion_ns() == 190 * US
+    medium.advance(190 * US)
+    first = _drain(rx)
+    assert [(m.arbitration_id, m.timestamp) for m in first] == [(0x001, 190e-6)]
+
+
+def test_frame_sent_at_completion_instant_competes(medium):
+    a, b, rx = medium.bus("a"), medium.bus("b"), medium.bus("rx")
+    a.send(_msg(0x100, 0))
+    medium.advance(55 * US)  # exactly the end of the first frame
+    a.send(_msg(0x300, 0))
+    b.send(_msg(0x200, 0))
+    medium.advance(1000 * US)
+    got = [(m.arbitration_id, round(m.timestamp * 1e9)) for m in _drain(rx)]
+    assert got == [(0x100, 55 * US), (0x200, 110 * US), (0x300, 165 * US)]
+
+
+def test_matches_brute_force_schedule(medium, rng):
+    nodes = [medium.bus(f"n{i}") for i in range(5)]
+    rx = medium.bus("rx")
+    timing = CanTiming(1_000_000)
+    ids = rng.permutation(0x7FF)[:40]
+    releases = sorted(int(t) for t in rng.integers(0, 2_000 * US, size=40))
+    frames = []
+    for ident, release in zip(ids, releases, strict=True):
+        n = int(rng.integers(0, 9))
+        frames.append((int(ident), release, timing.frame_ns(_msg(int(ident), n)), n))
+    for ident, release, _, n in frames:
+        medium.advance(release)
+        nodes[ident % 5].send(_msg(ident, n))
+    medium.advance_until_idle()
+    expected = naive.simulate_schedule([(i, r, c) for i, r, c, _ in frames])
+    got = [(m.arbitration_id, round(m.timestamp * 1e9)) for m in _drain(rx)]
+    assert got == [(i, end) for i, _, end in expected]
+
+
+def test_listener_gets_every_delivery(medium):
+    got: list[Delivery] = []
+    medium.add_listener(got.append)
+    a = medium.bus("a")
+    medium.advance(7 * US)
+    a.send(_msg(0x20, 1))
+    a.send(_msg(0x10, 1))
+    medium.advance(1000 * US)
+    assert [(d.msg.arbitration_id, d.sender, d.queued_ns, d.start_ns, d.end_ns, d.attempts,
+             d.dropped) for d in got] == [
+        (0x10, "a", 7 * US, 7 * US, 72 * US, 1, False),
+        (0x20, "a", 7 * US, 72 * US, 137 * US, 1, False),
+    ]
+
+
+def test_listener_may_send_at_delivery_time(medium):
+    a, rx = medium.bus("a"), medium.bus("rx")
+
+    def reply(d: Delivery) -> None:
+        if d.msg.arbitration_id == 0x10:
+            a.send(_msg(0x11, 0))
+
+    medium.add_listener(reply)
+    a.send(_msg(0x10, 0))
+    medium.advance(1000 * US)
+    got = [(m.arbitration_id, round(m.timestamp * 1e9)) for m in _drain(rx)]
+    assert got == [(0x10, 55 * US), (0x11, 110 * US)]
+
+
+def test_sender_message_is_snapshotted(medium):
+    a, rx = medium.bus("a"), medium.bus("rx")
+    msg = can.Message(arbitration_id=0x10, is_extended_id=False, data=[1, 2])
+    a.send(msg)
+    msg.data[0] = 99
+    medium.advance(1000 * US)
+    got = _drain(rx)
+    assert list(got[0].data) == [1, 2]
+    assert msg.timestamp == 0.0
+
+
+def test_backplane_is_fifo():
+    with Medium(BackplaneTiming(word16_ns=360, frame_overhead_ns=720), channel="bp") as m:
+        a, b, rx = m.bus("a"), m.bus("b"), m.bus("rx")
+        a.send(_msg(0x300, 2))
+        b.send(_msg(0x100, 2))
+        m.advance(10**6)
+        got = [(x.arbitration_id, round(x.timestamp * 1e9)) for x in _drain(rx)]
+        assert got == [(0x300, 1440), (0x100, 2880)]
+
+
+def test_ideal_delivers_at_queue_time():
+    with Medium(IdealTiming(), channel="ideal") as m:
+        a, rx = m.bus("a"), m.bus("rx")
+        m.advance(123)
+        a.send(_msg(0x20, 1))
+        a.send(_msg(0x10, 1))
+        assert m.next_completion_ns() == 123
+        m.advance(123)
+        got = [(x.arbitration_id, round(x.timestamp * 1e9)) for x in _drain(rx)]
+        assert got == [(0x10, 123), (0x20, 123)]
+
+
+def test_stats(medium):
+    a, rx = medium.bus("a"), medium.bus("rx")
+    for k in range(3):
+        medium.advance(k * 1000 * US)
+        a.send(_msg(0x20, 8))
+        a.send(_msg(0x10, 8))
+    medium.advance(3000 * US)
+    s = medium.stats()
+    assert (s.frames, s.dropped, s.error_frames, s.busy_ns) == (6, 0, 0, 6 * 135 * US)
+    assert s.load == pytest.approx(6 * 135 / 3000)
+    assert s.window_load == pytest.approx([0.27, 0.27, 0.27])
+    assert s.worst_queuing_ns == 135 * US
+    assert s.per_id[0x20].count == 3 and s.per_id[0x20].worst_response_ns == 270 * US
+    assert len(_drain(rx)) == 6
+
+
+def _faulty_run(seed: int, **faults: float) -> list[tuple]:
+    with Medium(CanTiming(1_000_000), channel=f"faults-{seed}", seed=seed, **faults) as m:
+        got: list[Delivery] = []
+        m.add_listener(got.append)
+        a = m.bus("a")
+        for k in range(200):
+            m.advance(k * 500 * US)
+            a.send(_msg(0x10 + k % 3, 8))
+        m.advance_until_idle()
+        stats = m.stats()
+        return [(d.msg.arbitration_id, d.start_ns, d.end_ns, d.attempts, d.dropped)
+                for d in got], stats
+
+
+def test_faults_reproducible_by_seed():
+    first, s1 = _faulty_run(7, drop_prob=0.1, error_prob=0.2)
+    again, s2 = _faulty_run(7, drop_prob=0.1, error_prob=0.2)
+    other, _ = _faulty_run(8, drop_prob=0.1, error_prob=0.2)
+    assert first == again and s1 == s2
+    assert first != other
+    assert 5 < s1.dropped < 40 and 15 < s1.error_frames < 70
+    assert sum(d[4] for d in first) == s1.dropped
+    assert sum(d[3] - 1 for d in first) == s1.error_frames
+
+
+def test_bit_error_costs_error_frame_and_retransmission():
+    with Medium(CanTiming(1_000_000), channel="err", error_prob=0.5, seed=3) as m:
+        got: list[Delivery] = []
+        m.add_listener(got.append)
+        a = m.bus("a")
+        a.send(_msg(0x10, 8))
+        m.advance_until_idle()
+        (d,) = got
+        assert d.attempts > 1
+        # each failed attempt lasts between 1 bit + error frame and a full frame + error frame
+        failed_time = d.start_ns - d.queued_ns
+        k = d.attempts - 1
+        assert k * (1 + ERROR_FRAME_BITS) * US <= failed_time <= k * (125 + ERROR_FRAME_BITS) * US
+        assert d.end_ns - d.start_ns == 135 * US
+        s = m.stats()
+        assert s.error_frames == k and s.busy_ns == d.end_ns - d.queued_ns
+
+
+def test_dropped_frames_reach_nobody_but_use_the_bus():
+    with Medium(CanTiming(1_000_000), channel="drop", drop_prob=1.0) as m:
+        a, rx = m.bus("a"), m.bus("rx")
+        a.send(_msg(0x10, 8))
+        m.advance(1000 * US)
+        assert _drain(rx) == []
+        assert m.stats().dropped == 1 and m.stats().busy_ns == 135 * US
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"drop_prob": 1.5}, "drop_prob"), ({"error_prob": 1.0}, "error_prob"),
+     ({"channel": ""}, "channel"), ({"stats_window_ns": 0}, "stats_window_ns")],
+)
+def test_bad_medium_arguments(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        Medium(CanTiming(), **kwargs)
+
+
+def test_time_cannot_go_back_and_channel_names_are_unique(medium):
+    medium.advance(10)
+    with pytest.raises(InputError, match="back"):
+        medium.advance(5)
+    with pytest.raises(BusError, match="already open"):
+        Medium(CanTiming(), channel="test-medium")
+    medium.bus("x")
+    with pytest.raises(BusError, match="already attached"):
+        medium.bus("x")
+
+
+def test_payload_errors_raise_at_send(medium):
+    a = medium.bus("a")
+    with pytest.raises(InputError, match="8 bytes"):
+        a.send(can.Message(arbitration_id=1, data=bytes(12)))
+    with pytest.raises(InputError, match="CAN FD"):
+        a.send(can.Message(arbitration_id=1, data=bytes(12), is_fd=True))
