@@ -62,7 +62,9 @@ def fd_region(arbitration_id: int, ext: bool, brs: bool, esi: bool, dlc: int,
               data: bytes) -> list[int]:
     bits = [0]
     if ext:
-        bits += int_bits(arbitration_id >> 18, 11) + [1, 1] + int_bits(arbitration_id & 0x3FFFF, 18)
+        bits += int_bits(arbitration_id >> 18, 11)
+        bits += [1, 1]  # SRR, IDE
+        bits += int_bits(arbitration_id & 0x3FFFF, 18)
     else:
         bits += int_bits(arbitration_id, 11)
     bits += [0]  # RRS
