@@ -100,11 +100,13 @@ class CostRow:
 
 
 def gmean(values: np.ndarray) -> float:
-    """Geometric mean of positive values (the aggregate over joints and trajectories)."""
+    """Geometric mean of non-negative values (0 when any value is 0; NaN for no values)."""
     v = np.asarray(values, dtype=float)
-    if v.size == 0 or not np.all(np.isfinite(v)):
+    if v.size == 0 or not np.all(np.isfinite(v)) or np.any(v < 0):
         return float("nan")
-    return float(np.exp(np.mean(np.log(np.maximum(v, 1e-300)))))
+    if np.any(v == 0):
+        return 0.0
+    return float(np.exp(np.mean(np.log(v))))
 
 
 def final_loss(tr: IdentTrace) -> float:
@@ -125,6 +127,15 @@ def initial_rise(tr: IdentTrace) -> float:
     return float(tr.loss[max(i, 0)])
 
 
+def _positive_cases(per: dict[str, np.ndarray]) -> np.ndarray:
+    """Mask of the cases where every structure's value is > 0 (a geometric mean is defined).
+
+    A joint that has not moved yet (a short run starting in a dwell at 0 rad) has zero loss
+    under every structure and says nothing about their ranking.
+    """
+    return np.all(np.vstack([per[s] > 0 for s in per]), axis=0)
+
+
 def _fmt(x: float) -> str:
     return f"{x:.3g}"
 
@@ -137,19 +148,20 @@ def _ranked(values: dict[str, float]) -> str:
 def claim_loss_ordering(data: PaperData) -> ClaimResult:
     """ARMA > MARMA > ARMAX > HARMAX > VARMAX in final cumulative loss."""
     per = data.per_case(final_loss)
-    agg = {s: gmean(per[s]) for s in STRUCTURES}
-    holds = all(agg[a] > agg[b] for a, b in pairwise(STRUCTURES))
-    n_cases = len(data.cases)
+    ok = _positive_cases(per)
+    agg = {s: gmean(per[s][ok]) for s in STRUCTURES}
+    n_cases = int(ok.sum())
     in_case = sum(
         all(per[a][i] > per[b][i] for a, b in pairwise(STRUCTURES))
-        for i in range(n_cases)
+        for i in np.flatnonzero(ok)
     )
     return ClaimResult(
         key="loss_ordering",
         claim="Final cumulative loss ordering ARMA > MARMA > ARMAX > HARMAX > VARMAX",
         paper_value="ARMA > MARMA > ARMAX > HARMAX > VARMAX",
-        rtemu_value=f"{_ranked(agg)} (rad^2); order exact in {in_case}/{n_cases} cases",
-        holds=holds,
+        rtemu_value=(f"{_ranked(agg)} (rad^2); order exact in {in_case}/{n_cases} cases"
+                     if n_cases else "no case with a non-zero loss"),
+        holds=all(agg[a] > agg[b] for a, b in pairwise(STRUCTURES)) if n_cases else None,
         measured=float(in_case),
         test="geometric mean over joints and trajectories of the final loss, strictly ordered",
     )
@@ -157,18 +169,22 @@ def claim_loss_ordering(data: PaperData) -> ClaimResult:
 
 def _ratio_claim(data: PaperData, key: str, lower: str, paper: float, words: str) -> ClaimResult:
     per = data.per_case(final_loss, ("arma", lower))
-    ratio = gmean(per["arma"] / per[lower])
     lo, hi = paper / ABOUT_FACTOR, paper * ABOUT_FACTOR
-    spread = per["arma"] / per[lower]
+    # A case where both losses are 0 (a joint that never moved in a short run) has no ratio.
+    ok = per[lower] > 0
+    spread = per["arma"][ok] / per[lower][ok]
+    ratio = gmean(spread)
+    if spread.size:
+        value = (f"{_fmt(ratio)}x lower (cases {_fmt(float(spread.min()))}x to "
+                 f"{_fmt(float(spread.max()))}x)")
+    else:
+        value = "no case with a non-zero loss"
     return ClaimResult(
         key=key,
         claim=f"{LABELS[lower]} final loss {words} than ARMA's",
         paper_value=f"{paper:g}x lower",
-        rtemu_value=(
-            f"{_fmt(ratio)}x lower (cases {_fmt(float(spread.min()))}x to "
-            f"{_fmt(float(spread.max()))}x)"
-        ),
-        holds=bool(lo <= ratio <= hi),
+        rtemu_value=value,
+        holds=bool(lo <= ratio <= hi) if spread.size else None,
         measured=ratio,
         test=f"geometric-mean loss ratio ARMA/{LABELS[lower]} within [{lo:g}, {hi:g}]",
     )
@@ -187,19 +203,24 @@ def claim_armax_10x(data: PaperData) -> ClaimResult:
 def claim_varmax_rate(data: PaperData) -> ClaimResult:
     """VARMAX has the lowest rate of change of the loss."""
     per = data.per_case(loss_rate)
-    agg = {s: gmean(per[s]) for s in STRUCTURES}
-    lowest = min(agg, key=agg.__getitem__)
-    n_cases = len(data.cases)
-    in_case = sum(min(STRUCTURES, key=lambda s: per[s][i]) == "varmax" for i in range(n_cases))
+    ok = _positive_cases(per)
+    agg = {s: gmean(per[s][ok]) for s in STRUCTURES}
+    n_cases = int(ok.sum())
+    if not n_cases:
+        value, holds = "no case with a growing loss", None
+    else:
+        lowest = min(agg, key=agg.__getitem__)
+        in_case = sum(min(STRUCTURES, key=lambda s: per[s][i]) == "varmax"
+                      for i in np.flatnonzero(ok))
+        value = (f"lowest: {LABELS[lowest]} ({_ranked(agg)} rad^2/s); VARMAX lowest in "
+                 f"{in_case}/{n_cases} cases")
+        holds = lowest == "varmax"
     return ClaimResult(
         key="varmax_rate",
         claim="VARMAX has the lowest rate of change of the loss function",
         paper_value="VARMAX lowest",
-        rtemu_value=(
-            f"lowest: {LABELS[lowest]} ({_ranked(agg)} rad^2/s); VARMAX lowest in "
-            f"{in_case}/{n_cases} cases"
-        ),
-        holds=lowest == "varmax",
+        rtemu_value=value,
+        holds=holds,
         measured=agg["varmax"],
         test="geometric mean of the loss slope over the second half of each run, VARMAX lowest",
     )
@@ -214,7 +235,8 @@ def claim_marma_identical(data: PaperData) -> ClaimResult:
         x = np.column_stack([arma.param(n) for n in ab])
         y = np.column_stack([marma.param(n) for n in ab])
         scale = float(np.sqrt(np.mean(x**2)))
-        diffs.append(float(np.sqrt(np.mean((x - y) ** 2))) / scale if scale > 0 else np.inf)
+        diff = float(np.sqrt(np.mean((x - y) ** 2)))
+        diffs.append(diff / scale if scale > 0 else (0.0 if diff == 0 else np.inf))
     worst = float(max(diffs))
     return ClaimResult(
         key="marma_identical",
@@ -233,9 +255,17 @@ def claim_marma_identical(data: PaperData) -> ClaimResult:
 def claim_fast_convergence(data: PaperData) -> ClaimResult:
     """ARMAX and the nonlinear models converge faster without good initial estimates."""
     per = data.per_case(initial_rise)
-    agg = {s: gmean(per[s]) for s in STRUCTURES}
+    # Arithmetic mean: the loss in the window can be 0 on a joint that has not moved yet
+    # (a joint starting at 0 rad during the initial dwell), where a geometric mean says nothing.
+    agg = {s: float(np.mean(per[s])) for s in STRUCTURES}
     slow_worst = min(agg["arma"], agg["marma"])
     fast_best = max(agg["armax"], agg["harmax"], agg["varmax"])
+    n_cases = len(data.cases)
+    in_case = sum(
+        max(per[s][i] for s in ("armax", "harmax", "varmax"))
+        < min(per["arma"][i], per["marma"][i])
+        for i in range(n_cases)
+    )
     window = f"{INITIAL_WINDOW_S * 1e3:g} ms"
     return ClaimResult(
         key="fast_convergence",
@@ -244,12 +274,14 @@ def claim_fast_convergence(data: PaperData) -> ClaimResult:
             "initial estimates (smaller initial rise of the loss)"
         ),
         paper_value="initial loss rise much less pronounced",
-        rtemu_value=f"loss after {window}: {_ranked(agg)} rad^2",
+        rtemu_value=(
+            f"loss after {window}: {_ranked(agg)} rad^2; holds in {in_case}/{n_cases} cases"
+        ),
         holds=fast_best < slow_worst,
         measured=fast_best / slow_worst if slow_worst > 0 else float("nan"),
         test=(
-            f"geometric-mean loss after the first {window} (theta0 = 0): each of ARMAX, HARMAX, "
-            "VARMAX below both ARMA and MARMA"
+            f"mean over joints and trajectories of the loss after the first {window} "
+            "(theta0 = 0): each of ARMAX, HARMAX, VARMAX below both ARMA and MARMA"
         ),
     )
 
@@ -301,7 +333,7 @@ def cost_claims(rows: Sequence[CostRow], profiles: Sequence[str]) -> list[ClaimR
             err = (us - r.paper_us) / r.paper_us
             out.append(ClaimResult(
                 key=f"table1_time_{s}_{p}",
-                claim=f"Table 1: {LABELS[s]} execution time on the uPD77230 board",
+                claim=f"Table 1: {LABELS[s]} execution time on the uPD77230 ({p} profile)",
                 paper_value=f"{r.paper_us:g} us",
                 rtemu_value=f"{us:.4g} us on {p} ({err:+.1%})",
                 holds=abs(err) <= 0.05,
@@ -314,7 +346,7 @@ def cost_claims(rows: Sequence[CostRow], profiles: Sequence[str]) -> list[ClaimR
         free = 1.0 - ns / PERIOD_NS
         out.append(ClaimResult(
             key=f"varmax_free_{p}",
-            claim="VARMAX identification leaves almost 90 % of a 1 ms sampling interval free",
+            claim=f"VARMAX leaves almost 90 % of a 1 ms sampling interval free ({p} profile)",
             paper_value=f"{1 - v.paper_us * 1e3 / PERIOD_NS:.1%} free (108 us)",
             rtemu_value=f"{free:.1%} free ({v.rtemu_us[p]:.4g} us on {p})",
             holds=free >= FREE_FRACTION_MIN,
@@ -324,7 +356,7 @@ def cost_claims(rows: Sequence[CostRow], profiles: Sequence[str]) -> list[ClaimR
         total = ns + CONTROL_LAW_NS
         out.append(ClaimResult(
             key=f"varmax_plus_law_{p}",
-            claim="VARMAX plus a 0.6 ms control law fits in the 1 ms sampling period",
+            claim=f"VARMAX plus a 0.6 ms control law fits in 1 ms ({p} profile)",
             paper_value="0.7 ms total",
             rtemu_value=f"{total / 1e6:.3f} ms total on {p}",
             holds=total <= PERIOD_NS,

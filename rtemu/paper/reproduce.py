@@ -1,0 +1,113 @@
+"""``rtemu paper``: the whole reproduction, from plant runs to figures and the claims tables."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from rtemu.paper.claims import ClaimResult, CostRow, evaluate
+from rtemu.paper.data import STRUCTURES, PaperData
+from rtemu.paper.experiment import UNLOADED, VARIANTS, ExperimentSettings, Variant, run_experiment
+
+#: The processor profiles the cost claims are evaluated on: the datasheet uPD77230 and the
+#: profile calibrated to Table 1.
+COST_PROFILES: tuple[str, ...] = ("upd77230", "upd77230-table1")
+
+
+@dataclass(frozen=True)
+class PaperResult:
+    """What :func:`reproduce` produced.
+
+    Parameters
+    ----------
+    data : PaperData
+        The default (unloaded) experiment's measurements.
+    claims : list of ClaimResult
+        The claims table.
+    variants : dict
+        ``{variant name: claim rows}`` of the data claims, unloaded first.
+    figures : dict
+        ``{figure id: PNG path}``.
+    json_path, md_path : Path
+        ``claims.json`` and ``claims.md``.
+    """
+
+    data: PaperData
+    claims: list[ClaimResult]
+    variants: dict[str, list[ClaimResult]]
+    figures: dict[str, Path]
+    json_path: Path
+    md_path: Path
+
+
+def cost_rows(profiles: Sequence[str] = COST_PROFILES, n: int = 2, m: int = 2) -> list[CostRow]:
+    """Table 1 as the paper prints it beside rtemu's counted ops and predicted times."""
+    from firmware_model import load_processor
+    from firmware_model import table1 as t1
+    from rtemu.ident import make_structure, ops_per_update
+
+    models = {p: load_processor(p) for p in profiles}
+    rows = []
+    for s in STRUCTURES:
+        paper = t1.row(s)
+        ops = ops_per_update(make_structure(s, na=n, nb=n, nc=n, m=m))
+        rows.append(CostRow(
+            structure=s, paper_mul=paper.mult, paper_add=paper.add,
+            paper_us=paper.time_ns / 1e3, rtemu_mul=ops.mul, rtemu_add=ops.add,
+            rtemu_us={p: model.cost_ns(ops) / 1e3 for p, model in models.items()},
+        ))
+    return rows
+
+
+def reproduce(
+    out_dir: Path,
+    settings: ExperimentSettings | None = None,
+    *,
+    variants: Sequence[Variant] = VARIANTS,
+    figures: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> PaperResult:
+    """Run the paper's experiment and its variants; write figures, claims.json and claims.md.
+
+    Parameters
+    ----------
+    out_dir : Path
+        Output directory (created).
+    settings : ExperimentSettings, optional
+        Forgetting factor, orders, duration, joints, trajectories, seed (default: the paper's).
+    variants : sequence of Variant
+        The second table's variants (payload, encoder noise by default).
+    figures : bool
+        Write Figs. 1-10 as PNG.
+    progress : callable, optional
+        Called with a short message before each stage.
+    """
+    from rtemu.paper.figures import paper_figures
+    from rtemu.paper.tables import write_claims
+
+    settings = settings if settings is not None else ExperimentSettings()
+    say = progress or (lambda _msg: None)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    say(f"experiment: {UNLOADED.name}")
+    data = run_experiment(settings, UNLOADED)
+    rows = evaluate(data, cost_rows(), COST_PROFILES)
+    table2 = {UNLOADED.name: evaluate(data)}
+    variant_settings = {UNLOADED.name: UNLOADED.as_dict()}
+    for v in variants:
+        say(f"experiment: {v.name}")
+        table2[v.name] = evaluate(run_experiment(settings, v))
+        variant_settings[v.name] = v.as_dict()
+    figs = {}
+    if figures:
+        say("figures")
+        figs = paper_figures(data, out_dir)
+    js, md = write_claims(out_dir, rows, variants=table2, settings=dict(data.settings),
+                          variant_settings=variant_settings)
+    return PaperResult(data, rows, table2, figs, js, md)
+
+
+def with_forgetting(settings: ExperimentSettings, mu: float) -> ExperimentSettings:
+    """The same settings with another forgetting factor."""
+    return replace(settings, forgetting=mu)
