@@ -18,7 +18,7 @@ firmware build options, not run-time compares.
 
 Guard: the baseline output ``u_fallback`` (computed by the caller, e.g. the PD law) is used while
 the estimate is not usable: fewer than ``warmup`` samples; an ill-conditioned Sylvester matrix
-(det^2 < rho_min * ||A'||^(2 deg R'+2) ||B||^(2 deg A'), the Hadamard bound, so rho is scale
+(det^2 <= rho_min * ||A'||^(2 deg R'+2) ||B||^(2 deg A'), the Hadamard bound, so rho is scale
 free and 0 at an exact pole-zero cancellation); |B(1)| < b_sum_min; a non-finite or huge
 coefficient; unstable R' (Schur-Cohn); or an adaptive output beyond u_max. A rejected design
 may be bridged by the last good one for ``max_hold`` samples; once engaged, the guard releases
@@ -177,7 +177,7 @@ def _stpp_design(theta, layout, params, des, ops):
     mul += n_a + nb + (n_b - 1) + (n_a - 1) + 3
     add += n_a + 2 * (nb - 1)
     cmp += 2
-    if not det * det >= params[P_RHO_MIN] * (pa * pb):
+    if not det * det > params[P_RHO_MIN] * (pa * pb):  # strict: 0 > 0 rejects B = 0
         reason |= R_ILLCOND
     if not abs(bsum) >= params[P_BSUM_MIN]:
         reason |= R_BSUM
@@ -473,7 +473,7 @@ class SelfTuningPolePlacement:
         self, na: int = 2, nb: int = 2, nk: int = 1, *, period_s: float, wn: float = 30.0,
         zeta: float = 1.0, poles: object = None, observer_pole: float | None = None,
         integral: bool = True, check_r_stable: bool = True, warmup: int | None = None,
-        u_max: float = 10.0, rho_min: float = 1e-6, b_sum_min: float = 1e-9,
+        u_max: float = 10.0, rho_min: float = 1e-12, b_sum_min: float = 1e-9,
         coef_max: float = 1e9, max_hold: int = 10, release_after: int = 5,
     ) -> None:
         for name, value, low in (("na", na, 1), ("nb", nb, 1), ("nk", nk, 1),

@@ -49,10 +49,20 @@ def closed_loop(a, b, nk, R, S):
     return out
 
 
-def simulate_plant(a, b, nk, u, y_hist, u_hist, d=0.0):
+def simulate_plant(a, b, nk, y_hist, u_hist, d=0.0):
     """One step of y(k) = sum a_i y(k-i) + sum b_j u(k-nk-j+1) + d (histories newest first)."""
     y = d + sum(ai * y_hist[i] for i, ai in enumerate(a))
     return y + sum(bj * u_hist[nk - 1 + j] for j, bj in enumerate(b))
+
+
+def model_response(am, t0, b, nk, r):
+    """y = t0 q^-nk B' / Am r from rest: the response the design promises."""
+    y = np.zeros(len(r))
+    for k in range(len(r)):
+        acc = -sum(am[i] * y[k - i] for i in range(1, len(am)) if k - i >= 0)
+        acc += t0 * sum(bj * r[k - nk - j] for j, bj in enumerate(b) if k - nk - j >= 0)
+        y[k] = acc
+    return y
 
 
 # ------------------------------------------------------------------ op-counting float
@@ -246,7 +256,7 @@ class CountedStpp:
         pb = nb2
         for _ in range(n_a - 1):
             pb = pb * nb2
-        if not det * det >= (pa * pb) * self.rho_min:
+        if not det * det > (pa * pb) * self.rho_min:
             reasons.add("ill-conditioned")
         if not abs(bsum) >= self.bsum_min:
             reasons.add("small-b-sum")
