@@ -23,7 +23,7 @@ __all__ = ["ProcessorModel", "ProfileError", "available_processors", "load_proce
 _TOP_KEYS = {"profile", "clock", "cost", "frame"}
 _COST_KEYS = {"unit", "issue", "job", "unpaired", *OP_KINDS}
 _FRAME_KEYS = {"unit", "word_bytes", "header_words", "per_word", "per_frame"}
-_CLOCK_SUFFIX = re.compile(r"^(?P<name>.+?)@(?P<mhz>\d+(?:\.\d+)?)\s*mhz$", re.IGNORECASE)
+_CLOCK_SUFFIX = re.compile(r"^(?P<name>.+?)@(?P<mhz>\d+(?:\.\d+)?)\s*(?:mhz)?$", re.IGNORECASE)
 
 
 def _processor_dir() -> Path:
@@ -209,7 +209,8 @@ def load_processor(name_or_path: str | Path, *, clock_mhz: float | None = None) 
     ----------
     name_or_path : str or Path
         A shipped profile name (``"upd77230"``, ``"upd77230-table1"``, ``"i386-387"``), a name
-        with a clock suffix (``"i386-387@25MHz"``), or the path of a ``.toml`` profile.
+        with a clock suffix (``"i386-387@25MHz"``; ``"i386-387@25"`` means the same), or the
+        path of a ``.toml`` profile.
     clock_mhz : float, optional
         Clock for a profile whose clock is a parameter; must be one of the profile's
         ``clock.choices_mhz``. Giving it and a name suffix that disagree is an error.

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -168,7 +170,16 @@ def test_default_clock_is_20_mhz() -> None:
     model = load_processor("i386-387")
     assert model.name == "i386-387@20MHz"
     assert model.cycle_ns == 50.0
-    assert load_processor("I386-387@20mhz".lower()).name == model.name
+    assert load_processor("i386-387@20mhz").name == model.name
+    assert load_processor("i386-387@20").name == model.name
+
+
+def test_firmware_model_never_imports_rtemu() -> None:
+    code = ("import sys, firmware_model; firmware_model.load_processor('upd77230');"
+            " print(any(m == 'rtemu' or m.startswith('rtemu.') for m in sys.modules))")
+    got = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True)
+    assert got.stdout.strip() == "False"
 
 
 def test_faster_clock_is_cheaper() -> None:
