@@ -50,6 +50,8 @@ def test_json_round_trips_and_matches_the_cost_models(capsys: pytest.CaptureFixt
         for cost in row["costs"]:
             model = load_processor(cost["profile"])
             assert cost["ns"] == model.cost_ns(ops)
+            worst = ops_per_update(structure, safeguard_active=True)
+            assert cost["worst_ns"] == model.cost_ns(worst) >= cost["ns"]
             assert cost["paper_ops_ns"] == model.cost_ns(OpCount(mul=paper.mult, add=paper.add))
             assert cost["ratio_to_paper"] == pytest.approx(cost["ns"] / paper.time_ns)
             assert cost["free_share"] == pytest.approx(1 - cost["ns"] / 1e6)

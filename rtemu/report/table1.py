@@ -34,6 +34,9 @@ class ProfileCost:
         ``1 - ns / budget``: share of the sampling budget this job leaves (negative = overrun).
     paper_ops_ns : int
         Cost of the paper's own mult/add counts on the same profile.
+    worst_ns : int
+        Cost of rtemu's update when the bounded-trace safeguard fires (its data-dependent
+        worst case).
     """
 
     profile: str
@@ -41,6 +44,7 @@ class ProfileCost:
     ratio_to_paper: float
     free_share: float
     paper_ops_ns: int
+    worst_ns: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -115,18 +119,19 @@ def build_table1(profiles: tuple[str, ...] = DEFAULT_PROFILES, *,
     for r in t1.ROWS:
         structure = make_structure(r.method.lower())
         ops = ops_per_update(structure)
+        worst = ops_per_update(structure, safeguard_active=True)
         paper_ops = OpCount(mul=r.mult, add=r.add)
         costs = []
         for model in models:
             ns = model.cost_ns(ops)
             costs.append(ProfileCost(model.name, ns, ns / r.time_ns, 1 - ns / budget_ns,
-                                     model.cost_ns(paper_ops)))
+                                     model.cost_ns(paper_ops), model.cost_ns(worst)))
         rows.append(MethodRow(
             method=r.method, paper_params_formula=r.params_formula, paper_params=r.params_table,
             paper_params_equations=r.params_equations, paper_mult=r.mult, paper_add=r.add,
             paper_time_ns=r.time_ns, rtemu_structure=str(structure),
             rtemu_params=structure.n_params, rtemu_ops=ops.as_dict(),
-            rtemu_ops_safeguard=ops_per_update(structure, safeguard_active=True).as_dict(),
+            rtemu_ops_safeguard=worst.as_dict(),
             costs=tuple(costs),
             flags=tuple(f"{f.severity}: {f.field}: {f.message}" for f in flags
                         if f.method == r.method),
@@ -213,6 +218,11 @@ def format_text(report: Table1Report) -> str:
         line.append(f"{fit.paper_ops_ns / us:.2f}" if fit else "-")
         times.append(line)
     out.append(_table(headers, times, left={0}))
+    varmax = report.rows[-1]
+    out.append(f"Worst case of one {varmax.method} update (bounded-trace safeguard fires, "
+               f"{varmax.rtemu_ops_safeguard['mul']} mul, {varmax.rtemu_ops_safeguard['div']} "
+               "div): " + ", ".join(f"{c.profile} {c.worst_ns / us:.2f} us"
+                                     for c in varmax.costs))
     cal = report.calibration
     out += ["", f"Calibration (upd77230-table1): time = {cal['a_ns_per_mult']:.2f} ns*mult + "
             f"{cal['b_ns_per_add']:.2f} ns*add + {cal['c_ns']:.2f} ns, least squares over "
