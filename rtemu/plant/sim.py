@@ -18,8 +18,11 @@ from rtemu.plant.params import N_JOINTS
 from rtemu.plant.robot import Puma560, as_rows, drive_table
 
 #: Default integration sub-step: 200 us, 5 per 1 ms cycle. Classical RK4 at this step conserves
-#: the energy of the frictionless, unforced arm to ~1e-10 relative over 2 s (test_plant_sim),
-#: and costs ~4 forward-dynamics evaluations (~10 us) per sub-step.
+#: the energy of the frictionless, unforced falling arm to ~2e-14 of its kinetic energy over 2 s
+#: (1 ms would still give ~2e-12); the finer step is for the friction and limit events, which
+#: are resolved to one sub-step: a stop overshoots by about a h^2 / 2 ~ 1e-7 rad, far below one
+#: encoder count (5.8e-5 rad on joint 2). Cost: 5 forward-dynamics evaluations (~2 us each) per
+#: sub-step.
 DEFAULT_SUBSTEP_NS = 200_000
 _EV_CAP = 64
 
