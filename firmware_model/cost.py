@@ -12,7 +12,9 @@ import re
 from collections.abc import Mapping
 from fractions import Fraction
 from importlib import resources
+from numbers import Integral
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from firmware_model._profile import MARKS, Number, ProfileError, Reader, format_fraction, read_toml
@@ -64,7 +66,7 @@ class ProcessorModel:
         Clock frequency when the profile is given by its clock.
     issue : str
         ``sequential`` or ``paired``.
-    costs : dict of str to Fraction
+    costs : mapping of str to Fraction (read-only)
         Cost per kind in the profile's ``unit`` (``cycles`` or ``ns``): ``job``, the op kinds,
         ``unpaired_mul``/``unpaired_add`` (paired issue only), ``frame``, ``frame_word``.
     numbers : tuple of Number
@@ -94,9 +96,9 @@ class ProcessorModel:
         self.issue_note = issue_note
         self.unit = unit
         self.numbers = numbers
-        self.costs = {"job": job, **per_kind,
-                      **{"unpaired_" + k: v for k, v in unpaired.items()},
-                      "frame": per_frame, "frame_word": per_word}
+        self.costs = MappingProxyType({
+            "job": job, **per_kind, **{"unpaired_" + k: v for k, v in unpaired.items()},
+            "frame": per_frame, "frame_word": per_word})
         scale = cycle_ns_exact if unit == "cycles" else Fraction(1)
         exact = {"job": job * scale, "frame": per_frame * scale, "word": per_word * scale}
         for k in OP_KINDS:
@@ -144,7 +146,10 @@ class ProcessorModel:
 
     def kind_cost_ns(self, kind: str) -> float:
         """Cost of one operation of ``kind`` issued alone, in ns (for reports; not rounded)."""
-        index = ("job", *OP_KINDS).index(kind)
+        names = ("job", *OP_KINDS)
+        if kind not in names:
+            raise ProfileError(f"kind_cost_ns: kind must be one of {list(names)}, got {kind!r}")
+        index = names.index(kind)
         extra = {"mul": 6, "add": 7}.get(kind)
         total = self._w[index] + (self._w[extra] if extra else 0)
         return total / self._den
@@ -155,9 +160,9 @@ class ProcessorModel:
         ``per_frame + (ceil(n_bytes / word_bytes) + header_words) * per_word``, rounded up.
         The bus's own transfer time is the bus timing model's business, not included here.
         """
-        if isinstance(n_bytes, bool) or not isinstance(n_bytes, int) or n_bytes < 0:
+        if isinstance(n_bytes, bool) or not isinstance(n_bytes, Integral) or n_bytes < 0:
             raise ProfileError(f"frame_ns: n_bytes must be an int >= 0, got {n_bytes!r}")
-        words = -(-n_bytes // self._word_bytes) + self._header_words
+        words = -(-int(n_bytes) // self._word_bytes) + self._header_words
         t = self._frame_fixed + words * self._frame_word
         return -(-t // self._den)
 

@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from firmware_model import OpCount, ProfileError, load_processor
@@ -207,6 +208,9 @@ def test_frame_ns_rejects_bad_sizes() -> None:
     for bad in (-1, 1.5, True):
         with pytest.raises(ProfileError, match="n_bytes"):
             model.frame_ns(bad)
+    assert model.frame_ns(np.int64(8)) == model.frame_ns(8)
+    with pytest.raises(ProfileError, match="kind_cost_ns"):
+        model.kind_cost_ns("fma")
 
 
 def test_upd77230_parallel_issue_and_software_divide() -> None:
