@@ -16,8 +16,8 @@ def rng() -> np.random.Generator:
 
 
 def leaked_buses(virtual_before: frozenset[object] = frozenset()) -> list[str]:
-    """Describe every rtemu medium still open and every python-can virtual channel opened since
-    ``virtual_before``; close them so one leak does not cascade into later tests."""
+    """Describe every rtemu medium still open (closing it, so one leak does not cascade into
+    later tests) and every python-can virtual channel opened since ``virtual_before``."""
     leaks = []
     medium_mod = sys.modules.get("rtemu.bus.medium")
     if medium_mod is not None:
@@ -28,10 +28,7 @@ def leaked_buses(virtual_before: frozenset[object] = frozenset()) -> list[str]:
     if virtual is not None:
         with virtual.channels_lock:
             new = [c for c in virtual.channels if c not in virtual_before]
-        for channel in new:
-            leaks.append(f"python-can virtual channel {channel!r}")
-            with virtual.channels_lock:
-                virtual.channels.pop(channel, None)
+        leaks.extend(f"python-can virtual channel {channel!r}" for channel in new)
     return leaks
 
 

@@ -38,6 +38,10 @@ class FrameLog:
         self.path = path
         kwargs = {"channel": channel} if path.suffix.lower() == ".log" else {}
         self._writer = can.Logger(str(path), **kwargs)
+        if path.suffix.lower() == ".asc":
+            # ASC stores times relative to its first event: anchor it at emulated time 0 so the
+            # frames keep their emulated timestamps (the header date is then the Unix epoch).
+            self._writer.log_event("rtemu emulated time origin", timestamp=0.0)
         self._flush_every = max(1, int(flush_every))
         self._count = 0
         self._closed = False

@@ -154,7 +154,21 @@ def response_times(frames: Sequence[RtaFrame], timing: object) -> list[RtaResult
 
     order = sorted(frames, key=key)
     cost = [worst_case_ns(f, timing) for f in order]
-    tau = timing.bits_ns(1)
+    return analyse(order, cost, timing.bits_ns(1))
+
+
+def analyse(order: Sequence[RtaFrame], cost: Sequence[int], tau_ns: int) -> list[RtaResult]:
+    """The recurrences themselves, for frames already in priority order with given C_m.
+
+    Parameters
+    ----------
+    order : sequence of RtaFrame
+        Highest priority first.
+    cost : sequence of int
+        C_m of each frame (ns).
+    tau_ns : int
+        The bit time (ns).
+    """
     results = []
     for m, fm in enumerate(order):
         c_m, t_m, j_m = cost[m], fm.period_ns, fm.jitter_ns
@@ -165,7 +179,7 @@ def response_times(frames: Sequence[RtaFrame], timing: object) -> list[RtaResult
         if u >= 1:
             results.append(RtaResult(fm, c_m, b_m, None, None, d_m, 0, float(u), False))
             continue
-        # Busy period: t = B + Σ_hep ceil((t + J_k)/T_k) C_k, from t = C_m.
+        # Busy period: t = B + sum_hep ceil((t + J_k)/T_k) C_k, from t = C_m.
         t = c_m
         for _ in range(_MAX_ITER):
             nxt = b_m + sum(_ceil_div(t + order[k].jitter_ns, order[k].period_ns) * cost[k]
@@ -179,7 +193,7 @@ def response_times(frames: Sequence[RtaFrame], timing: object) -> list[RtaResult
             w = b_m + q * c_m
             for _ in range(_MAX_ITER):
                 nxt = b_m + q * c_m + sum(
-                    _ceil_div(w + order[k].jitter_ns + tau, order[k].period_ns) * cost[k]
+                    _ceil_div(w + order[k].jitter_ns + tau_ns, order[k].period_ns) * cost[k]
                     for k in range(m)
                 )
                 if nxt == w:

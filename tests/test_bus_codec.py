@@ -1,0 +1,93 @@
+"""The DBC codec: fast path agrees with cantools both ways; bad DBC files and frames."""
+
+from __future__ import annotations
+
+import can
+import cantools
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from rtemu.bus import FrameCodec
+from rtemu.bus.codec import load_dbc
+from rtemu.errors import DbcError, InputError
+from rtemu.resources import dbc_path
+
+CODEC = FrameCodec()
+SLOW = FrameCodec(fast=False)
+DB = cantools.database.load_file(str(dbc_path()))
+
+
+def _values(message):
+    return st.fixed_dictionaries({
+        s.name: st.floats(s.minimum, s.maximum, allow_nan=False)
+        if s.scale != 1 else st.integers(int(s.minimum), int(s.maximum))
+        for s in message.signals
+    })
+
+
+messages = st.sampled_from(DB.messages).flatmap(lambda m: st.tuples(st.just(m), _values(m)))
+
+
+@settings(max_examples=400, deadline=None)
+@given(messages)
+def test_fast_encode_matches_cantools(case):
+    message, values = case
+    got = CODEC.encode(message.name, values)
+    expected = message.encode(values, scaling=True, strict=True)
+    assert bytes(got.data) == expected
+    assert (got.arbitration_id, got.is_extended_id, got.dlc) == (message.frame_id, False,
+                                                                 message.length)
+    assert bytes(SLOW.encode(message.name, values).data) == expected
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from(DB.messages), st.binary(min_size=8, max_size=8))
+def test_fast_decode_matches_cantools(message, payload):
+    data = payload[: message.length]
+    msg = can.Message(arbitration_id=message.frame_id, is_extended_id=False, data=data)
+    name, got = CODEC.decode(msg)
+    expected = message.decode(data, decode_choices=False, scaling=True)
+    assert name == message.name
+    assert got == expected
+    assert SLOW.decode(msg) == (name, expected)
+
+
+def test_round_trip_of_engine_messages():
+    msg = CODEC.encode("ENC_A", {"enc_1": -123456, "enc_2": 0, "enc_3": 524287, "cycle": 15})
+    assert CODEC.decode(msg) == ("ENC_A", {"enc_1": -123456, "enc_2": 0, "enc_3": 524287,
+                                           "cycle": 15})
+    name, values = CODEC.decode(CODEC.encode("SP_J2", {"q_ref": -1.25, "ff": 2.0, "cycle": 3}))
+    assert name == "SP_J2" and values["q_ref"] == pytest.approx(-1.25, abs=1e-6)
+    assert CODEC.message("VOLT_J1").senders == ["DSP1"]
+    assert "HB_DSP3" in CODEC.names
+
+
+@pytest.mark.parametrize(
+    ("name", "signals", "error", "match"),
+    [
+        ("NOPE", {}, DbcError, "no message 'NOPE'"),
+        ("SYNC", {}, InputError, "needs signal 'cycle'"),
+        ("SYNC", {"cycle": 256}, InputError, "SYNC.cycle must be in"),
+        ("VOLT_J1", {"dac": -10.5, "cycle": 1}, InputError, "VOLT_J1.dac"),
+    ],
+)
+def test_bad_encode(name, signals, error, match):
+    with pytest.raises(error, match=match):
+        CODEC.encode(name, signals)
+    with pytest.raises(error):
+        SLOW.encode(name, signals)
+
+
+def test_unknown_identifier_in_decode():
+    with pytest.raises(DbcError, match="0x7FF is not in the frame database"):
+        CODEC.decode(can.Message(arbitration_id=0x7FF, is_extended_id=False, data=[1]))
+
+
+def test_dbc_missing_or_malformed(tmp_path):
+    with pytest.raises(DbcError, match="does not exist"):
+        load_dbc(tmp_path / "missing.dbc")
+    bad = tmp_path / "bad.dbc"
+    bad.write_text("BO_ 16 SYNC: 1 HOST\n SG_ cycle : 0|8@1+ (1,0) [0|255 \"\" X\n")
+    with pytest.raises(DbcError, match="not a valid DBC"):
+        FrameCodec(bad)

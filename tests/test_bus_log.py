@@ -1,0 +1,100 @@
+"""Logs through python-can writers (read back, decoded with cantools) and mirrors."""
+
+from __future__ import annotations
+
+import can
+import cantools
+import pytest
+
+from rtemu.bus import CanTiming, FrameCodec, Medium
+from rtemu.bus.log import FrameLog
+from rtemu.errors import BusError, DataFileError, InputError
+from rtemu.resources import dbc_path
+
+
+def _run_with_log(path, channel="logged"):
+    codec = FrameCodec()
+    with Medium(CanTiming(1_000_000), channel=channel, drop_prob=0.0) as m:
+        m.log_to(path)
+        host, dsp = m.bus("HOST"), m.bus("DSP1")
+        sent = []
+        for k in range(5):
+            m.advance(k * 1_000_000)
+            host.send(codec.encode("SYNC", {"cycle": k}))
+            dsp.send(codec.encode("VOLT_J1", {"dac": 0.5 * k - 1.0, "cycle": k}))
+            sent += [("SYNC", {"cycle": k}), ("VOLT_J1", {"dac": 0.5 * k - 1.0, "cycle": k})]
+        m.advance_until_idle()
+    return sent
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc", ".blf"])
+def test_log_round_trip_python_can_reader_and_cantools(tmp_path, suffix):
+    path = tmp_path / f"frames{suffix}"
+    sent = _run_with_log(path)
+    frames = list(can.LogReader(str(path)))
+    assert len(frames) == len(sent)
+    db = cantools.database.load_file(str(dbc_path()))
+    for k, (msg, (name, signals)) in enumerate(zip(frames, sent, strict=True)):
+        decoded = db.decode_message(msg.arbitration_id, bytes(msg.data), decode_choices=False)
+        assert db.get_message_by_frame_id(msg.arbitration_id).name == name
+        assert decoded == pytest.approx(signals, abs=0.0025)  # DAC step 10 V / 2048
+        # emulated timestamps: SYNC completes 65 us into cycle k, VOLT_J1 85 us later
+        expected = (k // 2) * 1e-3 + (65e-6 if k % 2 == 0 else 150e-6)
+        assert msg.timestamp == pytest.approx(expected, abs=2e-6)
+
+
+def test_log_without_suffix_is_candump_and_flushes(tmp_path):
+    codec = FrameCodec()
+    log = FrameLog(tmp_path / "plain", flush_every=1)
+    assert log.path.suffix == ".log"
+    with Medium(CanTiming(), channel="flushing") as m:
+        m.add_listener(log)
+        m.bus("a").send(codec.encode("SYNC", {"cycle": 3}))
+        m.advance(1_000_000)
+        text = log.path.read_text()  # flushed while the run is still going
+        assert text.startswith("(0.000065) flushing 010#03")
+    log.close()
+    assert log.frames_written == 1
+
+
+@pytest.mark.parametrize(
+    ("name", "error", "match"),
+    [("frames.xyz", InputError, "suffix"), ("missing/frames.log", DataFileError, "directory")],
+)
+def test_bad_log_paths(tmp_path, name, error, match):
+    with pytest.raises(error, match=match):
+        FrameLog(tmp_path / name)
+
+
+def test_mirror_to_python_can_virtual():
+    codec = FrameCodec()
+    with can.Bus(interface="virtual", channel="mirror-test") as watcher:
+        with Medium(CanTiming(), channel="mirrored") as m:
+            m.mirror_to("virtual", "mirror-test")
+            m.bus("a").send(codec.encode("SYNC", {"cycle": 9}))
+            m.bus("b").send(codec.encode("HB_HOST", {"state": 5}))
+            m.advance(1_000_000)
+        got = [watcher.recv(1.0), watcher.recv(1.0)]
+    assert [(g.arbitration_id, bytes(g.data)) for g in got] == [(0x10, b"\x09"), (0x701, b"\x05")]
+
+
+def test_mirror_that_cannot_start_fails_at_start():
+    with Medium(CanTiming(), channel="no-mirror") as m:
+        with pytest.raises(BusError, match="mirror: cannot open.*no-such-interface"):
+            m.mirror_to("no-such-interface", "x")
+        m.bus("a").send(can.Message(arbitration_id=1, is_extended_id=False))
+        assert m.advance(1_000_000) == 1  # the run goes on without the mirror
+
+
+def test_mirror_to_vcan0_when_the_kernel_has_it():
+    try:
+        probe = can.Bus(interface="socketcan", channel="vcan0")
+    except Exception as exc:
+        pytest.skip(f"SocketCAN vcan0 unavailable here: {exc}")
+    probe.shutdown()
+    with Medium(CanTiming(), channel="to-vcan") as m:
+        m.mirror_to("socketcan", "vcan0")
+        with can.Bus(interface="socketcan", channel="vcan0") as watcher:
+            m.bus("a").send(can.Message(arbitration_id=0x10, is_extended_id=False, data=[1]))
+            m.advance(1_000_000)
+            assert watcher.recv(1.0).arbitration_id == 0x10
