@@ -1,4 +1,4 @@
-"""The python-can contract of the ``rtemu`` interface (entry point, send/recv, filters, shutdown)."""
+"""The python-can contract of the ``rtemu`` interface: send, recv, filters, shutdown."""
 
 from __future__ import annotations
 
