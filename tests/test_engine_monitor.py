@@ -112,8 +112,22 @@ def test_skipped_release_is_not_a_miss() -> None:
     _, monitor, _, misses, _ = _setup()
     monitor.expect(3, 1, "dsp1", "j1", 3 * PERIOD, 4 * PERIOD)
     monitor.skip(3, 1)
-    monitor.finalize(10 * PERIOD)
+    monitor.finalize(10 * PERIOD, lambda node, task: None)
     assert misses == [] and monitor.skipped == 1
+
+
+def test_outstanding_job_is_not_lost_and_settles_at_the_end() -> None:
+    _, monitor, _, misses, _ = _setup()
+    monitor.expect(0, 1, "dsp1", "j1", 0, PERIOD)
+    monitor.expect(0, 2, "dsp1", "j2", 0, PERIOD)
+    monitor.released(0, 1, 100)
+    monitor.released(0, 2, 100)
+    monitor.sweep(5 * PERIOD)  # both jobs still queued or running: not lost
+    assert misses == []
+    costs = {"j1": 2 * PERIOD, "j2": 1000}
+    monitor.finalize(6 * PERIOD, lambda node, task: costs[task])
+    assert [(m.joint, m.cause, m.finish_ns) for m in misses] == [(1, "compute", None),
+                                                                (2, "blocked", None)]
 
 
 def test_busy_time_splits_across_windows() -> None:

@@ -9,6 +9,7 @@ cycle and joint: a late job is not counted a second time when its frame then arr
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
@@ -68,6 +69,9 @@ def classify(
     return "bus"
 
 
+_RELEASED, _FINISHED, _COUNTED = 1, 2, 4
+
+
 class DeadlineMonitor:
     """Collects misses and tracks, per cycle and joint, whether the voltage frame arrived.
 
@@ -77,16 +81,17 @@ class DeadlineMonitor:
         Called with every :class:`Miss` as it is found (the run directory writer).
     grace_ns : int
         How long after its deadline a voltage frame may still arrive (late) before it counts
-        as lost; one period is the natural choice.
+        as lost when its job never ran or finished in time; one period is the natural choice.
     """
 
-    __slots__ = ("_grace_ns", "_pending", "_sink", "by_cause", "count", "skipped")
+    __slots__ = ("_grace_ns", "_order", "_pending", "_sink", "by_cause", "count", "skipped")
 
     def __init__(self, sink: Callable[[Miss], None], *, grace_ns: int) -> None:
         self._sink = sink
         self._grace_ns = int(grace_ns)
-        # (cycle, joint) -> [node, task, release_ns, deadline_ns, already_counted]
+        # (cycle, joint) -> [node, task, release_ns, deadline_ns, flags, t_k]
         self._pending: dict[tuple[int, int], list] = {}
+        self._order: deque[tuple[int, tuple[int, int]]] = deque()  # (deadline, key), in order
         self.count = 0
         self.skipped = 0
         self.by_cause = dict.fromkeys(CAUSES, 0)
@@ -100,7 +105,16 @@ class DeadlineMonitor:
         self, cycle: int, joint: int, node: str, task: str, release_ns: int, deadline_ns: int
     ) -> None:
         """A voltage frame for (cycle, joint) must arrive by ``deadline_ns``."""
-        self._pending[(cycle, joint)] = [node, task, release_ns, deadline_ns, False]
+        key = (cycle, joint)
+        self._pending[key] = [node, task, release_ns, deadline_ns, 0, release_ns]
+        self._order.append((deadline_ns, key))
+
+    def released(self, cycle: int, joint: int, release_ns: int) -> None:
+        """The job of (cycle, joint) was released at ``release_ns`` (its inputs arrived)."""
+        entry = self._pending.get((cycle, joint))
+        if entry is not None:
+            entry[2] = release_ns
+            entry[4] |= _RELEASED
 
     def skip(self, cycle: int, joint: int) -> None:
         """The overrun policy skipped this release on purpose: nothing is expected."""
@@ -122,7 +136,11 @@ class DeadlineMonitor:
         deadline_ns: int,
     ) -> bool:
         """Check a finished job; record and return True when it missed its deadline."""
-        if finish_ns <= deadline_ns:
+        entry = self._pending.get((cycle, joint)) if joint is not None else None
+        late = finish_ns > deadline_ns
+        if entry is not None:
+            entry[4] |= _FINISHED | (_COUNTED if late else 0)
+        if not late:
             return False
         cause = classify(
             cycle_start_ns=cycle_start_ns,
@@ -131,10 +149,6 @@ class DeadlineMonitor:
             cost_ns=cost_ns,
             deadline_ns=deadline_ns,
         )
-        if joint is not None:
-            entry = self._pending.get((cycle, joint))
-            if entry is not None:
-                entry[4] = True
         self._record(
             Miss(cycle, node, task, joint, release_ns, deadline_ns, finish_ns,
                  finish_ns - deadline_ns, cause)
@@ -149,10 +163,10 @@ class DeadlineMonitor:
         entry = self._pending.pop((cycle, joint), None)
         if entry is None:
             return False  # already swept as lost, or never expected (skipped)
-        node, task, release_ns, deadline_ns, counted = entry
+        node, task, release_ns, deadline_ns, flags, _ = entry
         if end_ns <= deadline_ns:
             return False
-        if not counted:
+        if not flags & _COUNTED:
             self._record(
                 Miss(cycle, node, task, joint, release_ns, deadline_ns, end_ns,
                      end_ns - deadline_ns, "bus")
@@ -160,22 +174,50 @@ class DeadlineMonitor:
         return True
 
     def sweep(self, now_ns: int) -> None:
-        """Declare lost every expected frame whose deadline plus grace lies before ``now_ns``."""
-        if not self._pending:
-            return
-        limit = now_ns - self._grace_ns
-        gone = [key for key, entry in self._pending.items() if entry[3] < limit]
-        for key in gone:
-            self._lost(key, self._pending.pop(key))
+        """Settle every expected frame whose deadline plus grace lies before ``now_ns``.
 
-    def finalize(self, end_ns: int) -> None:
-        """At the end of a run: frames whose deadline has passed and never came are lost."""
-        gone = [key for key, entry in self._pending.items() if entry[3] < end_ns]
-        for key in sorted(gone):
-            self._lost(key, self._pending.pop(key))
+        Never released (inputs lost) or finished on time without its frame arriving: ``lost``.
+        A job still queued or running stays open until it finishes (or the run ends).
+        """
+        order = self._order
+        limit = now_ns - self._grace_ns
+        pending = self._pending
+        while order and order[0][0] < limit:
+            key = order.popleft()[1]
+            entry = pending.get(key)
+            if entry is None:
+                continue
+            flags = entry[4]
+            if flags & _RELEASED and not flags & _FINISHED:
+                continue  # job outstanding: its finish records it
+            del pending[key]
+            if not flags & _COUNTED:
+                self._lost(key, entry)
+
+    def finalize(self, end_ns: int, worst_cost_ns: Callable[[str, str], int | None]) -> None:
+        """At the end of a run, settle what is still open and past its deadline.
+
+        A frame that never came is ``lost``; a job still waiting or running at the end is a
+        miss without finish, ``compute`` when its task's worst cost alone overruns the
+        deadline (``worst_cost_ns(node, task)``), else ``blocked``.
+        """
+        for key in sorted(self._pending):
+            entry = self._pending[key]
+            node, task, release_ns, deadline_ns, flags, t_k = entry
+            if deadline_ns >= end_ns:
+                continue
+            del self._pending[key]
+            if flags & _COUNTED:
+                continue
+            if flags & _RELEASED and not flags & _FINISHED:
+                cost = worst_cost_ns(node, task)
+                cause = "compute" if cost is not None and t_k + cost > deadline_ns else "blocked"
+                self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
+                                  None, cause))
+            else:
+                self._lost(key, entry)
+        self._order.clear()
 
     def _lost(self, key: tuple[int, int], entry: list) -> None:
-        node, task, release_ns, deadline_ns, counted = entry
-        if counted:
-            return  # the job's miss is already on record; its frame then never came
+        node, task, release_ns, deadline_ns = entry[:4]
         self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None, None, "lost"))

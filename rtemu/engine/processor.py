@@ -41,6 +41,8 @@ class Job:
     extra_ns : int
         Time on top of the op cost that the job always spends (frame I/O through the
         node's bus interface).
+    data : tuple
+        The job's inputs as captured at its release (the node's business).
     """
 
     cycle: int
@@ -52,6 +54,7 @@ class Job:
     work: Callable[[Job], np.ndarray]
     on_finish: Callable[[Job], None]
     extra_ns: int = 0
+    data: tuple = ()
     start_ns: int = -1
     finish_ns: int = -1
     cost_ns: int = 0
@@ -91,7 +94,10 @@ class Processor:
     period_ns, n_cycles : int
         Sampling period and run length, for utilisation per cycle.
     on_job : callable, optional
-        ``on_job(node, job)`` for every finished job (jobs.csv, trace).
+        ``on_job(node, job)`` for every finished job, before its outputs become visible
+        (jobs.csv, trace, bringing the medium up to the finish instant).
+    after_job : callable, optional
+        ``after_job()`` once the job's ``on_finish`` ran (the engine schedules the bus).
     """
 
     def __init__(
@@ -104,6 +110,7 @@ class Processor:
         period_ns: int,
         n_cycles: int,
         on_job: Callable[[str, Job], None] | None = None,
+        after_job: Callable[[], None] | None = None,
     ) -> None:
         self.env = env
         self.node = node
@@ -116,6 +123,7 @@ class Processor:
         #: Busy nanoseconds per sampling window [k T, (k + 1) T).
         self.busy_ns = np.zeros(max(int(n_cycles), 1) + 1, dtype=np.int64)
         self._on_job = on_job
+        self._after_job = after_job
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
         # the cost model runs once per distinct count, not once per job.
         self._costs: dict[tuple[int, ...], int] = {}
@@ -180,6 +188,8 @@ class Processor:
         if self._on_job is not None:
             self._on_job(self.node, job)
         job.on_finish(job)
+        if self._after_job is not None:
+            self._after_job()
         self._start_next()
 
     def _account_busy(self, start: int, finish: int) -> None:

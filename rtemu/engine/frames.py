@@ -1,0 +1,160 @@
+"""The engine's view of the frame database: which message carries what, per cycle.
+
+Messages are looked up by name in the scenario's DBC (``scenarios/rtemu.dbc`` by default) and
+encoded and decoded through :class:`rtemu.bus.FrameCodec`. The cycle counters in the frames are
+short (4 or 8 bits): a receiver recovers the full cycle number as the one nearest its own.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import can
+
+from rtemu.errors import ScenarioError
+
+if TYPE_CHECKING:
+    from rtemu.scenario import Scenario
+
+#: Period (in cycles) of the board status frames and of the heartbeats.
+STATUS_EVERY = 10
+HEARTBEAT_EVERY = 100
+#: CANopen-style heartbeat state "operational".
+HB_OPERATIONAL = 5
+
+
+def encoder_message(joint: int) -> str:
+    """Name of the frame carrying the encoder of ``joint``."""
+    return "ENC_A" if joint <= 3 else "ENC_B"
+
+
+def needed_messages(s: Scenario) -> list[str]:
+    """Every message a run of ``s`` sends, in identifier-independent order."""
+    joints = s.plant.active_joints
+    names = ["SYNC"]
+    names += sorted({encoder_message(j) for j in joints})
+    names += [f"VOLT_J{j}" for j in joints] + [f"SP_J{j}" for j in joints]
+    names += [f"STATUS_DSP{i + 1}" for i in range(len(s.boards))]
+    names += ["HB_HOST", "HB_PLANT"] + [f"HB_DSP{i + 1}" for i in range(len(s.boards))]
+    return names
+
+
+def check_dbc(s: Scenario) -> None:
+    """The scenario's DBC loads and defines every message the run needs (ScenarioError if not)."""
+    from rtemu.bus.codec import load_dbc
+
+    try:
+        db = load_dbc(s.bus.dbc)
+    except ValueError as exc:
+        raise ScenarioError(f"{s.path}: bus.dbc: expected a valid frame database, found "
+                            f"{str(s.bus.dbc)!r} ({exc})") from None
+    have = {m.name for m in db.messages}
+    missing = [n for n in needed_messages(s) if n not in have]
+    if missing:
+        raise ScenarioError(
+            f"{s.path}: bus.dbc: expected a frame database defining {', '.join(missing)} "
+            f"(needed by joints {list(s.plant.active_joints)} and {len(s.boards)} boards), "
+            f"found {str(s.bus.dbc)!r} without them"
+        )
+
+
+def frame_bytes_of(codec: Codec, name: str) -> int:
+    """Payload length in bytes of message ``name``."""
+    return int(codec.fc.message(name).length)
+
+
+def nearest_cycle(counter: int, ref: int, modulus: int) -> int:
+    """The cycle number congruent to ``counter`` modulo ``modulus`` nearest to ``ref``."""
+    half = modulus // 2
+    return ref + ((counter - ref + half) % modulus) - half
+
+
+class Codec:
+    """Encode and decode the frames of one run.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        For the DBC path and the active joints.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        from rtemu.bus.codec import FrameCodec
+
+        self.fc = FrameCodec(scenario.bus.dbc)
+        self.joints = scenario.plant.active_joints
+        groups: dict[str, list[int]] = {}
+        for j in self.joints:
+            groups.setdefault(encoder_message(j), []).append(j)
+        # encoder frames: (name, [(joint, signal)], every signal of the frame set to 0 first)
+        self._enc = []
+        for name in sorted(groups):
+            msg = self.fc.message(name)
+            base = {sig.name: 0 for sig in msg.signals}
+            self._enc.append((name, [(j, f"enc_{j}") for j in groups[name]], base))
+        self.modulus = {}
+        self.kind = {}
+        self.names_by_id = {}
+        for m in self.fc.db.messages:
+            cyc = next((sig for sig in m.signals if sig.name == "cycle"), None)
+            self.modulus[m.name] = 1 << cyc.length if cyc is not None else 0
+            self.names_by_id[m.frame_id] = m.name
+        for name, _, _ in self._enc:
+            self.kind[name] = "encoder"
+        for j in self.joints:
+            self.kind[f"SP_J{j}"] = "setpoint"
+            self.kind[f"VOLT_J{j}"] = "voltage"
+        self.kind["SYNC"] = "sync"
+        self.volt_id = {j: self.fc.message(f"VOLT_J{j}").frame_id for j in self.joints}
+        self.joint_of_volt_id = {v: j for j, v in self.volt_id.items()}
+        self.sp_joint = {f"SP_J{j}": j for j in self.joints}
+
+    def frame_id(self, name: str) -> int:
+        """Identifier of message ``name``."""
+        return self.fc.message(name).frame_id
+
+    def encoder_msgs(self, cycle: int, counts) -> list[can.Message]:
+        """The encoder frames of cycle k from the six encoder counts."""
+        out = []
+        for name, sigs, base in self._enc:
+            values = dict(base)
+            for j, sig in sigs:
+                values[sig] = int(counts[j - 1])
+            values["cycle"] = cycle % self.modulus[name]
+            out.append(self.fc.encode(name, values))
+        return out
+
+    def sync_msg(self, cycle: int) -> can.Message:
+        """SYNC of cycle k."""
+        return self.fc.encode("SYNC", {"cycle": cycle % self.modulus["SYNC"]})
+
+    def setpoint_msg(self, cycle: int, joint: int, q_ref: float, ff: float) -> can.Message:
+        """Setpoint of ``joint`` for cycle ``cycle``: reference position and feed-forward."""
+        name = f"SP_J{joint}"
+        return self.fc.encode(name, {"q_ref": q_ref, "ff": ff,
+                                     "cycle": cycle % self.modulus[name]})
+
+    def voltage_msg(self, cycle: int, joint: int, volts: float) -> can.Message:
+        """Voltage command of ``joint`` for cycle k."""
+        name = f"VOLT_J{joint}"
+        return self.fc.encode(name, {"dac": volts, "cycle": cycle % self.modulus[name]})
+
+    def status_msg(self, board: int, cycle: int, *, overrun=(0, 0), guard=(0, 0),
+                   misses: int = 0, loss=(0.0, 0.0)) -> can.Message:
+        """Status of board ``board`` (1-based)."""
+        name = f"STATUS_DSP{board}"
+        return self.fc.encode(name, {
+            "cycle": cycle % 256, "overrun_a": int(overrun[0]), "overrun_b": int(overrun[1]),
+            "guard_a": int(guard[0]), "guard_b": int(guard[1]), "misses": min(misses, 65535),
+            "loss_a": min(max(loss[0], 0.0), 0.065535),
+            "loss_b": min(max(loss[1], 0.0), 0.065535),
+        })
+
+    def heartbeat_msg(self, node: str) -> can.Message:
+        """Heartbeat of ``node`` (``HOST``, ``PLANT``, ``DSP1``...)."""
+        return self.fc.encode(f"HB_{node}", {"state": HB_OPERATIONAL})
+
+    def decode(self, msg: can.Message) -> tuple[str, str | None, dict]:
+        """``(name, kind, signals)``; kind is encoder, setpoint, voltage, sync or None."""
+        name, values = self.fc.decode(msg)
+        return name, self.kind.get(name), values

@@ -1,0 +1,329 @@
+"""The nodes of the emulated computer: the plant, the host and the DSP boards.
+
+Each node holds its own python-can bus object and talks to the others only through it (the
+plant node could as well run in another process on vcan0). The engine only wakes nodes up:
+at their timer instants (sampling, the host's fixed-rate release) and after frames reached
+their bus. Per cycle (design, "One sampling cycle"): the plant latches and sends the encoder
+frames; the host sends SYNC and its job computes the setpoints of the next cycle (the frame
+database's convention: setpoints for k + 1 travel during cycle k); a controller releases one job
+per joint once the joint's encoder frame and setpoint of the cycle are in; on finish it sends
+the joint's voltage frame; the plant applies it from its arrival, as the overrun policy says.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY, Codec, nearest_cycle
+from rtemu.engine.processor import Job, Processor
+
+
+class PlantNode:
+    """The PUMA 560 behind its encoders and DACs, on its own bus.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        The node's bus (filtered to the voltage frames).
+    sim : rtemu.plant.PlantSim
+        The plant simulation (nothing else touches it).
+    codec : Codec
+        Frame layout.
+    period_ns, deadline_ns : int
+        Sampling period and the voltage deadline D after each sampling instant.
+    policy : str
+        Overrun policy: ``hold`` drops a late voltage frame (the last on-time voltage stays),
+        ``apply-late`` and ``skip-next`` apply it when it arrives.
+    """
+
+    name = "plant"
+
+    def __init__(self, bus, sim, codec: Codec, *, period_ns: int, deadline_ns: int,
+                 policy: str) -> None:
+        self.bus = bus
+        self.sim = sim
+        self.codec = codec
+        self.period_ns = period_ns
+        self.deadline_ns = deadline_ns
+        self.hold = policy == "hold"
+        self.cycle = 0
+        self.dropped_late = 0
+        self.applied = 0
+        #: Optional observer of every voltage frame: fn(t_ns, joint, cycle, volts, applied).
+        self.on_voltage: Callable[[int, int, int, float, bool], None] | None = None
+
+    def sample(self, cycle: int, t_ns: int) -> None:
+        """Sampling instant t_k: integrate up to it, latch the encoders, send their frames."""
+        self.sim.advance(t_ns)
+        self.cycle = cycle
+        send = self.bus.send
+        for msg in self.codec.encoder_msgs(cycle, self.sim.encoders()):
+            send(msg)
+        if cycle % HEARTBEAT_EVERY == 0:
+            send(self.codec.heartbeat_msg("PLANT"))
+
+    def poll(self) -> None:
+        """Apply (or, under ``hold``, drop when late) every voltage frame that arrived."""
+        recv = self.bus.recv
+        codec = self.codec
+        while (msg := recv(timeout=0)) is not None:
+            name, kind, values = codec.decode(msg)
+            if kind != "voltage":
+                continue
+            joint = codec.joint_of_volt_id[msg.arbitration_id]
+            cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
+            t_ns = round(msg.timestamp * 1e9)
+            late = t_ns > cycle * self.period_ns + self.deadline_ns
+            volts = float(values["dac"])
+            apply = not (late and self.hold)
+            if apply:
+                self.sim.set_voltage(joint, volts, t_ns)
+                self.applied += 1
+            else:
+                self.dropped_late += 1
+            if self.on_voltage is not None:
+                self.on_voltage(t_ns, joint, cycle, volts, apply)
+
+
+class ControllerNode:
+    """A node that identifies and controls joints: a DSP board, or the host's own joints.
+
+    Parameters
+    ----------
+    name : str
+        Node name.
+    bus : can.BusABC
+        The node's bus.
+    processor : Processor
+        Its processor (jobs run there, in submission order).
+    codec : Codec
+        Frame layout.
+    joints : tuple of int
+        Joints this node identifies and controls (rows of ``work``, in this order).
+    work : rtemu.engine.work.JointWork
+        The compiled state arrays and kernel of those joints.
+    period_ns, deadline_ns : int
+        Sampling period and voltage deadline.
+    policy : str
+        Overrun policy (``skip-next`` makes the node skip the next release of a late joint).
+    job_extra_ns : int
+        Frame handling of one joint job (its encoder and setpoint frames in, its voltage out).
+    status_extra_ns : int
+        Frame handling of a status or heartbeat frame, charged to the job that sends it.
+    monitor : DeadlineMonitor
+        Told about releases and skipped releases.
+    board : int
+        1-based board number for the status and heartbeat frames (0: the host).
+    """
+
+    def __init__(self, name: str, bus, processor: Processor, codec: Codec, *,
+                 joints: tuple[int, ...], work, period_ns: int, deadline_ns: int, policy: str,
+                 job_extra_ns: int, status_extra_ns: int, monitor, board: int) -> None:
+        self.name = name
+        self.bus = bus
+        self.processor = processor
+        self.codec = codec
+        self.joints = joints
+        self.row = {j: i for i, j in enumerate(joints)}
+        self.work = work
+        self.period_ns = period_ns
+        self.deadline_ns = deadline_ns
+        self.skip_next = policy == "skip-next"
+        self.job_extra_ns = job_extra_ns
+        self.status_extra_ns = status_extra_ns
+        self.monitor = monitor
+        self.board = board
+        n = len(joints)
+        self.enc_cycle = [-1] * n
+        self.enc_counts = [0] * n
+        self.sp = [dict() for _ in range(n)]  # row -> {cycle: (q_ref, ff)}
+        self.released = [-1] * n
+        self.skip = [False] * n
+        self.overrun = [False] * n
+        self.misses = 0
+        self.cycle = 0
+        self._batch: set[int] = set()  # rows already computed by the running batch
+        self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
+
+    # --- inputs -------------------------------------------------------------------------
+
+    def poll(self) -> None:
+        """Take in the frames that arrived; release the joint jobs whose inputs are complete."""
+        recv = self.bus.recv
+        while (msg := recv(timeout=0)) is not None:
+            self.take(msg)
+
+    def take(self, msg) -> None:
+        """Handle one received frame."""
+        codec = self.codec
+        name, kind, values = codec.decode(msg)
+        if kind == "encoder":
+            cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
+            self.cycle = max(self.cycle, cycle)
+            for joint, i in self.row.items():
+                sig = f"enc_{joint}"
+                if sig in values:
+                    self.enc_cycle[i] = cycle
+                    self.enc_counts[i] = int(values[sig])
+                    self._try_release(i, cycle)
+        elif kind == "setpoint":
+            i = self.row.get(codec.sp_joint[name])
+            if i is not None:
+                cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
+                self.sp[i][cycle] = (float(values["q_ref"]), float(values["ff"]))
+                self._try_release(i, self.enc_cycle[i])
+        elif kind == "sync":
+            cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
+            self.cycle = max(self.cycle, cycle)
+
+    def local_setpoint(self, joint: int, cycle: int, q_ref: float, ff: float) -> None:
+        """A setpoint computed on this node (the host's own joints): no frame needed."""
+        i = self.row[joint]
+        self.sp[i][cycle] = (q_ref, ff)
+        self._try_release(i, self.enc_cycle[i])
+
+    def _try_release(self, i: int, cycle: int) -> None:
+        if cycle < 0 or self.enc_cycle[i] != cycle or self.released[i] >= cycle:
+            return
+        sp = self.sp[i].pop(cycle, None)
+        if sp is None:
+            return
+        for old in [c for c in self.sp[i] if c < cycle]:
+            del self.sp[i][old]
+        self.released[i] = cycle
+        joint = self.joints[i]
+        now = self.processor.env.now
+        if self.skip[i]:
+            # skip-next: this joint's previous job finished late; drop this release to catch up
+            self.skip[i] = False
+            self.monitor.skip(cycle, joint)
+            return
+        self.monitor.released(cycle, joint, now)
+        t_k = cycle * self.period_ns
+        extra = self.job_extra_ns
+        if i == len(self.joints) - 1 and self.board:
+            if cycle % STATUS_EVERY == 0:
+                extra += self.status_extra_ns
+            if cycle % HEARTBEAT_EVERY == 0:
+                extra += self.status_extra_ns
+        self.processor.submit(Job(
+            cycle=cycle, task=f"j{joint}", joint=joint, cycle_start_ns=t_k, release_ns=now,
+            deadline_ns=t_k + self.deadline_ns, work=self._work, on_finish=self._finish,
+            extra_ns=extra, data=(self.enc_counts[i], sp[0], sp[1]),
+        ))
+
+    # --- the jobs -----------------------------------------------------------------------
+
+    def _work(self, job: Job) -> np.ndarray:
+        """Start of a joint job: compute it together with the jobs of the same cycle queued
+        right behind it on this processor (one compiled call); their results wait for their
+        own start and finish instants."""
+        i = self.row[job.joint]
+        if i in self._batch:
+            self._batch.discard(i)
+            return self.work.ops[i]
+        work = self.work
+        jobs = [job]
+        for queued in self.processor.queue:
+            if queued.joint is None or queued.cycle != job.cycle or queued.work != self._work \
+                    or self.row[queued.joint] == i:
+                break
+            jobs.append(queued)
+        rows = [self.row[j.joint] for j in jobs]
+        for r, j in zip(rows, jobs, strict=True):
+            work.counts[r], work.r[r], work.u_ff[r] = j.data
+        lo, hi = min(rows), max(rows) + 1
+        if hi - lo == len(rows):
+            work.run(lo, hi)
+        else:  # rows not contiguous: one call per job, in queue order
+            for r in rows:
+                work.run(r, r + 1)
+        self._batch.update(rows[1:])
+        return work.ops[i]
+
+    def _finish(self, job: Job) -> None:
+        i = self.row[job.joint]
+        work = self.work
+        late = job.finish_ns > job.deadline_ns
+        if late:
+            self.misses += 1
+            self.overrun[i] = True
+            if self.skip_next:
+                self.skip[i] = True
+        if work.switched[i]:
+            self.guard_log.append((job.cycle, job.joint, bool(work.active[i])))
+        send = self.bus.send
+        send(self.codec.voltage_msg(job.cycle, job.joint, float(work.u[i])))
+        if i == len(self.joints) - 1 and self.board:
+            if job.cycle % STATUS_EVERY == 0:
+                n = work.updates
+                loss = [float(np.sqrt(work.loss[r] / max(n[r], 1))) for r in range(work.n)]
+                guard = [bool(a) for a in work.active]
+                send(self.codec.status_msg(
+                    self.board, job.cycle, overrun=[*self.overrun, False][:2],
+                    guard=[*guard, False][:2], misses=self.misses, loss=[*loss, 0.0][:2]))
+                self.overrun = [False] * len(self.joints)
+            if job.cycle % HEARTBEAT_EVERY == 0:
+                send(self.codec.heartbeat_msg(f"DSP{self.board}"))
+
+
+class HostNode(ControllerNode):
+    """The 80386 host: SYNC and the fixed-rate setpoint job; joints of its own when assigned.
+
+    Parameters
+    ----------
+    ref_q : ndarray, shape (n_cycles + 1, 6)
+        The trajectory table the host holds (position reference per cycle and joint).
+    host_job : callable
+        ``host_job(k, ops) -> q_ref``: the compiled setpoint computation for cycle k.
+    host_extra_ns : int
+        Frame handling of the host job (SYNC and the setpoint frames).
+    remote_joints : tuple of int
+        Joints on the boards, whose setpoints go out as frames.
+    """
+
+    def __init__(self, name: str, bus, processor: Processor, codec: Codec, *, host_job,
+                 host_extra_ns: int, remote_joints: tuple[int, ...], all_joints, **kw) -> None:
+        super().__init__(name, bus, processor, codec, board=0, **kw)
+        self.host_job = host_job
+        self.host_extra_ns = host_extra_ns
+        self.remote = remote_joints
+        self.all_joints = tuple(all_joints)
+        self.status: dict[int, dict] = {}
+
+    def release(self, cycle: int, t_ns: int) -> None:
+        """The host's timer at t_k: SYNC out, then the setpoint job."""
+        self.bus.send(self.codec.sync_msg(cycle))
+        if cycle % HEARTBEAT_EVERY == 0:
+            self.bus.send(self.codec.heartbeat_msg("HOST"))
+        self.processor.submit(Job(
+            cycle=cycle, task="host", joint=None, cycle_start_ns=t_ns, release_ns=t_ns,
+            deadline_ns=t_ns + self.period_ns, work=self._host_work, on_finish=self._host_done,
+            extra_ns=self.host_extra_ns,
+        ))
+
+    def _host_work(self, job: Job) -> np.ndarray:
+        # cycle 0 also needs its own setpoints (there is no cycle -1 to have sent them)
+        targets = (0, 1) if job.cycle == 0 else (job.cycle + 1,)
+        ops = np.zeros(5, dtype=np.int64)
+        job.data = tuple((k, self.host_job(k, ops)) for k in targets)
+        return ops
+
+    def _host_done(self, job: Job) -> None:
+        for k, q_ref in job.data:
+            for joint, q in zip(self.all_joints, q_ref, strict=True):
+                if joint in self.row:
+                    self.local_setpoint(joint, k, float(q), 0.0)
+                else:
+                    self.bus.send(self.codec.setpoint_msg(k, joint, float(q), 0.0))
+
+    def take(self, msg) -> None:
+        """Host frames: board status, and the encoders of its own joints."""
+        name = self.codec.names_by_id.get(msg.arbitration_id, "")
+        if name.startswith("STATUS_DSP"):
+            self.status[int(name[10:])] = self.codec.decode(msg)[2]
+            return
+        if self.joints:
+            super().take(msg)

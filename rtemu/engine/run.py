@@ -1,0 +1,339 @@
+"""The run loop: one scenario, cycle by cycle, in emulated time, with its run directory.
+
+:class:`Emulation` builds the computer (:mod:`rtemu.engine.system`), drives the event queue,
+the medium and the nodes, watches deadlines, and writes the outputs as it goes. The engine's
+own instrumentation (tracking error from the plant's exact state, bus statistics, the voltage
+deadline check on delivered frames) observes; it never passes data between nodes.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rtemu.engine import system
+from rtemu.engine.core import PRIO_BUS, PRIO_SAMPLE, Environment
+from rtemu.engine.frames import Codec, frame_bytes_of, nearest_cycle
+from rtemu.engine.monitor import DeadlineMonitor, Miss
+from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
+from rtemu.engine.processor import Job, Processor
+from rtemu.errors import RunInterrupted
+from rtemu.scenario import Scenario
+
+_channels = itertools.count()
+
+
+class Emulation:
+    """One run of a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The validated scenario.
+    out : Path, optional
+        Run directory; nothing is written without one.
+    progress : callable, optional
+        ``progress(cycle, n_cycles)`` every ``progress_every`` cycles (also where the logs are
+        flushed); may raise KeyboardInterrupt to stop the run cleanly.
+    progress_every : int
+        Cycles between progress calls.
+    env : Environment, optional
+        The event queue; pass a :class:`~rtemu.engine.rt.RealtimeEnvironment` for live pacing.
+    """
+
+    def __init__(self, scenario: Scenario, *, out: Path | None = None,
+                 progress: Callable[[int, int], None] | None = None, progress_every: int = 100,
+                 env: Environment | None = None) -> None:
+        from rtemu.bus.medium import Medium
+        from rtemu.engine.work import _host_setpoints
+        from rtemu.plant import PlantSim
+        from rtemu.report.rundir import RunDirectory
+
+        s = self.scenario = scenario
+        self.env = env if env is not None else Environment()
+        self.period = s.period_ns
+        self.deadline = s.deadline_ns
+        self.n_cycles = s.n_cycles
+        self.progress = progress
+        self.progress_every = max(1, int(progress_every))
+        self.codec = codec = Codec(s)
+        self.out = Path(out) if out is not None else None
+        names = [n.name for n in s.nodes]
+        self.rundir = RunDirectory(self.out, tracks=[*names, "bus"]) if self.out else None
+        self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period)
+
+        # --- plant --------------------------------------------------------------------
+        robot = self.robot = system.make_robot(s)
+        self.ref_q = system.reference(s)
+        q0 = self.ref_q[0].copy()
+        self.sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns,
+                            active_joints=s.plant.active_joints)
+
+        # --- bus ----------------------------------------------------------------------
+        channel = "rtemu0"
+        from rtemu.bus.medium import open_media
+
+        taken = {m.channel for m in open_media()}
+        while channel in taken:
+            channel = f"rtemu{next(_channels) + 1}"
+        self.medium = Medium(system.make_timing(s), channel=channel, seed=s.seed,
+                             drop_prob=s.bus.drop_rate, error_prob=s.bus.bit_error_rate)
+        try:
+            self._build_nodes(s, robot, q0, codec, _host_setpoints)
+        except BaseException:
+            self.medium.close()
+            raise
+        if self.out is not None:
+            self.medium.log_to(str(self.out / s.bus.log))
+        if s.bus.mirror_interface is not None:
+            self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
+        self.medium.add_listener(self._on_delivery)
+
+        # --- instrumentation ----------------------------------------------------------
+        self._bus_times: set[int] = set()
+        self._dirty: list[object] = []
+        self.frames = 0
+        self.dropped = 0
+        self.worst_latency = 0
+        self.bus_busy = np.zeros(self.n_cycles + 1, dtype=np.int64)
+        active = s.plant.active_joints
+        self.err_sq = np.zeros(6)
+        self.err_max = np.zeros(6)
+        self.worst_chain = dict.fromkeys(active)
+        self.cycles_done = 0
+        self.worst_lateness: int | None = None
+        self.wall_s = 0.0
+        self.complete = False
+
+    # --- set-up -----------------------------------------------------------------------
+
+    def _build_nodes(self, s: Scenario, robot, q0, codec: Codec, host_kernel) -> None:
+        env, medium = self.env, self.medium
+        self.plant = PlantNode(
+            medium.bus("plant", can_filters=system.filters(list(codec.volt_id.values()))),
+            self.sim, codec, period_ns=self.period, deadline_ns=self.deadline,
+            policy=s.overrun)
+        self.processors: dict[str, Processor] = {}
+        self.controllers: list[ControllerNode] = []
+        self.structures: dict[int, str] = {}
+        enc_len = frame_bytes_of(codec, "ENC_A")
+        for index, spec in enumerate(s.nodes):
+            model = system.processor_model(spec)
+            proc = Processor(env, spec.name, model, monitor=self.monitor,
+                             period_ns=self.period, n_cycles=self.n_cycles,
+                             on_job=self._on_job, after_job=self._kick)
+            self.processors[spec.name] = proc
+            work = None
+            if spec.joints:
+                work, structures = system.make_work(s, spec.joints, robot, q0)
+                for j, st in zip(spec.joints, structures, strict=True):
+                    self.structures[j] = str(st)
+            job_extra = (model.frame_ns(enc_len) + model.frame_ns(frame_bytes_of(codec, "SP_J1"))
+                         + model.frame_ns(frame_bytes_of(codec, "VOLT_J1")))
+            common = dict(joints=spec.joints, work=work, period_ns=self.period,
+                          deadline_ns=self.deadline, policy=s.overrun, job_extra_ns=job_extra,
+                          status_extra_ns=model.frame_ns(8), monitor=self.monitor)
+            if index == 0:
+                remote = tuple(j for j in s.plant.active_joints if j not in spec.joints)
+                cols = np.array([j - 1 for j in s.plant.active_joints], dtype=np.int64)
+                ref = self.ref_q
+
+                def host_job(k, ops, cols=cols, ref=ref):
+                    out = np.empty(len(cols))
+                    host_kernel(k, ref, cols, out, ops)
+                    return out
+
+                host_extra = model.frame_ns(frame_bytes_of(codec, "SYNC")) + len(remote) * \
+                    model.frame_ns(frame_bytes_of(codec, "SP_J1"))
+                bus = medium.bus(spec.name, can_filters=system.filters(
+                    system.receive_ids(codec, s, spec.joints, host=True)))
+                node = HostNode(spec.name, bus, proc, codec, host_job=host_job,
+                                host_extra_ns=host_extra, remote_joints=remote,
+                                all_joints=s.plant.active_joints, **common)
+                self.host = node
+            else:
+                bus = medium.bus(spec.name, can_filters=system.filters(
+                    system.receive_ids(codec, s, spec.joints, host=False)))
+                node = ControllerNode(spec.name, bus, proc, codec, board=index, **common)
+            self.controllers.append(node)
+        # which nodes to poll after a frame with a given identifier was delivered
+        self.route: dict[int, list] = {}
+        nodes = [self.plant, *self.controllers]
+        for node in nodes:
+            for flt in node.bus.filters or []:
+                self.route.setdefault(flt["can_id"], []).append(node)
+        self.owner = {j: n.name for n in self.controllers for j in n.joints}
+
+    # --- the loop ---------------------------------------------------------------------
+
+    def _sample(self) -> None:
+        env = self.env
+        t = env.now
+        k = t // self.period
+        self._advance_bus(t)
+        self.monitor.sweep(t)
+        for j in self.scenario.plant.active_joints:
+            self.monitor.expect(k, j, self.owner[j], f"j{j}", t, t + self.deadline)
+        self.plant.sample(k, t)
+        q = self.sim.state().q
+        err = np.abs(self.ref_q[k] - q)
+        self.err_sq += err * err
+        np.maximum(self.err_max, err, out=self.err_max)
+        self.host.release(k, t)
+        self.cycles_done = k + 1
+        if k + 1 < self.n_cycles:
+            env.schedule(t + self.period, PRIO_SAMPLE, self._sample)
+        self._kick()
+        if self.progress is not None and (k + 1) % self.progress_every == 0:
+            if self.rundir is not None:
+                self.rundir.flush()
+            self.progress(k + 1, self.n_cycles)
+
+    def _advance_bus(self, t: int) -> None:
+        self.medium.advance(t)
+        if self._dirty:
+            dirty, self._dirty = self._dirty, []
+            for node in dirty:
+                node.poll()
+
+    def _bus_event(self) -> None:
+        t = self.env.now
+        self._bus_times.discard(t)
+        self._advance_bus(t)
+        self._kick()
+
+    def _kick(self) -> None:
+        nxt = self.medium.next_completion_ns()
+        if nxt is not None and nxt not in self._bus_times:
+            self._bus_times.add(nxt)
+            self.env.schedule(max(nxt, self.env.now), PRIO_BUS, self._bus_event)
+
+    # --- observers ----------------------------------------------------------------------
+
+    def _on_delivery(self, d) -> None:
+        msg = d.msg
+        ident = msg.arbitration_id
+        self.frames += 1
+        if d.queued_ns >= 0 and d.end_ns - d.queued_ns > self.worst_latency:
+            self.worst_latency = d.end_ns - d.queued_ns
+        self._busy(d.start_ns, d.end_ns)
+        if d.dropped:
+            self.dropped += 1
+        else:
+            for node in self.route.get(ident, ()):
+                if node not in self._dirty:
+                    self._dirty.append(node)
+        joint = self.codec.joint_of_volt_id.get(ident)
+        if joint is not None:
+            name, values = self.codec.fc.decode(msg)
+            k = nearest_cycle(int(values["cycle"]), d.end_ns // self.period,
+                              self.codec.modulus[name])
+            if not d.dropped:
+                self.monitor.frame_arrived(k, joint, d.end_ns)
+                chain = d.end_ns - k * self.period
+                worst = self.worst_chain[joint]
+                if worst is None or chain > worst:
+                    self.worst_chain[joint] = chain
+        if self.rundir is not None:
+            name = self.codec.names_by_id.get(ident, hex(ident))
+            self.rundir.trace.span(
+                "bus", name, d.start_ns, d.end_ns,
+                f'{{"sender":"{d.sender}","queued_ns":{d.queued_ns},"data":"{msg.data.hex()}",'
+                f'"attempts":{d.attempts},"dropped":{str(d.dropped).lower()}}}')
+
+    def _busy(self, start: int, end: int) -> None:
+        period = self.period
+        k = start // period
+        last = len(self.bus_busy) - 1
+        while start < end and k <= last:
+            edge = (k + 1) * period
+            stop = end if end < edge else edge
+            self.bus_busy[k] += stop - start
+            start = stop
+            k += 1
+
+    def _on_job(self, node: str, job: Job) -> None:
+        self._advance_bus(job.finish_ns)
+        if self.rundir is not None:
+            self.rundir.job(node, job.task, job.cycle, job.joint, job.release_ns, job.start_ns,
+                            job.finish_ns, job.ops, job.cost_ns)
+            self.rundir.trace.span(
+                node, job.task, job.start_ns, job.finish_ns,
+                f'{{"cycle":{job.cycle},"release_ns":{job.release_ns},'
+                f'"mul":{job.ops[0]},"add":{job.ops[1]},"div":{job.ops[2]}}}')
+
+    def _on_miss(self, miss: Miss) -> None:
+        if miss.lateness_ns is not None and (self.worst_lateness is None
+                                             or miss.lateness_ns > self.worst_lateness):
+            self.worst_lateness = miss.lateness_ns
+        if self.rundir is not None:
+            self.rundir.miss(miss.as_dict())
+            t = miss.finish_ns if miss.finish_ns is not None else miss.deadline_ns
+            self.rundir.trace.instant(miss.node if miss.cause != "bus" else "bus",
+                                      f"miss {miss.task} ({miss.cause})", t, miss.as_dict())
+
+    # --- running ------------------------------------------------------------------------
+
+    def run(self) -> dict[str, Any]:
+        """Run to the end (or until interrupted); return the summary.
+
+        Raises
+        ------
+        RunInterrupted
+            On Ctrl-C (KeyboardInterrupt): the logs are flushed and closed and summary.json
+            says ``complete: false``.
+        """
+        wall0 = time.perf_counter()
+        if self.rundir is not None:
+            self.rundir.write_summary(self.summary())
+        interrupted = False
+        try:
+            self.env.schedule(0, PRIO_SAMPLE, self._sample)
+            self.env.run(until=self.n_cycles * self.period)
+            self._advance_bus(self.env.now)
+            self.monitor.finalize(self.n_cycles * self.period, self._worst_cost)
+            self.complete = True
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            self.wall_s = time.perf_counter() - wall0
+            self.close()
+        summary = self.summary()
+        if self.rundir is not None:
+            self.rundir.write_summary(summary)
+        if interrupted:
+            raise RunInterrupted(
+                f"run of {self.scenario.name} interrupted after {self.cycles_done} of "
+                f"{self.n_cycles} cycles" + (f"; logs in {self.out}" if self.out else ""))
+        return summary
+
+    def _worst_cost(self, node: str, task: str) -> int | None:
+        stats = self.processors[node].stats.get(task)
+        return None if stats is None else stats.worst_cost_ns
+
+    def close(self) -> None:
+        """Close the medium (logs, mirrors, node buses) and the run directory writers."""
+        try:
+            if not self.medium.closed:
+                self.medium.close()
+        finally:
+            if self.rundir is not None:
+                self.rundir.close()
+
+    # --- the summary ----------------------------------------------------------------------
+
+    def summary(self) -> dict[str, Any]:
+        """The summary.json content (schema in the issue; more keys added)."""
+        from rtemu.engine.summary import build_summary
+
+        return build_summary(self)
+
+
+def run_scenario(scenario: Scenario, **kwargs) -> dict[str, Any]:
+    """Build and run an :class:`Emulation`; return its summary."""
+    return Emulation(scenario, **kwargs).run()

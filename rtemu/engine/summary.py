@@ -1,0 +1,88 @@
+"""The summary of a run (summary.json): verdict, nodes, bus, joints, from an Emulation's state."""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from rtemu.engine.run import Emulation
+
+
+def build_summary(emu: Emulation) -> dict[str, Any]:
+    """The summary of ``emu`` as it stands (complete or not)."""
+    s = emu.scenario
+    n = emu.cycles_done
+    mon = emu.monitor
+    nodes = {}
+    for spec in s.nodes:
+        proc = emu.processors[spec.name]
+        mean, peak = proc.utilization(n)
+        nodes[spec.name] = {
+            "processor": proc.model.name,
+            "utilization_mean": mean,
+            "utilization_max": peak,
+            "tasks": {
+                task: {
+                    "jobs": st.jobs,
+                    "worst_response_ns": st.worst_response_ns,
+                    "mean_response_ns": st.mean_response_ns,
+                    "worst_cost_ns": st.worst_cost_ns,
+                    "misses": st.misses,
+                }
+                for task, st in proc.stats.items()
+            },
+        }
+    load = emu.bus_busy[:n] / emu.period if n else emu.bus_busy[:1] * 0.0
+    bus = {
+        "timing": s.bus.timing,
+        "load_mean": float(load.mean()) if n else 0.0,
+        "load_max": float(load.max()) if n else 0.0,
+        "worst_frame_latency_ns": int(emu.worst_latency),
+        "frames": int(emu.frames),
+        "dropped": int(emu.dropped),
+        "late_voltages_dropped_by_plant": int(emu.plant.dropped_late),
+    }
+    joints = {}
+    for node in emu.controllers:
+        work = node.work
+        for i, j in enumerate(node.joints):
+            rms = math.sqrt(emu.err_sq[j - 1] / n) if n else 0.0
+            switches = [(c, a) for c, jj, a in node.guard_log if jj == j]
+            joints[str(j)] = {
+                "controller": node.name,
+                "structure": emu.structures[j],
+                "law": s.control.law,
+                "rms_tracking_error_rad": rms,
+                "max_tracking_error_rad": float(emu.err_max[j - 1]),
+                "final_loss": float(work.loss[i]),
+                "updates": int(work.updates[i]),
+                "worst_chain_ns": emu.worst_chain[j],
+                "adaptive_at_end": bool(work.active[i]) if s.control.law == "stpp" else None,
+                "guard_switches": [{"cycle": c, "adaptive": a} for c, a in switches[:20]],
+                "guard_switch_count": len(switches),
+            }
+    chains = [v for v in emu.worst_chain.values() if v is not None]
+    return {
+        "scenario": s.name,
+        "description": s.description,
+        "complete": bool(emu.complete),
+        "seed": s.seed,
+        "period_ns": s.period_ns,
+        "deadline_ns": s.deadline_ns,
+        "overrun": s.overrun,
+        "emulated_s": n * s.period_ns / 1e9,
+        "wall_s": emu.wall_s,
+        "cycles": n,
+        "cycles_planned": s.n_cycles,
+        "verdict": "meets" if mon.count == 0 else "misses",
+        "misses": mon.count,
+        "misses_by_cause": dict(mon.by_cause),
+        "skipped_releases": mon.skipped,
+        "worst_lateness_ns": emu.worst_lateness,
+        "worst_chain_ns": max(chains) if chains else None,
+        "nodes": nodes,
+        "bus": bus,
+        "joints": joints,
+        "plant_limit_events": len(emu.sim.events),
+    }

@@ -1,0 +1,131 @@
+"""Building the emulated computer of a scenario: timing model, plant, processors and nodes.
+
+Everything here is set-up (done once, before the first event); the run loop is in
+:mod:`rtemu.engine.run`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rtemu.engine.frames import Codec, encoder_message
+from rtemu.errors import ScenarioError
+from rtemu.scenario import Scenario, load_model
+
+
+def make_timing(s: Scenario):
+    """The bus timing model the scenario names."""
+    from rtemu.bus.timing import BackplaneTiming, CanFdTiming, CanTiming, IdealTiming
+
+    b = s.bus
+    if b.timing == "backplane":
+        return BackplaneTiming.from_firmware_model(b.backplane)
+    if b.timing == "can":
+        return CanTiming(b.bitrate, stuffing=b.stuffing)
+    if b.timing == "canfd":
+        return CanFdTiming(b.bitrate, b.data_bitrate, stuffing=b.stuffing)
+    return IdealTiming()
+
+
+def worst_timing(s: Scenario):
+    """The timing model with worst-case stuffing (what the static budget assumes)."""
+    from rtemu.bus.timing import CanFdTiming, CanTiming
+
+    b = s.bus
+    if b.timing == "can":
+        return CanTiming(b.bitrate, stuffing="worst")
+    if b.timing == "canfd":
+        return CanFdTiming(b.bitrate, b.data_bitrate, stuffing="worst")
+    return make_timing(s)
+
+
+def make_robot(s: Scenario):
+    """The PUMA 560 with the scenario's payload and parameter overrides."""
+    from rtemu.plant import Puma560
+
+    try:
+        return Puma560(payload_kg=s.plant.payload_kg, **dict(s.plant.overrides))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{s.path}: plant.overrides: expected valid PUMA 560 parameter "
+                            f"overrides, found {dict(s.plant.overrides)!r} ({exc})") from None
+
+
+def reference(s: Scenario) -> np.ndarray:
+    """Position reference per cycle, shape (n_cycles + 2, 6): row k is the setpoint of cycle k."""
+    from rtemu.plant.trajectory import trajectory, trajectory_from_csv
+
+    n = s.n_cycles + 2
+    if s.plant.trajectory == "file":
+        traj = trajectory_from_csv(s.plant.trajectory_file)
+        t = np.arange(n, dtype=np.float64) * s.period_ns
+        q = np.empty((n, 6))
+        for j in range(6):
+            q[:, j] = np.interp(t, traj.t_ns.astype(np.float64), traj.q[:, j])
+        return q
+    traj = trajectory(s.plant.trajectory, joints=s.plant.active_joints,
+                      duration_s=(n - 1) * s.period_ns / 1e9, dt_ns=s.period_ns)
+    return np.ascontiguousarray(traj.q[:n])
+
+
+def make_work(s: Scenario, joints: tuple[int, ...], robot, q0: np.ndarray):
+    """The compiled state of one controller node's joints."""
+    from rtemu.engine.work import JointWork
+    from rtemu.ident import make_structure
+    from rtemu.plant.robot import drive_table
+
+    specs = [s.ident_for(j) for j in joints]
+    structures = [make_structure(p.structure, na=p.na, nb=p.nb, nc=p.nc, nk=p.nk, m=p.m)
+                  for p in specs]
+    idx = [j - 1 for j in joints]
+    cpr = robot.counts_per_rad
+    D = drive_table(robot)
+    dac_range = float(robot.param("dac_range")[0])
+    drive = (D[0, 0], D[0, 1], D[0, 2], dac_range)
+    kp_all, kd_all = gains(s, robot, q0)
+    stpp = None
+    if s.control.law == "stpp":
+        from rtemu.control.stpp import SelfTuningPolePlacement
+
+        stpp = [SelfTuningPolePlacement(p.na, p.nb, p.nk, period_s=s.period_ns / 1e9,
+                                        wn=s.control.stpp_bandwidth_rad_s,
+                                        warmup=s.control.stpp_warmup, u_max=dac_range)
+                for p in specs]
+    return JointWork(
+        structures, [p.forgetting for p in specs], [p.p0 for p in specs],
+        1.0 / cpr[idx], period_ns=s.period_ns, drive=drive, law=s.control.law,
+        kp=kp_all[idx], kd=kd_all[idx], stpp=stpp,
+    ), structures
+
+
+def gains(s: Scenario, robot, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """PD gains of joints 1..6: the scenario's, or placed at 3 Hz, damping 0.8 at the start pose
+    (:func:`rtemu.control.pd.pd_gains`; the gains carry the drive's sign)."""
+    from rtemu.control.pd import pd_gains
+
+    inertia = np.diag(robot.inertia(q0)).copy()
+    kp, kd = pd_gains(inertia, robot.volts_per_newton_metre)
+    if s.control.kp:
+        kp = np.array(s.control.kp) * np.sign(robot.volts_per_newton_metre)
+    if s.control.kd:
+        kd = np.array(s.control.kd) * np.sign(robot.volts_per_newton_metre)
+    return kp, kd
+
+
+def filters(ids: list[int]) -> list[dict]:
+    """python-can acceptance filters for exactly these 11-bit identifiers."""
+    return [{"can_id": i, "can_mask": 0x7FF, "extended": False} for i in sorted(set(ids))]
+
+
+def receive_ids(codec: Codec, s: Scenario, joints: tuple[int, ...], *, host: bool) -> list[int]:
+    """Identifiers a controller node listens to."""
+    ids = [codec.frame_id(encoder_message(j)) for j in joints]
+    if host:
+        ids += [codec.frame_id(f"STATUS_DSP{i + 1}") for i in range(len(s.boards))]
+    else:
+        ids += [codec.frame_id(f"SP_J{j}") for j in joints] + [codec.frame_id("SYNC")]
+    return ids
+
+
+def processor_model(node):
+    """The cost model of a node's processor at its clock."""
+    return load_model(node.processor, node.clock_mhz, where=f"node {node.name}")

@@ -1,0 +1,209 @@
+"""Scenario loading: the shipped files, overrides, and one table of bad files and their messages."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from rtemu.errors import ScenarioError
+from rtemu.scenario import load_scenario, scenario_names, with_overrides
+
+SHIPPED = ["can-1mbit", "host-only", "ident-5ms", "paper-1ms", "paper-6joint"]
+
+BASE = """\
+name = "t"
+period_us = 1000
+duration_s = 0.01
+seed = 3
+overrun = "hold"
+
+[plant]
+active_joints = [1, 2, 3]
+trajectory = "slow"
+
+[host]
+processor = "i386-387"
+
+[[board]]
+name = "dsp1"
+processor = "upd77230"
+joints = [1, 2]
+
+[[board]]
+name = "dsp2"
+processor = "upd77230"
+joints = [3]
+
+[identification]
+structure = "varmax"
+forgetting = 0.95
+
+[control]
+law = "pd"
+
+[bus]
+timing = "backplane"
+"""
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "bad.toml"
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def test_shipped_scenarios_are_listed_and_load() -> None:
+    assert scenario_names() == SHIPPED
+    for name in SHIPPED:
+        s = load_scenario(name)
+        assert s.name == name
+        assert s.period_ns in (1_000_000, 5_000_000)
+        assert sorted(j for n in s.nodes for j in n.joints) == list(s.plant.active_joints)
+
+
+def test_paper_1ms_is_the_papers_system() -> None:
+    s = load_scenario()
+    assert s.name == "paper-1ms"
+    assert s.period_ns == s.deadline_ns == 1_000_000
+    assert [b.processor for b in s.boards] == ["upd77230"] * 3
+    assert [b.joints for b in s.boards] == [(1,), (2,), (3,)]
+    assert s.host.processor == "i386-387" and s.bus.timing == "backplane"
+    spec = s.ident_for(2)
+    assert (spec.structure, spec.na, spec.nb, spec.nc, spec.m) == ("varmax", 2, 2, 2, 2)
+
+
+def test_base_file_is_valid(tmp_path: Path) -> None:
+    s = load_scenario(_write(tmp_path, BASE))
+    assert s.n_cycles == 10 and s.seed == 3
+    assert s.controller_of(2).name == "dsp1"
+
+
+def test_per_joint_identification_override(tmp_path: Path) -> None:
+    s = load_scenario(_write(tmp_path, BASE + '\n[identification.joint.3]\nstructure = "arma"\n'))
+    assert s.ident_for(3).structure == "arma" and s.ident_for(1).structure == "varmax"
+
+
+def test_overrides_win_over_the_file(tmp_path: Path) -> None:
+    s = with_overrides(load_scenario(_write(tmp_path, BASE)), duration_s=0.5, seed=9)
+    assert (s.duration_s, s.seed, s.n_cycles) == (0.5, 9, 500)
+    with pytest.raises(ScenarioError, match="duration: expected at least one period"):
+        with_overrides(s, duration_s=1e-6)
+
+
+def _sub(old: str, new: str):
+    def edit(text: str) -> str:
+        assert old in text, old
+        return text.replace(old, new, 1)
+    return edit
+
+
+def _add(extra: str):
+    return lambda text: text + extra
+
+
+# (edit of BASE, key path named in the message, what the message says was expected / found)
+BAD = [
+    (lambda text: "colour = 1\n" + text, "colour", "unknown key 'colour'"),
+    (_sub("[plant]\n", "[plant]\nwheels = 4\n"), "plant.wheels", "unknown key"),
+    (_sub("[bus]\n", "[bus]\nspeed = 2\n"), "bus.speed", "unknown key"),
+    (_sub("period_us = 1000", "period_us = 1.5"), "period_us", "expected a int"),
+    (_sub("period_us = 1000", "period_us = 0"), "period_us", "expected a int >= 1"),
+    (_sub("period_us = 1000", 'period_us = "1ms"'), "period_us", "found '1ms'"),
+    (_sub("seed = 3", "seed = -1"), "seed", ">= 0"),
+    (_sub("duration_s = 0.01", "duration_s = 0.0000001"), "duration_s", "expected a number >="),
+    (_sub("period_us = 1000", "period_us = 1000\ndeadline_us = 2000"), "deadline_us",
+     "<= 1000"),
+    (_sub('overrun = "hold"', 'overrun = "panic"'), "overrun", "one of hold, apply-late"),
+    (_sub("active_joints = [1, 2, 3]", "active_joints = [1, 2, 7]"), "plant.active_joints",
+     "joint numbers 1..6"),
+    (_sub("active_joints = [1, 2, 3]", "active_joints = [1, 2, 3, 4]"), "plant.active_joints",
+     "joint 4 assigned to no node"),
+    (_sub('trajectory = "slow"', 'trajectory = "wobbly"'), "plant.trajectory", "one of slow"),
+    (_sub('trajectory = "slow"', 'trajectory = "file"\ntrajectory_file = "nope.csv"'),
+     "plant.trajectory_file", "an existing CSV file"),
+    (_sub("joints = [3]", "joints = [3, 1]"), "board[1].joints",
+     "joint 1 already assigned to dsp1"),
+    (_sub("joints = [1, 2]", "joints = [1, 1, 2]"), "board[0].joints", "joint 1 twice"),
+    (_sub('[host]\nprocessor = "i386-387"', '[host]\nprocessor = "i386-387"\njoints = [3]'),
+     "board[1].joints", "joint 3 already assigned to host"),
+    (_sub('name = "dsp2"', 'name = "dsp1"'), "board[1].name", "a node name used once"),
+    (_sub('board]]\nname = "dsp1"', 'board]]\nname = "dsp1"\ncolour = "red"'),
+     "board[0].colour", "unknown key"),
+    (_sub("joints = [3]", "joints = 3"), "board[1].joints", "a list of joint numbers"),
+    (_sub("forgetting = 0.95", "forgetting = 1.5"), "identification.forgetting", "<= 1"),
+    (_sub("forgetting = 0.95", "forgetting = 0"), "identification.forgetting", "> 0"),
+    (_sub("forgetting = 0.95", "forgetting = 0.95\nna = 0"), "identification.na", ">= 1"),
+    (_add("\n[identification.joint.5]\nstructure = \"arma\"\n"), "identification.joint.5",
+     "an active joint"),
+    (_sub('law = "pd"', 'law = "lqg"'), "control.law", "one of pd, stpp"),
+    (_sub('law = "pd"', 'law = "pd"\nkp = [1, 2]'), "control.kp", "a list of 6 numbers"),
+    (_sub('timing = "backplane"', 'timing = "ethernet"'), "bus.timing", "one of backplane"),
+    (_sub('timing = "backplane"', 'timing = "can"\nbitrate = 10'), "bus.bitrate", ">= 1000"),
+    (_sub('timing = "backplane"', 'timing = "can"\nstuffing = "some"'), "bus.stuffing",
+     "one of worst, exact, none"),
+    (_sub('timing = "backplane"', 'timing = "backplane"\nlog = "../x.log"'), "bus.log",
+     "a file name"),
+    (_sub('timing = "backplane"', 'timing = "backplane"\ndbc = "missing.dbc"'), "bus.dbc",
+     "an existing .dbc file"),
+    (_sub('timing = "backplane"', 'timing = "backplane"\nmirror = { interface = "virtual" }'),
+     "bus.mirror.channel", "required key"),
+    (lambda text: "board = 3\n" + text.split("[[board]]")[0] + "[identification]"
+     + text.split("[identification]")[1], "board", "an array of tables"),
+    (_sub("period_us = 1000", "period_us = 1000\nperiod_us = 2"), "", "not valid TOML"),
+]
+
+# Errors found by looking the names up (processor profiles, structures, DBC messages).
+BAD_DEPS = [
+    (_sub('processor = "i386-387"', 'processor = "z80"'), "host.processor",
+     "an existing processor profile"),
+    (_sub('name = "dsp2"\nprocessor = "upd77230"', 'name = "dsp2"\nprocessor = "dsp56k"'),
+     "board[1].processor", "'dsp56k'"),
+    (_sub('structure = "varmax"', 'structure = "narmax"'), "identification.structure",
+     "a known model structure"),
+    (_add("\n[identification.joint.2]\nstructure = \"nope\"\n"),
+     "identification.joint.2.structure", "a known model structure"),
+    (_sub('timing = "backplane"', 'timing = "backplane"\nbackplane = "vme"'), "bus.backplane",
+     "an existing backplane profile"),
+]
+
+
+@pytest.mark.parametrize(("edit", "key", "message"), BAD + BAD_DEPS)
+def test_bad_scenario_names_file_key_and_problem(tmp_path: Path, edit, key: str,
+                                                 message: str) -> None:
+    path = _write(tmp_path, edit(BASE))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    text = str(info.value)
+    assert text.startswith(str(path))
+    if key:
+        assert f": {key}: expected" in text or f": {key}:" in text, text
+    assert re.search(re.escape(message), text), text
+
+
+def test_dbc_lacking_a_needed_message(tmp_path: Path) -> None:
+    from rtemu.resources import dbc_path
+
+    lines = dbc_path().read_text(encoding="utf-8").splitlines(keepends=True)
+    # drop the first message (BO_ line and its signals): the engine needs every one it uses
+    out, skipping, dropped = [], False, None
+    for line in lines:
+        if line.startswith("BO_ ") and dropped is None:
+            dropped = line.split()[2].rstrip(":")
+            skipping = True
+            continue
+        if skipping and line.startswith(" SG_"):
+            continue
+        skipping = False
+        out.append(line)
+    (tmp_path / "cut.dbc").write_text("".join(out), encoding="utf-8")
+    path = _write(tmp_path, BASE.replace('timing = "backplane"',
+                                         'timing = "backplane"\ndbc = "cut.dbc"'))
+    with pytest.raises(ScenarioError, match=rf"bus\.dbc: expected .*{dropped}"):
+        load_scenario(path)
+
+
+def test_unknown_name_lists_the_shipped_ones() -> None:
+    with pytest.raises(ScenarioError, match="paper-1ms"):
+        load_scenario("no-such-scenario")
