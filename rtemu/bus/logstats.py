@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -108,7 +109,7 @@ def log_stats(messages: Iterable[can.Message], timing: object,
     per_id = []
     for (ident, ext), rows in sorted(groups.items()):
         times = [t for t, _ in rows]
-        gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
+        gaps = [b - a for a, b in itertools.pairwise(times)]
         busy = sum(c for _, c in rows)
         if gaps:
             mean = sum(gaps) / len(gaps)
