@@ -7,7 +7,7 @@ cannot build dataclasses cheaply); :meth:`OpCount.from_array` turns such an arra
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
-from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import numpy as np
 
@@ -23,9 +23,19 @@ N_OP_KINDS = 5
 OP_KINDS: tuple[str, ...] = ("mul", "add", "div", "sqrt", "cmp")
 
 
-@dataclass(frozen=True, slots=True)
-class OpCount:
+class _OpFields(NamedTuple):
+    mul: int = 0
+    add: int = 0
+    div: int = 0
+    sqrt: int = 0
+    cmp: int = 0
+
+
+class OpCount(_OpFields):
     """Counts of floating-point operations performed by one piece of target work.
+
+    An immutable record (a named tuple underneath, because the engine builds one per emulated
+    job and tuple construction is the cheapest immutable record Python has).
 
     Parameters
     ----------
@@ -38,20 +48,16 @@ class OpCount:
     OpCount(mul=4, add=2, div=1, sqrt=0, cmp=0)
     """
 
-    mul: int = 0
-    add: int = 0
-    div: int = 0
-    sqrt: int = 0
-    cmp: int = 0
+    __slots__ = ()
 
-    def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-                raise TypeError(f"OpCount.{f.name} must be an integer, got {value!r}")
-            if value < 0:
-                raise ValueError(f"OpCount.{f.name} must be >= 0, got {value}")
-            object.__setattr__(self, f.name, int(value))
+    def __new__(
+        cls, mul: int = 0, add: int = 0, div: int = 0, sqrt: int = 0, cmp: int = 0
+    ) -> OpCount:
+        values = (mul, add, div, sqrt, cmp)
+        # Fast path: plain non-negative ints; the explanatory checks run only on failure.
+        if not all(type(v) is int and v >= 0 for v in values):
+            values = tuple(_checked(name, v) for name, v in zip(OP_KINDS, values, strict=True))
+        return tuple.__new__(cls, values)
 
     def __add__(self, other: OpCount) -> OpCount:
         if not isinstance(other, OpCount):
@@ -67,7 +73,7 @@ class OpCount:
 
     def as_tuple(self) -> tuple[int, ...]:
         """Return the counts in ``OP_KINDS`` order."""
-        return (self.mul, self.add, self.div, self.sqrt, self.cmp)
+        return tuple(self)
 
     def as_dict(self) -> dict[str, int]:
         """Return the counts as ``{kind: count}`` in ``OP_KINDS`` order."""
@@ -81,7 +87,7 @@ class OpCount:
     @classmethod
     def from_array(cls, counts: Iterable[int]) -> OpCount:
         """Build a record from a kernel counter array indexed by the ``OP_*`` constants."""
-        values = [int(c) for c in counts]
+        values = counts.tolist() if isinstance(counts, np.ndarray) else [int(c) for c in counts]
         if len(values) != N_OP_KINDS:
             raise ValueError(f"an op counter array has {N_OP_KINDS} entries, got {len(values)}")
         return cls(*values)
@@ -97,6 +103,14 @@ class OpCount:
     def to_array(self) -> np.ndarray:
         """Return the counts as an ``int64`` counter array."""
         return np.array(self.as_tuple(), dtype=np.int64)
+
+
+def _checked(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"OpCount.{name} must be an integer, got {value!r}")
+    if value < 0:
+        raise ValueError(f"OpCount.{name} must be >= 0, got {value}")
+    return int(value)
 
 
 def new_counter() -> np.ndarray:
