@@ -183,13 +183,65 @@ def render(html_path: Path, png: Path, profile: Path) -> None:
 
 
 @pytest.mark.skipif(CHROMIUM is None, reason="chromium is not installed")
-def test_report_renders_in_chromium(run_dir: Path, tmp_path: Path) -> None:
+def test_report_renders_in_chromium(paper_1ms: Path, tmp_path: Path) -> None:
     from PIL import Image
 
-    out = write_report(run_dir)
+    out = write_report(paper_1ms, tmp_path / "report.html")
     png = tmp_path / "shot.png"
     render(out, png, tmp_path / "profile")
     img = Image.open(png).convert("L")
     assert img.size == (1280, 2000)
     # a rendered page, not a blank one: many distinct grey levels (text, plots, tables)
     assert len(img.getcolors(256) or []) > 50
+
+
+def shipped_run(name: str, out: Path, duration_s: float = 0.1) -> Path:
+    """Run a shipped scenario briefly with the engine and return its run directory."""
+    from rtemu.engine.run import Emulation
+    from rtemu.scenario import load_scenario, with_overrides
+
+    Emulation(with_overrides(load_scenario(name), duration_s=duration_s), out=out).run()
+    return out
+
+
+@pytest.fixture(scope="module")
+def paper_1ms(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return shipped_run("paper-1ms", tmp_path_factory.mktemp("paper-1ms"))
+
+
+def test_report_of_a_shipped_scenario(paper_1ms: Path) -> None:
+    out = write_report(paper_1ms)
+    text = out.read_text()
+    summary = json.loads((paper_1ms / "summary.json").read_text())
+    assert f"Verdict: {summary['verdict']}" in text
+    for node, info in summary["nodes"].items():
+        assert f"<td>{node}</td>" in text and f"<td>{info['processor']}</td>" in text
+        for task in info["tasks"]:
+            assert f"<td>{task}</td>" in text
+    assert len(re.findall(r"src='data:image/png;base64,", text)) == 4
+    wc = worst_cycle(load_run(paper_1ms))
+    # paper-1ms meets its deadlines: the worst cycle is the one of the latest voltage arrival
+    assert wc is not None and wc.miss is None
+    assert wc.culprit is not None and wc.culprit.track == "bus" and wc.culprit.sender
+    assert "latest arrival" in wc.reason
+
+
+def test_report_of_a_missing_scenario_names_the_cause(tmp_path: Path) -> None:
+    run = shipped_run("host-only", tmp_path / "host-only", duration_s=0.05)
+    misses = [json.loads(line) for line in (run / "misses.jsonl").read_text().splitlines()]
+    assert misses
+    wc = worst_cycle(load_run(run))
+    worst = max(m["lateness_ns"] or 0 for m in misses)
+    assert wc is not None and wc.miss is not None and wc.miss["lateness_ns"] == worst
+    assert f"cause {wc.miss['cause']}" in wc.reason
+    text = write_report(run).read_text()
+    assert "Verdict: misses" in text and "<h2>Deadline misses</h2>" in text
+
+
+def test_truncated_trace_of_an_interrupted_run_still_reads(paper_1ms: Path, tmp_path: Path) -> None:
+    run = tmp_path / "cut"
+    shutil.copytree(paper_1ms, run)
+    text = (run / "trace.json").read_text().rstrip()
+    assert text.endswith("]")
+    (run / "trace.json").write_text(text[:-1])  # the closing bracket is missing
+    assert len(load_run(run).bus_frames) == len(load_run(paper_1ms).bus_frames)

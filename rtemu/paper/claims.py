@@ -8,11 +8,12 @@ each claim fixed in this module before any data is seen, and stated in the row i
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import pairwise
 
 import numpy as np
 
+from firmware_model.table1 import SECTION4
 from rtemu.errors import InputError
 from rtemu.paper.data import LABELS, STRUCTURES, IdentTrace, PaperData
 
@@ -24,9 +25,9 @@ IDENTICAL_RTOL = 0.01
 INITIAL_WINDOW_S = 0.25
 #: "Almost 90 % free" holds when at least this fraction of the 1 ms interval is left.
 FREE_FRACTION_MIN = 0.85
-#: Sampling interval and control-law time of the paper's 1 ms claims.
-PERIOD_NS = 1_000_000
-CONTROL_LAW_NS = 600_000
+#: Sampling interval and control-law (NLQG estimate) time of the paper's 1 ms claims.
+PERIOD_NS = int(SECTION4["period_ns"])
+CONTROL_LAW_NS = int(SECTION4["nlqg_ns"])
 
 
 @dataclass(frozen=True)
@@ -87,7 +88,9 @@ class CostRow:
     rtemu_mul, rtemu_add : int
         Counted by rtemu's identification kernel for one update.
     rtemu_us : dict
-        ``{processor profile: predicted time in us}``.
+        ``{processor profile: predicted time in us}`` of rtemu's counted operations.
+    paper_ops_us : dict, optional
+        ``{processor profile: time in us}`` of the paper's own operation counts.
     """
 
     structure: str
@@ -97,6 +100,7 @@ class CostRow:
     rtemu_mul: int
     rtemu_add: int
     rtemu_us: dict[str, float]
+    paper_ops_us: dict[str, float] = field(default_factory=dict)
 
 
 def gmean(values: np.ndarray) -> float:
@@ -331,11 +335,13 @@ def cost_claims(rows: Sequence[CostRow], profiles: Sequence[str]) -> list[ClaimR
                 raise InputError(f"cost rows: profile {p!r} has no time for {s!r}")
             us = r.rtemu_us[p]
             err = (us - r.paper_us) / r.paper_us
+            theirs = (f"; the paper's op counts: {r.paper_ops_us[p]:.4g} us"
+                      if p in r.paper_ops_us else "")
             out.append(ClaimResult(
                 key=f"table1_time_{s}_{p}",
                 claim=f"Table 1: {LABELS[s]} execution time on the uPD77230 ({p} profile)",
                 paper_value=f"{r.paper_us:g} us",
-                rtemu_value=f"{us:.4g} us on {p} ({err:+.1%})",
+                rtemu_value=f"{us:.4g} us for rtemu's counted ops ({err:+.1%}){theirs}",
                 holds=abs(err) <= 0.05,
                 measured=us,
                 test="predicted time within 5 % of Table 1's",

@@ -96,7 +96,7 @@ def fig_convergence(data: PaperData, structure: str, path: Path, title: str) -> 
     trace = data.trace(tr, j, structure)
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for k, name in enumerate(trace.names):
-        ax.plot(trace.t_s, trace.theta[:, k], lw=1.0, label=name)
+        ax.plot(trace.t_s, trace.theta[:, k], lw=1.0, label=name, ls="-" if k < 10 else "--")
     ax.set_title(f"{title} (joint {j}, {tr} trajectory)")
     ax.set_xlabel("time (s)")
     ax.set_ylabel("parameter value (a: 1, b: rad/V, c: 1, h: rad)")

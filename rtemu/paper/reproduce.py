@@ -7,7 +7,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from rtemu.paper.claims import ClaimResult, CostRow, evaluate
-from rtemu.paper.data import STRUCTURES, PaperData
+from rtemu.paper.data import PaperData
 from rtemu.paper.experiment import UNLOADED, VARIANTS, ExperimentSettings, Variant, run_experiment
 
 #: The processor profiles the cost claims are evaluated on: the datasheet uPD77230 and the
@@ -41,21 +41,24 @@ class PaperResult:
     md_path: Path
 
 
-def cost_rows(profiles: Sequence[str] = COST_PROFILES, n: int = 2, m: int = 2) -> list[CostRow]:
-    """Table 1 as the paper prints it beside rtemu's counted ops and predicted times."""
-    from firmware_model import load_processor
-    from firmware_model import table1 as t1
-    from rtemu.ident import make_structure, ops_per_update
+def cost_rows(profiles: Sequence[str] = COST_PROFILES) -> list[CostRow]:
+    """Table 1 beside rtemu's counted ops and predicted times, from ``rtemu table1``'s data.
 
-    models = {p: load_processor(p) for p in profiles}
+    The rows come from :func:`rtemu.report.table1.build_table1` (what ``rtemu table1 --json``
+    prints), so the claims table and ``rtemu table1`` can never disagree.
+    """
+    from rtemu.report.table1 import build_table1
+
+    report = build_table1(tuple(profiles))
     rows = []
-    for s in STRUCTURES:
-        paper = t1.row(s)
-        ops = ops_per_update(make_structure(s, na=n, nb=n, nc=n, m=m))
+    for r in report.rows:
+        costs = {c.profile: c for c in r.costs}
         rows.append(CostRow(
-            structure=s, paper_mul=paper.mult, paper_add=paper.add,
-            paper_us=paper.time_ns / 1e3, rtemu_mul=ops.mul, rtemu_add=ops.add,
-            rtemu_us={p: model.cost_ns(ops) / 1e3 for p, model in models.items()},
+            structure=r.method.lower(), paper_mul=r.paper_mult, paper_add=r.paper_add,
+            paper_us=r.paper_time_ns / 1e3, rtemu_mul=r.rtemu_ops["mul"],
+            rtemu_add=r.rtemu_ops["add"],
+            rtemu_us={p: c.ns / 1e3 for p, c in costs.items()},
+            paper_ops_us={p: c.paper_ops_ns / 1e3 for p, c in costs.items()},
         ))
     return rows
 

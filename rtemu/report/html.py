@@ -67,6 +67,13 @@ def _verdict(run: RunData) -> str:
     worst = max((m.get("lateness_ns") or 0 for m in run.misses), default=0)
     if worst:
         out.append(f" Worst lateness {worst / 1e3:.1f} us.")
+    chain, deadline = s.get("worst_chain_ns"), s.get("deadline_ns", run.period_ns)
+    if isinstance(chain, (int, float)) and isinstance(deadline, (int, float)):
+        margin = (deadline - chain) / 1e3
+        out.append(f" Worst sampling-to-voltage chain {chain / 1e3:.1f} us against a "
+                   f"{deadline / 1e3:g} us deadline ("
+                   + (f"{margin:.1f} us to spare" if margin >= 0 else f"{-margin:.1f} us over")
+                   + ").")
     out.append("</div>")
     if s.get("complete") is False:
         out.append("<p class='warn'>This run is <b>incomplete</b> (interrupted before its end): "

@@ -49,6 +49,8 @@ class Span:
     label: str
     start_ns: int
     end_ns: int
+    sender: str = ""
+    queued_ns: int = -1
 
 
 @dataclass(frozen=True)
@@ -123,9 +125,24 @@ def _read_jobs(path: Path) -> Jobs:
     )
 
 
+def _read_trace(path: Path) -> object:
+    """A Chrome trace; the JSON-array form may lack its closing bracket (interrupted run)."""
+    text = path.read_text()
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        body = text.rstrip().rstrip(",")
+        if body.startswith("["):
+            try:
+                return json.loads(body + "]")
+            except json.JSONDecodeError:
+                pass
+        raise DataFileError(f"{path}: not valid JSON ({exc})") from None
+
+
 def _read_bus_frames(path: Path) -> list[Span]:
     """Frames on the bus track(s) of a Chrome trace: complete ('X') events on a bus track."""
-    doc = _read_json(path)
+    doc = _read_trace(path)
     events = doc.get("traceEvents", []) if isinstance(doc, dict) else doc
     if not isinstance(events, list):
         raise DataFileError(f"{path}: expected a list of trace events or {{'traceEvents': [...]}}")
@@ -146,8 +163,10 @@ def _read_bus_frames(path: Path) -> list[Span]:
         # Chrome trace times are microseconds (floats); emulated time is integer ns.
         start = round(float(ev.get("ts", 0.0)) * 1000)
         end = start + round(float(ev.get("dur", 0.0)) * 1000)
+        args = ev.get("args") or {}
         spans.append(Span(track=track or proc or "bus", label=str(ev.get("name", "")),
-                          start_ns=start, end_ns=end))
+                          start_ns=start, end_ns=end, sender=str(args.get("sender", "")),
+                          queued_ns=int(args.get("queued_ns", -1))))
     spans.sort(key=lambda s: (s.start_ns, s.end_ns))
     return spans
 
@@ -209,55 +228,87 @@ class WorstCycle:
     culprit: Span | None
 
 
+def output_frames(run: RunData) -> dict[int, Span]:
+    """Map each job (row index in jobs.csv) to the first bus frame its node queued at its finish.
+
+    Needs the ``sender`` and ``queued_ns`` arguments of the trace's frame events; jobs without
+    a matching frame are left out.
+    """
+    jobs = run.jobs
+    by_sender: dict[tuple[str, int], Span] = {}
+    for s in run.bus_frames:
+        if s.sender and s.queued_ns >= 0:
+            by_sender.setdefault((s.sender, s.queued_ns), s)
+    out = {}
+    for k in np.flatnonzero((jobs.joint >= 0) & (jobs.finish_ns >= 0)):
+        span = by_sender.get((str(jobs.node[k]), int(jobs.finish_ns[k])))
+        if span is not None:
+            out[int(k)] = span
+    return out
+
+
+def _job_span(jobs: Jobs, k: int) -> Span:
+    return Span(str(jobs.node[k]), str(jobs.task[k]), int(jobs.start_ns[k]),
+                int(jobs.finish_ns[k]))
+
+
 def worst_cycle(run: RunData) -> WorstCycle | None:
-    """The cycle with the latest deadline miss, or (no misses) the one with the slowest job."""
+    """The cycle with the latest deadline miss or, with no misses, the latest voltage arrival.
+
+    Without frame senders in the trace, a run without misses shows the cycle of its slowest job.
+    """
     jobs = run.jobs
     if len(jobs.cycle) == 0:
         return None
-    miss = None
-    if run.misses:
-        miss = max(run.misses, key=lambda m: (m.get("lateness_ns") or 0, -m.get("cycle", 0)))
+    T = run.period_ns
+    miss = max(run.misses, key=lambda m: (m.get("lateness_ns") or 0, -m.get("cycle", 0)),
+               default=None)
+    culprit, reason = None, ""
+    if miss is not None:
         cycle = int(miss["cycle"])
     else:
-        resp = jobs.response_ns
-        cycle = int(jobs.cycle[int(np.argmax(resp))])
+        outs = output_frames(run)
+        if outs:
+            # the chain from the cycle's start to the arrival of a joint's output frame
+            k = max(outs, key=lambda i: (outs[i].end_ns - int(jobs.cycle[i]) * T, -i))
+            cycle, culprit = int(jobs.cycle[k]), outs[k]
+            chain = (culprit.end_ns - cycle * T) / 1e3
+            reason = (f"no deadline misses; the latest arrival is in cycle {cycle}: "
+                      f"{culprit.label} from {culprit.sender} (after {jobs.task[k]}) arrived "
+                      f"{chain:.1f} us after the cycle start, {T / 1e3 - chain:.1f} us before "
+                      "the end of the period")
+        else:
+            k = int(np.argmax(jobs.response_ns))
+            cycle, culprit = int(jobs.cycle[k]), _job_span(jobs, k)
+            reason = (f"no deadline misses; cycle {cycle} has the slowest job "
+                      f"({jobs.task[k]} on {jobs.node[k]}, "
+                      f"{(jobs.finish_ns[k] - jobs.release_ns[k]) / 1e3:.1f} us from release)")
     in_cycle = jobs.cycle == cycle
-    start = int(jobs.release_ns[in_cycle].min())
-    deadline = int(miss["deadline_ns"]) if miss else start + run.period_ns
-    finishes = jobs.finish_ns[in_cycle]
-    last = max([deadline, int(finishes.max())] + [
-        s.end_ns for s in run.bus_frames if start <= s.end_ns <= deadline + run.period_ns
-    ])
-    end = last + max(run.period_ns // 20, 1)
-    culprit = None
-    if miss is None:
-        k = int(np.argmax(np.where(in_cycle, jobs.response_ns, -1)))
-        culprit = Span(str(jobs.node[k]), str(jobs.task[k]), int(jobs.start_ns[k]),
-                       int(jobs.finish_ns[k]))
-        reason = (f"no deadline misses; cycle {cycle} has the slowest job "
-                  f"({jobs.task[k]} on {jobs.node[k]}, "
-                  f"{(jobs.finish_ns[k] - jobs.release_ns[k]) / 1e3:.1f} us from release)")
-        return WorstCycle(cycle, start, deadline, end, reason, None, culprit)
-    cause = str(miss.get("cause"))
-    finish = miss.get("finish_ns")
-    if cause == "bus" and finish is not None:
-        near = [s for s in run.bus_frames if s.end_ns <= int(finish) + 1]
-        culprit = max(near, key=lambda s: s.end_ns) if near else None
-    elif cause in ("compute", "blocked"):
-        sel = (in_cycle & (jobs.node == miss.get("node")) & (jobs.task == miss.get("task")))
-        if miss.get("joint") is not None:
-            sel &= jobs.joint == int(miss["joint"])
-        idx = np.flatnonzero(sel)
-        if idx.size:
-            k = int(idx[0])
-            culprit = Span(str(jobs.node[k]), str(jobs.task[k]), int(jobs.start_ns[k]),
-                           int(jobs.finish_ns[k]))
-    late = (miss.get("lateness_ns") or 0) / 1e3
-    what = f"joint {miss.get('joint')} {miss.get('task')} on {miss.get('node')}"
-    if finish is None:
-        reason = f"cycle {cycle}: {what} never arrived (cause {cause})"
-    else:
-        reason = f"cycle {cycle}: {what} late by {late:.1f} us (cause {cause})"
+    start = min(int(jobs.release_ns[in_cycle].min()), cycle * T)
+    deadline = int(miss["deadline_ns"]) if miss else (cycle + 1) * T
+    if miss is not None:
+        cause = str(miss.get("cause"))
+        finish = miss.get("finish_ns")
+        if cause == "bus" and finish is not None:
+            near = [s for s in run.bus_frames if s.end_ns <= int(finish) + 1]
+            culprit = max(near, key=lambda s: s.end_ns) if near else None
+        elif cause in ("compute", "blocked"):
+            sel = in_cycle & (jobs.node == miss.get("node")) & (jobs.task == miss.get("task"))
+            if miss.get("joint") is not None:
+                sel &= jobs.joint == int(miss["joint"])
+            idx = np.flatnonzero(sel)
+            if idx.size:
+                culprit = _job_span(jobs, int(idx[0]))
+        late = (miss.get("lateness_ns") or 0) / 1e3
+        what = f"joint {miss.get('joint')} {miss.get('task')} on {miss.get('node')}"
+        if finish is None:
+            reason = f"cycle {cycle}: {what} never arrived (cause {cause})"
+        else:
+            reason = f"cycle {cycle}: {what} late by {late:.1f} us (cause {cause})"
+    ends = [deadline, int(jobs.finish_ns[in_cycle].max())]
+    if culprit is not None:
+        ends.append(culprit.end_ns)
+    end = max(ends) + max(T // 20, 1)
     return WorstCycle(cycle, start, deadline, end, reason, miss, culprit)
 
 

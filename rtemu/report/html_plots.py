@@ -49,22 +49,31 @@ def plot_gantt(run: RunData, wc: WorstCycle, path: Path) -> Path:
             "tab:blue" if own else "0.7")
         ax.barh(y, us(b) - us(a), left=us(a), height=0.6, color=color, edgecolor="k", lw=0.4)
         if (b - a) > (hi - lo) / 30:
-            label = str(jobs.task[k]) + (f" j{jobs.joint[k]}" if jobs.joint[k] >= 0 else "")
+            label = str(jobs.task[k])
+            if jobs.joint[k] >= 0 and f"{jobs.joint[k]}" not in label:
+                label += f" j{jobs.joint[k]}"
             ax.text(us(a) + (us(b) - us(a)) / 2, y, label, ha="center", va="center",
                     fontsize=7, color="w" if own else "k", clip_on=True)
-    for s in frames:
+    min_w = (hi - lo) / 1e3 / 150  # keep one-word frames visible at any zoom
+    for s in sorted(frames, key=lambda f: is_culprit(f.track, f.start_ns, f.end_ns)):
         y = rows.index(s.track)
-        color = "tab:red" if is_culprit(s.track, s.start_ns, s.end_ns) else "tab:green"
-        ax.barh(y, max(us(s.end_ns) - us(s.start_ns), 0.2), left=us(s.start_ns), height=0.6,
-                color=color, edgecolor="k", lw=0.3)
+        hot = is_culprit(s.track, s.start_ns, s.end_ns)
+        ax.barh(y, max(us(s.end_ns) - us(s.start_ns), min_w), left=us(s.start_ns), height=0.6,
+                color="tab:red" if hot else "tab:green", edgecolor="k", lw=0.3,
+                zorder=3 if hot else 2)
+        if hot:
+            ax.annotate(s.label, (us(s.end_ns), y - 0.3), xytext=(0, 4),
+                        textcoords="offset points", ha="center", va="bottom", fontsize=8,
+                        color="tab:red")
     ax.axvline(us(wc.deadline_ns), color="tab:red", ls="--", lw=1.2, label="deadline")
     ax.axvline(0, color="k", ls=":", lw=1.0, label="release")
     ax.set_yticks(range(len(rows)), rows)
     ax.invert_yaxis()
     ax.set_xlim(us(lo) - (hi - lo) / 1e3 * 0.02, us(hi))
     ax.set_xlabel(f"time from the start of cycle {wc.cycle} (us)")
+    red = "what made it late" if wc.miss is not None else "the latest arrival"
     ax.set_title(f"Worst cycle {wc.cycle}: blue = this cycle's jobs, grey = other cycles, "
-                 "green = bus frames, red = what made it late", fontsize=9)
+                 f"green = bus frames, red = {red}", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     ax.grid(axis="x", alpha=0.3)
     return _save(fig, path)
@@ -119,7 +128,8 @@ def plot_joints(run: RunData, path: Path) -> Path:
     err = [float(joints[j].get("rms_tracking_error_rad") or np.nan) for j in names]
     loss = [float(joints[j].get("final_loss") or np.nan) for j in names]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.4))
-    labels = [f"joint {j}\n{joints[j].get('structure', '')}" for j in names]
+    # "VARMAX(na=2, ...)" -> "VARMAX": the full structure is in the table above the plot
+    labels = [f"joint {j}\n{str(joints[j].get('structure', '')).split('(')[0]}" for j in names]
     a1.bar(labels, err, color="tab:blue")
     a1.set_ylabel("RMS tracking error (rad)")
     a1.set_title("Tracking error per joint")
