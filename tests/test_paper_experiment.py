@@ -123,3 +123,18 @@ def test_cli_paper(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         main(["paper", "--forgetting", "1.5"])
     assert info.value.code == 2
     assert "forgetting factor" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [
+    ({"trajectory": "medium"}, "kind"),
+    ({"joints": (0, 2)}, "joints"),
+    ({"joints": (2, 2)}, "joints"),
+    ({"sample_ns": 4_500_000}, "sample_ns"),
+    ({"encoder_noise_counts": -1.0}, "encoder_noise_counts"),
+])
+def test_gather_rejects_bad_input(kwargs: dict, match: str) -> None:
+    from rtemu.errors import InputError
+
+    args = {"trajectory": "slow", "duration_s": 0.1, **kwargs}
+    with pytest.raises(InputError, match=match):
+        gather(**args)
