@@ -102,11 +102,22 @@ class RtemuBus(can.BusABC):
             raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
         self._medium._send(self, msg)
 
-    def _deliver(self, msg: can.Message) -> None:
-        self._queue.append(msg)
-        if self._waiting:
-            with self._cond:
-                self._cond.notify_all()
+    def _wake(self) -> None:
+        # The medium appended to the queue while a reader waits in recv(timeout > 0).
+        with self._cond:
+            self._cond.notify_all()
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """Return the next received frame, or None after ``timeout`` wall-clock seconds.
+
+        Filters were applied at delivery, so a queued frame is returned at once (this fast path
+        skips python-can's generic loop); otherwise python-can's ``recv`` waits.
+        """
+        if self._queue:
+            return self._queue.popleft()
+        if timeout == 0 and not self._is_shutdown:
+            return None
+        return super().recv(timeout)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         queue = self._queue

@@ -288,28 +288,35 @@ class Medium:
             heapq.heappush(self._pending, (key, seq, msg, sender, queued, dur, attempts + 1))
             return
         dropped = bool(self.drop_prob) and self._rng.random() < self.drop_prob
-        msg.timestamp = end / 1e9
+        stamp = end / 1e9
+        msg.timestamp = stamp
         if not dropped:
+            # Every receiver gets its own Message (as from a real driver). Attributes are read
+            # once and the copies built slot by slot: this loop is the medium's hot path.
+            ident, ext, remote = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame
+            err, dlc, data, fd = msg.is_error_frame, msg.dlc, msg.data, msg.is_fd
+            brs, esi, channel = msg.bitrate_switch, msg.error_state_indicator, msg.channel
             for bus in self._nodes:
                 if bus is sender and not bus.receive_own_messages:
                     continue
-                flt = bus._filter_list
-                if flt is not None and not bus._accepts(msg):
+                if bus._filter_list is not None and not bus._accepts(msg):
                     continue
                 out = _new_message(can.Message)
-                out.arbitration_id = msg.arbitration_id
-                out.is_extended_id = msg.is_extended_id
-                out.is_remote_frame = msg.is_remote_frame
-                out.is_error_frame = msg.is_error_frame
-                out.dlc = msg.dlc
-                out.data = bytearray(msg.data)
-                out.is_fd = msg.is_fd
-                out.bitrate_switch = msg.bitrate_switch
-                out.error_state_indicator = msg.error_state_indicator
-                out.channel = msg.channel
-                out.timestamp = msg.timestamp
+                out.arbitration_id = ident
+                out.is_extended_id = ext
+                out.is_remote_frame = remote
+                out.is_error_frame = err
+                out.dlc = dlc
+                out.data = bytearray(data)
+                out.is_fd = fd
+                out.bitrate_switch = brs
+                out.error_state_indicator = esi
+                out.channel = channel
+                out.timestamp = stamp
                 out.is_rx = bus is not sender
-                bus._deliver(out)
+                bus._queue.append(out)
+                if bus._waiting:
+                    bus._wake()
         self._stats.frame(msg.arbitration_id, queued, start, end, dropped)
         if self._listeners:
             record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)

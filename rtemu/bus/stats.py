@@ -86,6 +86,9 @@ class StatsCollector:
         w = self.window_ns
         busy = self.busy
         i = start // w
+        if end <= (i + 1) * w:  # the usual case: the frame lies in one window
+            busy[i] = busy.get(i, 0) + end - start
+            return
         while start < end:
             stop = min(end, (i + 1) * w)
             busy[i] = busy.get(i, 0) + stop - start
