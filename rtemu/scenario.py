@@ -352,7 +352,7 @@ class _Reader:
         overrides = t.get("overrides", {})
         if not isinstance(overrides, Mapping):
             raise self.fail(f"{p}.overrides", "a table of parameter overrides", overrides)
-        substep_us = self.get(t, "substep_us", p, "number", 100.0, lo=0, lo_open=True, hi=10_000)
+        substep_us = self.get(t, "substep_us", p, "number", 200.0, lo=0, lo_open=True, hi=10_000)
         substep_ns = round(substep_us * 1000)
         if substep_ns <= 0 or abs(substep_ns - substep_us * 1000) > 1e-6:
             raise self.fail(f"{p}.substep_us", "a whole number of nanoseconds", substep_us)

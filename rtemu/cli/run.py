@@ -1,0 +1,109 @@
+"""``rtemu run [SCENARIO]``: emulate a scenario cycle by cycle; verdict first, then the tables."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from rtemu.cli._common import positive_float
+
+
+def add_subparser(subparsers) -> None:
+    """Register ``rtemu run``."""
+    parser = subparsers.add_parser(
+        "run",
+        help="run a scenario in emulated time (default: paper-1ms)",
+        description=(
+            "Run a scenario cycle by cycle in emulated time: the plant, the host and the DSP "
+            "boards on the emulated bus. Prints the verdict first, then per-node, bus and "
+            "per-joint tables, and writes the run directory (summary.json, misses.jsonl, "
+            "jobs.csv, frames.log, trace.json). Command-line values override the file's."
+        ),
+    )
+    parser.add_argument("scenario", nargs="?", default="paper-1ms",
+                        help="shipped scenario name or path to a .toml file (default paper-1ms)")
+    parser.add_argument("--duration", type=positive_float, metavar="S",
+                        help="emulated seconds (overrides the scenario)")
+    parser.add_argument("--seed", type=_seed, metavar="N", help="seed (overrides the scenario)")
+    parser.add_argument("--out", metavar="DIR",
+                        help="run directory (default runs/<scenario>-<seed>)")
+    parser.add_argument("--live", type=positive_float, metavar="FACTOR", default=None,
+                        help="pace against the wall clock (1 = real time, 2 = half speed)")
+    parser.add_argument("--quiet", action="store_true", help="no progress line")
+    parser.add_argument("--json", action="store_true", help="print summary.json instead of tables")
+    parser.set_defaults(func=_do_run, command="run")
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+class _Progress:
+    """A one-line progress display on stderr for runs longer than a second of wall time."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled and sys.stderr.isatty()
+        self.t0 = time.perf_counter()
+        self.shown = False
+
+    def __call__(self, cycle: int, total: int) -> None:
+        if not self.enabled:
+            return
+        wall = time.perf_counter() - self.t0
+        if wall < 1.0 and not self.shown:
+            return
+        self.shown = True
+        rate = cycle / wall if wall > 0 else 0.0
+        eta = (total - cycle) / rate if rate > 0 else 0.0
+        sys.stderr.write(f"\r  cycle {cycle}/{total} ({100 * cycle / total:.0f} %), "
+                         f"{wall:.0f} s, about {eta:.0f} s left ")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.shown:
+            sys.stderr.write("\r" + " " * 70 + "\r")
+            sys.stderr.flush()
+
+
+def _do_run(args: argparse.Namespace) -> int:
+    import json
+
+    from rtemu.engine.run import Emulation
+    from rtemu.errors import RunInterrupted
+    from rtemu.report.tables import summary_text
+    from rtemu.scenario import load_scenario, with_overrides
+
+    scenario = with_overrides(load_scenario(args.scenario), duration_s=args.duration,
+                              seed=args.seed)
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{scenario.seed}"
+    env = None
+    if args.live is not None:
+        from rtemu.engine.rt import RealtimeEnvironment
+
+        env = RealtimeEnvironment(factor=args.live)
+    progress = _Progress(not args.quiet)
+    emu = Emulation(scenario, out=out, progress=progress,
+                    progress_every=max(1, 100_000_000 // scenario.period_ns), env=env)
+    try:
+        summary = emu.run()
+    except RunInterrupted as exc:
+        progress.done()
+        print(f"rtemu run: {exc}; summary marked incomplete", file=sys.stderr)
+        return 130
+    progress.done()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(summary_text(summary))
+        speed = summary["emulated_s"] / summary["wall_s"] if summary["wall_s"] else 0.0
+        print(f"\nrun directory: {out}  ({summary['emulated_s']:g} s emulated in "
+              f"{summary['wall_s']:.1f} s wall, {speed:.2f}x real time)")
+    return 0 if summary["verdict"] == "meets" else 1
