@@ -1,8 +1,8 @@
 """The paper's claims, each a small function from measured data to (rtemu value, holds).
 
 Nothing here is written by hand: every rtemu figure is computed from a :class:`PaperData`
-(or, for the cost claims, from the Table 1 comparison rows), with the test and tolerance of
-each claim fixed in this module before any data is seen, and stated in the row it produces.
+(or, for the cost claims, from the Table 1 comparison rows); the test and tolerance of each
+claim are constants of this module and are stated in the row it produces.
 """
 
 from __future__ import annotations

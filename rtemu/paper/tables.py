@@ -94,7 +94,7 @@ def write_claims(
         "",
         claims_markdown(rows),
         "",
-        "Tests applied (fixed before the data were seen):",
+        "Tests applied:",
         "",
     ]
     md += [f"- {r.claim}: {r.test}" for r in rows]
