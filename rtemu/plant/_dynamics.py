@@ -332,3 +332,10 @@ def _drive_torque(D, j, v):
     code = min(max(code, D[j, 1]), D[j, 2])
     vs = min(max(code * D[j, 0], -D[j, 3]), D[j, 3])
     return D[j, 4] * vs
+
+
+@njit
+def new_work_njit():
+    """:func:`new_work` for compiled callers."""
+    return (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
+            np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))

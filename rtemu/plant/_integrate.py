@@ -38,7 +38,11 @@ def _has_coulomb(P, i):
 
 @njit
 def _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive):
-    """Set ``held`` and ``dirn`` for the coming step, releasing joints that break away."""
+    """Set ``held`` and ``dirn`` for the coming step, releasing joints that break away.
+
+    Returns True when ``qdd`` already holds the accelerations at (q, qd) for the final
+    classification (then RK4 reuses them as its first stage).
+    """
     R, pstar, F, N, M, L, h, b = W
     n_held_releasable = 0
     for i in range(NJ):
@@ -70,18 +74,27 @@ def _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive):
             if nd != 0.0 and excess > best_excess:
                 best, best_excess, best_dir = i, excess, nd
         if best < 0:
-            break
+            return True
         mode[best] = SLIP
         held[best] = 0
         dirn[best] = best_dir
+    return False
 
 
 @njit
-def _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive):
-    """One classical RK4 step of (q, qd) with the classification frozen."""
+def _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive, have_k1):
+    """One classical RK4 step of (q, qd) with the classification frozen.
+
+    ``have_k1``: ``qdd`` already holds the first-stage accelerations (from ``_classify``).
+    """
     R, pstar, F, N, M, L, hb, b = W
     qs, vs, kq, kv = S[0], S[1], S[2:6], S[6:10]
     for s in range(4):
+        if s == 0 and have_k1:
+            for i in range(NJ):
+                kq[0, i] = qd[i]
+                kv[0, i] = qdd[i]
+            continue
         if s == 0:
             for i in range(NJ):
                 qs[i], vs[i] = q[i], qd[i]
@@ -102,14 +115,18 @@ def _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive):
 
 
 @njit
-def _advance(P, D, q, qd, mode, dirn, tau, t_now, t_end, substep, in_t, in_j, in_v, in_pos, n_in,
-             ev_j, ev_t, ev_q, ev_k, ev_cap):
+def _advance(P, D, X, mode, t_now, t_end, substep, in_t, in_j, in_v, in_pos, ev_i, ev_q):
     """Integrate from ``t_now`` to ``t_end`` (ns), applying queued inputs at their instants.
 
-    Steps end on the grid of ``substep`` multiples, at every input instant and at ``t_end``.
-    Returns ``(t_reached, in_pos, n_events)``; stops early only when the event buffer is nearly
-    full, and the caller calls again.
+    ``X`` rows are q, qd, dirn (Coulomb side per joint) and the applied joint torque; inputs
+    ``in_*[in_pos:]`` are (instant, joint index, volts). Steps end on the grid of ``substep``
+    multiples, at every input instant and at ``t_end``. Events go to ``ev_i`` rows (joint
+    index, time, 0 = lower / 1 = upper) and ``ev_q`` (position). Returns ``(t_reached, in_pos,
+    n_events)``; stops early only when the event buffer is nearly full, and the caller calls
+    again. (Few arguments on purpose: the dispatch cost of a call grows with each one.)
     """
+    q, qd, dirn, tau = X[0], X[1], X[2], X[3]
+    n_in, ev_cap = in_t.shape[0], ev_q.shape[0]
     W = (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
          np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
     S = np.zeros((10, NJ))
@@ -130,8 +147,8 @@ def _advance(P, D, q, qd, mode, dirn, tau, t_now, t_end, substep, in_t, in_j, in
         if in_pos < n_in and in_t[in_pos] < t_next:
             t_next = in_t[in_pos]
         h = (t_next - t) * 1e-9
-        _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive)
-        _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive)
+        have_k1 = _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive)
+        _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive, have_k1)
         for i in range(NJ):
             if mode[i] == SLIP and dirn[i] != 0.0 and qd[i] * dirn[i] <= 0.0 and _has_coulomb(P, i):
                 qd[i] = 0.0  # motion stopped inside the step: static friction takes over
@@ -146,7 +163,8 @@ def _advance(P, D, q, qd, mode, dirn, tau, t_now, t_end, substep, in_t, in_j, in
             if kind >= 0:
                 qd[i] = 0.0
                 if mode[i] != new_mode:
-                    ev_j[n_ev], ev_t[n_ev], ev_q[n_ev], ev_k[n_ev] = i, t_next, q[i], kind
+                    ev_i[0, n_ev], ev_i[1, n_ev], ev_i[2, n_ev] = i, t_next, kind
+                    ev_q[n_ev] = q[i]
                     n_ev += 1
                 mode[i] = new_mode
         t = t_next

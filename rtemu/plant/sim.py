@@ -6,7 +6,6 @@ sub-steps split exactly at every input instant. See ``_integrate`` for the frict
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -106,23 +105,24 @@ class PlantSim:
         self._D = drive_table(robot)
         self._dac_range = float(robot.param("dac_range")[0])
         self._cpr = robot.counts_per_rad
-        self._q = q[0].copy()
-        self._qd = qd
+        # rows q, qd, dirn, tau: one array so the compiled call takes few arguments
+        self._X = np.zeros((4, N_JOINTS))
+        self._X[0], self._X[1] = q[0], qd
+        self._q, self._qd, self._tau = self._X[0], self._X[1], self._X[3]
         self._mode = np.full(N_JOINTS, LOCKED, dtype=np.int64)
         for j in self.active_joints:
             self._mode[j - 1] = SLIP
         self._qd[self._mode == LOCKED] = 0.0
-        self._dirn = np.zeros(N_JOINTS)
-        self._tau = np.zeros(N_JOINTS)
-        self._volts = np.zeros(N_JOINTS)
+        self._volts = [0.0] * N_JOINTS
         self._t = int(t0_ns)
-        # input queue (grown on demand), consumed in order by the compiled loop
-        self._in_t = np.zeros(16, dtype=np.int64)
-        self._in_j = np.zeros(16, dtype=np.int64)
-        self._in_v = np.zeros(16)
-        self._n_in = 0
-        self._ev = (np.zeros(_EV_CAP, dtype=np.int64), np.zeros(_EV_CAP, dtype=np.int64),
-                    np.zeros(_EV_CAP), np.zeros(_EV_CAP, dtype=np.int64))
+        # input queue: plain lists (appending is the cheapest thing set_voltage can do), turned
+        # into arrays once per advance
+        self._pend_t: list[int] = []
+        self._pend_j: list[int] = []
+        self._pend_v: list[float] = []
+        self._last_t = self._t
+        self._ev_i = np.zeros((3, _EV_CAP), dtype=np.int64)
+        self._ev_q = np.zeros(_EV_CAP)
         #: Joint-limit hits, in time order.
         self.events: list[LimitEvent] = []
 
@@ -138,53 +138,55 @@ class PlantSim:
         ``t_ns`` must not precede the plant time nor an input queued before; the step is split
         there when the plant is next advanced. Voltages of locked joints are ignored.
         """
-        if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) \
-                or not 1 <= joint <= N_JOINTS:
+        # fast path first: this runs several times per emulated cycle
+        if type(joint) is not int and not (isinstance(joint, np.integer)
+                                           and not isinstance(joint, bool)):
+            raise InputError(f"joint must be a joint number 1..6, got {joint!r}")
+        if not 1 <= joint <= N_JOINTS:
             raise InputError(f"joint must be a joint number 1..6, got {joint!r}")
         v = float(volts)
-        if not math.isfinite(v) or abs(v) > self._dac_range:
+        if not -self._dac_range <= v <= self._dac_range:  # also rejects NaN
             raise InputError(f"volts for joint {joint} must be finite and within the DAC range "
                              f"+-{self._dac_range} V, got {volts!r}")
-        last = self._in_t[self._n_in - 1] if self._n_in else self._t
-        if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)) \
-                or t_ns < max(last, self._t):
-            raise InputError(f"t_ns must be an integer >= {max(last, self._t)} (plant time or the "
-                             f"last queued input), got {t_ns!r}")
-        if self._n_in == len(self._in_t):
-            self._in_t = np.concatenate([self._in_t, np.zeros_like(self._in_t)])
-            self._in_j = np.concatenate([self._in_j, np.zeros_like(self._in_j)])
-            self._in_v = np.concatenate([self._in_v, np.zeros_like(self._in_v)])
-        n = self._n_in
-        self._in_t[n], self._in_j[n], self._in_v[n] = t_ns, joint - 1, v
-        self._n_in = n + 1
-        if self._mode[joint - 1] != LOCKED:
-            self._volts[joint - 1] = v
+        if type(t_ns) is not int and not (isinstance(t_ns, np.integer)
+                                          and not isinstance(t_ns, bool)):
+            raise InputError(f"t_ns must be an integer (ns), got {t_ns!r}")
+        if t_ns < self._last_t:
+            raise InputError(f"t_ns must be >= {self._last_t} (plant time or the last queued "
+                             f"input), got {t_ns!r}")
+        self._last_t = int(t_ns)
+        self._pend_t.append(self._last_t)
+        self._pend_j.append(int(joint) - 1)
+        self._pend_v.append(v)
+        self._volts[joint - 1] = v
 
     def advance(self, t_ns: int) -> None:
         """Integrate up to ``t_ns`` (one compiled call), applying the queued inputs on the way."""
         if isinstance(t_ns, bool) or not isinstance(t_ns, (int, np.integer)) or t_ns < self._t:
             raise InputError(f"t_ns must be an integer >= the plant time {self._t}, got {t_ns!r}")
+        t_end = int(t_ns)
         # A locked joint's torque reaches only its brake (held joints never feed back), so
         # the kernel may apply every queued input blindly.
+        n_due = len(self._pend_t)
+        while n_due and self._pend_t[n_due - 1] > t_end:
+            n_due -= 1
+        in_t = np.array(self._pend_t[:n_due], dtype=np.int64)
+        in_j = np.array(self._pend_j[:n_due], dtype=np.int64)
+        in_v = np.array(self._pend_v[:n_due], dtype=np.float64)
         pos = 0
-        ev_j, ev_t, ev_q, ev_k = self._ev
         while True:
-            t, pos, n_ev = _advance(self._P, self._D, self._q, self._qd, self._mode, self._dirn,
-                                    self._tau, self._t, int(t_ns), self.substep_ns, self._in_t,
-                                    self._in_j, self._in_v, pos, self._n_in, ev_j, ev_t, ev_q,
-                                    ev_k, _EV_CAP)
+            t, pos, n_ev = _advance(self._P, self._D, self._X, self._mode, self._t, t_end,
+                                    self.substep_ns, in_t, in_j, in_v, pos, self._ev_i,
+                                    self._ev_q)
             self._t = int(t)
             for k in range(n_ev):
-                self.events.append(LimitEvent(int(ev_j[k]) + 1, int(ev_t[k]), float(ev_q[k]),
-                                              "lower" if ev_k[k] == 0 else "upper"))
-            if self._t >= t_ns:
+                self.events.append(LimitEvent(int(self._ev_i[0, k]) + 1, int(self._ev_i[1, k]),
+                                              float(self._ev_q[k]),
+                                              "lower" if self._ev_i[2, k] == 0 else "upper"))
+            if self._t >= t_end:
                 break
-        rest = self._n_in - pos
-        if pos:
-            self._in_t[:rest] = self._in_t[pos:self._n_in]
-            self._in_j[:rest] = self._in_j[pos:self._n_in]
-            self._in_v[:rest] = self._in_v[pos:self._n_in]
-        self._n_in = rest
+        del self._pend_t[:n_due], self._pend_j[:n_due], self._pend_v[:n_due]
+        self._last_t = max(self._last_t, self._t)
 
     # ---- outputs --------------------------------------------------------------------------
     def encoders(self) -> np.ndarray:
@@ -203,7 +205,7 @@ class PlantSim:
     @property
     def voltages(self) -> np.ndarray:
         """Last commanded voltage per joint (queued commands included), V."""
-        return self._volts.copy()
+        return np.array(self._volts)
 
     def joint_modes(self) -> tuple[str, ...]:
         """Friction/limit state per joint: slip, stuck, at_lower, at_upper or locked."""
