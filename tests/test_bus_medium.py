@@ -6,7 +6,7 @@ import can
 import pytest
 from naive import bus as naive
 
-from rtemu.bus import BackplaneTiming, CanTiming, Delivery, IdealTiming, Medium
+from rtemu.bus import BackplaneTiming, CanFdTiming, CanTiming, Delivery, IdealTiming, Medium
 from rtemu.bus.timing import ERROR_FRAME_BITS
 from rtemu.errors import BusError, InputError
 
@@ -270,3 +270,34 @@ def test_payload_errors_raise_at_send(medium):
         a.send(can.Message(arbitration_id=1, data=bytes(12)))
     with pytest.raises(InputError, match="CAN FD"):
         a.send(can.Message(arbitration_id=1, data=bytes(12), is_fd=True))
+
+
+MEDIUM_TIMINGS = {
+    "can": lambda: CanTiming(500_000),
+    "can-exact": lambda: CanTiming(1_000_000, "exact"),
+    "canfd": lambda: CanFdTiming(1e6, 4e6),
+    "backplane": lambda: BackplaneTiming(word16_ns=360, frame_overhead_ns=720),
+    "ideal": IdealTiming,
+}
+
+
+@pytest.mark.parametrize("name", sorted(MEDIUM_TIMINGS))
+def test_contract_burst_is_back_to_back_for_every_timing_model(name):
+    timing = MEDIUM_TIMINGS[name]()
+    with Medium(timing, channel=f"contract-{name}") as m:
+        nodes = [m.bus(f"n{i}") for i in range(3)]
+        rx = m.bus("rx")
+        sent = [_msg(0x300, 8), _msg(0x100, 2), _msg(0x200, 5)]
+        m.advance(1000)
+        for node, msg in zip(nodes, sent, strict=True):
+            node.send(msg)
+        m.advance_until_idle()
+        got = _drain(rx)
+        fifo = timing.arbitration == "fifo"
+        order = sent if fifo else sorted(sent, key=lambda x: x.arbitration_id)
+        assert [x.arbitration_id for x in got] == [x.arbitration_id for x in order]
+        t = 1000
+        for msg, out in zip(order, got, strict=True):
+            t += timing.frame_ns(msg)
+            assert round(out.timestamp * 1e9) == t
+        assert m.next_completion_ns() is None and m.now_ns == t
