@@ -72,6 +72,7 @@ class RtemuBus(can.BusABC):
 
         fd = isinstance(medium.timing, CanFdTiming)
         self._can_protocol = CanProtocol.CAN_FD if fd else CanProtocol.CAN_20
+        medium._check_attach(self.node_name)  # fail before python-can marks the bus open
         super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
         medium._attach(self)
 

@@ -174,14 +174,17 @@ class Medium:
         """Names of the attached nodes, in attach order."""
         return [b.node_name for b in self._nodes]
 
-    def _attach(self, bus: RtemuBus) -> None:
+    def _check_attach(self, node_name: str) -> None:
         if self._closed:
             raise BusError(f"channel: medium {self.channel!r} is closed")
+        if any(b.node_name == node_name for b in self._nodes):
+            raise BusError(
+                f"node_name: {node_name!r} is already attached to medium {self.channel!r}"
+            )
+
+    def _attach(self, bus: RtemuBus) -> None:
         with self._lock:
-            if any(b.node_name == bus.node_name for b in self._nodes):
-                raise BusError(
-                    f"node_name: {bus.node_name!r} is already attached to medium {self.channel!r}"
-                )
+            self._check_attach(bus.node_name)
             self._nodes.append(bus)
 
     def _detach(self, bus: RtemuBus) -> None:
