@@ -198,3 +198,29 @@ def test_leak_check_reports_and_closes_open_media():
     assert any("'leaky'" in r and "n1" in r for r in report)
     assert any("leaky-virtual" in r for r in report)
     assert leaked.closed
+
+
+def test_leak_fixture_fails_a_leaking_test(tmp_path):
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    shutil.copy(Path(__file__).with_name("conftest.py"), tmp_path / "conftest.py")
+    (tmp_path / "test_leaky.py").write_text(
+        "from rtemu.bus import CanTiming, Medium\n\n"
+        "def test_leaks():\n"
+        "    Medium(CanTiming(), channel='left-open').bus('n1')\n\n"
+        "def test_clean():\n"
+        "    with Medium(CanTiming(), channel='closed') as m:\n"
+        "        m.bus('n1')\n"
+    )
+    got = subprocess.run(
+        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", str(tmp_path)],
+        capture_output=True, text=True, cwd=tmp_path,
+    )
+    assert got.returncode == 1, got.stdout
+    assert "test leaked buses: rtemu medium 'left-open'" in got.stdout
+    # the leaking test errors at teardown; the clean one passes
+    assert "ERROR test_leaky.py::test_leaks" in got.stdout
+    assert "2 passed, 1 error" in got.stdout
