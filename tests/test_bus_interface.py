@@ -36,6 +36,10 @@ def test_entry_point_attaches_to_named_medium(medium):
         assert a.protocol == can.CanProtocol.CAN_20
 
 
+def test_detect_available_configs_lists_open_media(medium):
+    assert {"interface": "rtemu", "channel": "iface"} in can.detect_available_configs(["rtemu"])
+
+
 def test_unknown_channel_is_a_clear_error():
     with pytest.raises(BusError, match="no rtemu medium named 'nowhere'"):
         can.Bus(interface="rtemu", channel="nowhere")

@@ -154,6 +154,12 @@ class RtemuBus(can.BusABC):
         with self._cond:
             self._cond.notify_all()
 
+    @staticmethod
+    def _detect_available_configs() -> list[dict[str, Any]]:
+        from rtemu.bus.medium import open_media
+
+        return [{"interface": "rtemu", "channel": m.channel} for m in open_media()]
+
     @property
     def medium(self) -> Any:
         """The :class:`~rtemu.bus.Medium` this node is attached to."""
