@@ -79,6 +79,17 @@ def test_stats(log_file, capsys):
     assert "longest busy period 200.0 us" in out  # SYNC + ENC_A back to back
 
 
+def test_stats_of_an_fd_log(tmp_path, capsys):
+    path = tmp_path / "fd.log"
+    # candump FD syntax: ID##<flags><data>; flags 1 = bit-rate switch; 64 bytes each
+    path.write_text("".join(f"({k * 0.001:.6f}) vcan0 123##1{'00' * 64}\n" for k in range(3)))
+    assert main(["bus", "stats", str(path), "--data-bitrate", "4000000"]) == 0
+    out = capsys.readouterr().out
+    # worst case: 33 bits at 1 Mbit/s + 679 bits at 4 Mbit/s = 202.75 us per frame
+    assert "frames 3" in out and "0x123" in out
+    assert "longest busy period 202.8 us" in out
+
+
 def test_stats_bad_bitrate(log_file):
     with pytest.raises(SystemExit) as info:
         main(["bus", "stats", str(log_file), "--bitrate", "0"])

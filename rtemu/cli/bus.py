@@ -45,6 +45,8 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("file", type=Path, metavar="FILE")
     p.add_argument("--bitrate", type=positive_float, default=1_000_000.0,
                    help="bit/s (default: 1000000)")
+    p.add_argument("--data-bitrate", type=positive_float, default=None,
+                   help="CAN FD data-phase bit/s (default: --bitrate)")
     p.add_argument("--stuffing", choices=STUFFING, default="worst",
                    help="stuff-bit counting for frame times (default: worst)")
     p.set_defaults(func=_do_stats, command="bus stats")
@@ -136,7 +138,8 @@ def _do_stats(args: argparse.Namespace) -> int:
 
     messages = read_log(args.file)
     fd = any(m.is_fd for m in messages)
-    timing = (CanFdTiming(args.bitrate, args.bitrate, args.stuffing) if fd
+    data_bitrate = args.data_bitrate or args.bitrate
+    timing = (CanFdTiming(args.bitrate, data_bitrate, args.stuffing) if fd
               else CanTiming(args.bitrate, args.stuffing))
     st = log_stats(messages, timing)
 
