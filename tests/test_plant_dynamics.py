@@ -10,7 +10,7 @@ from naive import plant as naive
 from numpy.testing import assert_allclose
 
 from rtemu.errors import InputError
-from rtemu.plant import QN, QR, QS, QZ, Puma560
+from rtemu.plant import QN, QR, QS, QZ, PlantSim, Puma560
 
 
 @pytest.fixture(scope="module")
@@ -222,3 +222,29 @@ def test_encoder_conversion_round_trips(robot, rng) -> None:
     step = np.abs(1.0 / robot.counts_per_rad)
     assert np.all(np.abs(back - q) <= step + 1e-15)
     assert_allclose(robot.rad_to_counts(back + 0.5 / robot.counts_per_rad), counts)
+
+
+@pytest.mark.nojit
+def test_kernels_run_as_plain_python() -> None:
+    """NUMBA_DISABLE_JIT=1 in a subprocess: tracebacks and coverage reach the kernel bodies."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np\n"
+        "from rtemu.plant import Puma560, PlantSim, QZ, QN\n"
+        "r = Puma560()\n"
+        "s = PlantSim(r, QN)\n"
+        "s.set_voltage(2, 1.0, 100_000)\n"
+        "s.advance(2_000_000)\n"
+        "print(repr(float(r.gravity(QZ)[1])), repr(float(s.state().q[1])))\n"
+    )
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         check=True, timeout=120).stdout.split()
+    sim = PlantSim(Puma560(), QN)
+    sim.set_voltage(2, 1.0, 100_000)
+    sim.advance(2_000_000)
+    assert float(out[0]) == pytest.approx(37.483667, abs=1e-6)
+    assert float(out[1]) == pytest.approx(sim.state().q[1], rel=1e-12, abs=1e-15)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from naive import plant as naive
 from numpy.testing import assert_array_equal
 
@@ -190,3 +192,20 @@ def test_input_before_a_queued_one_is_rejected(robot) -> None:
     sim.set_voltage(1, 1.0, 500)
     with pytest.raises(InputError, match="last queued input"):
         sim.set_voltage(2, 1.0, 499)
+
+
+@given(st.integers(1, 6), st.floats(-10.0, 10.0, allow_nan=False))
+@settings(max_examples=200, deadline=None)
+def test_drive_torque_sign_and_bound(joint, volts) -> None:
+    robot = _ROBOT
+    got = robot.drive_torque(np.where(np.arange(6) == joint - 1, volts, 0.0))[joint - 1]
+    gain = robot.param("G")[joint - 1] * robot.param("Km")[joint - 1] * robot.param("Ka")[joint - 1]
+    lsb = robot.param("dac_range")[0] / 2 ** (int(robot.param("dac_bits")[0]) - 1)
+    top = (2 ** (int(robot.param("dac_bits")[0]) - 1) - 1) * lsb  # highest code, 1 lsb below 10 V
+    err = lsb / 2 if volts <= top else lsb
+    assert abs(got - gain * volts) <= abs(gain) * err * (1 + 1e-12)  # DAC rounding only
+    assert abs(got) <= abs(gain) * robot.param("Vmax")[joint - 1] + 1e-12
+    assert got == 0.0 or np.sign(got) == np.sign(gain * volts)
+
+
+_ROBOT = Puma560()
