@@ -301,3 +301,13 @@ def test_contract_burst_is_back_to_back_for_every_timing_model(name):
             t += timing.frame_ns(msg)
             assert round(out.timestamp * 1e9) == t
         assert m.next_completion_ns() is None and m.now_ns == t
+
+
+def test_docstring_examples():
+    import doctest
+
+    import rtemu.bus.codec
+    import rtemu.bus.medium
+
+    for module in (rtemu.bus.medium, rtemu.bus.codec):
+        assert doctest.testmod(module).failed == 0

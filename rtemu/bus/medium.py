@@ -112,6 +112,19 @@ class Medium:
         up to the bit in error plus an error frame, then the frame re-enters arbitration.
     stats_window_ns : int
         Width of the windows over which bus load is reported.
+
+    Examples
+    --------
+    >>> import can
+    >>> from rtemu.bus import CanTiming
+    >>> with Medium(CanTiming(1_000_000), channel="doc") as medium:
+    ...     a, b, rx = medium.bus("A"), medium.bus("B"), medium.bus("RX")
+    ...     a.send(can.Message(arbitration_id=0x30, is_extended_id=False, data=bytes(8)))
+    ...     b.send(can.Message(arbitration_id=0x10, is_extended_id=False, data=bytes(1)))
+    ...     medium.advance(1_000_000)
+    ...     [(m.arbitration_id, round(m.timestamp * 1e6)) for m in (rx.recv(0), rx.recv(0))]
+    2
+    [(16, 65), (48, 200)]
     """
 
     def __init__(
