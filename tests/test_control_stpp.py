@@ -259,7 +259,7 @@ def test_ops_default_structure_figures():
 def test_kernel_callable_from_njit():
     from rtemu._numba import njit
 
-    @njit
+    @njit(cache=False)  # a cached caller would keep a stale copy of the kernel
     def board(thetas, layout, params, states, y, r, uf, ops):
         out = np.empty(len(y))
         for j in range(len(y)):  # one compiled call over the board's joints

@@ -60,8 +60,20 @@ REASONS = ("warmup", "ill-conditioned", "small-b-sum", "coefficient-bound", "uns
 
 
 @njit
-def _stpp_design(theta, layout, params, des, ops):
-    """Design [t0, R_1..R_nR, S_0..S_nS] into ``des`` from theta; return the reason bits."""
+def _work_len(layout):
+    """Length of the scratch array :func:`_stpp_design` carves its vectors and matrix from."""
+    n_a = layout[L_NA] + layout[L_INTEGRAL]
+    n_b = layout[L_NK] + layout[L_NB] - 1
+    m = n_a + n_b - layout[L_NK]
+    return n_a + 1 + 4 * n_b + 1 + 3 * m + m * m
+
+
+@njit
+def _stpp_design(theta, layout, params, des, work, ops):
+    """Design [t0, R_1..R_nR, S_0..S_nS] into ``des`` from theta; return the reason bits.
+
+    ``work`` (length ``_work_len(layout)``) is scratch: one allocation per step, not ten.
+    """
     na, nb, nk, integ = layout[L_NA], layout[L_NB], layout[L_NK], layout[L_INTEGRAL]
     n_a = na + integ          # deg A'
     n_b = nk + nb - 1         # deg B, and deg R' + 1
@@ -71,7 +83,25 @@ def _stpp_design(theta, layout, params, des, ops):
     add = 0
     div = 0
     cmp = 0
-    ap = np.zeros(n_a + 1)
+    o = 0
+    ap = work[o:o + n_a + 1]
+    o += n_a + 1
+    bc = work[o:o + n_b + 1]
+    o += n_b + 1
+    rp = work[o:o + n_b]
+    o += n_b
+    c = work[o:o + n_b]
+    o += n_b
+    tmp = work[o:o + n_b]
+    o += n_b
+    rhs = work[o:o + m]
+    o += m
+    inv = work[o:o + m]
+    o += m
+    x = work[o:o + m]
+    o += m
+    mat = work[o:o + m * m].reshape((m, m))
+    mat[:, :] = 0.0
     ap[0] = 1.0
     if integ:
         ap[1] = -theta[0] - 1.0
@@ -82,14 +112,12 @@ def _stpp_design(theta, layout, params, des, ops):
     else:
         for i in range(1, na + 1):
             ap[i] = -theta[i - 1]
-    bc = np.zeros(n_b + 1)
+    bc[:] = 0.0
     for j in range(nb):
         bc[nk + j] = theta[na + j]
     # R'_0 = 1 (A'_0 = Ac_0 = 1, B_0 = 0); R'_1..R'_nk-1 by forward substitution, and the
     # known part moved to the right-hand side of the rows p = nk..n-1.
-    rp = np.zeros(n_b)
     rp[0] = 1.0
-    rhs = np.empty(m)
     for p in range(1, n):
         acc = params[P_AC + p]
         for j in range(max(0, p - n_a), min(p - 1, nk - 1) + 1):
@@ -103,19 +131,17 @@ def _stpp_design(theta, layout, params, des, ops):
             rp[p] = acc
         else:
             rhs[p - nk] = acc
-    mat = np.zeros((m, m))
     for r in range(m):
         p = r + nk
-        for c in range(nb - 1):  # unknown R'_(nk+c)
-            d = p - nk - c
+        for col in range(nb - 1):  # unknown R'_(nk+col)
+            d = p - nk - col
             if 0 <= d <= n_a:
-                mat[r, c] = ap[d]
+                mat[r, col] = ap[d]
         for i in range(n_a):  # unknown S_i
             d = p - i
             if 0 <= d <= n_b:
                 mat[r, nb - 1 + i] = bc[d]
     # Gaussian elimination with partial pivoting; det (up to sign) = product of pivots.
-    inv = np.empty(m)
     det = 1.0
     for k in range(m):
         piv = k
@@ -148,7 +174,6 @@ def _stpp_design(theta, layout, params, des, ops):
             rhs[i] -= f * rhs[k]
             mul += m - k + 1
             add += m - k
-    x = np.empty(m)
     for i in range(m - 1, -1, -1):
         acc = rhs[i]
         for j in range(i + 1, m):
@@ -156,8 +181,8 @@ def _stpp_design(theta, layout, params, des, ops):
         x[i] = acc * inv[i]
         mul += m - i
         add += m - 1 - i
-    for c in range(nb - 1):
-        rp[nk + c] = x[c]
+    for col in range(nb - 1):
+        rp[nk + col] = x[col]
     reason = 0
     # conditioning: det^2 >= rho_min * ||A'||^(2 n_b) * ||B||^(2 n_a) (Hadamard bound)
     na2 = 1.0
@@ -192,8 +217,7 @@ def _stpp_design(theta, layout, params, des, ops):
         reason |= R_BOUND
     cmp += m + 1
     if layout[L_CHECK_R]:  # Schur-Cohn: roots of R' inside the unit circle
-        c = rp.copy()
-        tmp = np.empty(n_b)
+        c[:] = rp
         for j in range(n_b - 1, 0, -1):
             if not abs(c[j]) < abs(c[0]):
                 reason |= R_UNSTABLE
@@ -272,8 +296,10 @@ def _stpp_step(theta, layout, params, state, y_k, r_k, u_fallback, ops):
         active = False
     else:
         od = layout[L_OFF_DES]
-        des = np.empty(layout[L_OFF_Y] - od)
-        reason = _stpp_design(theta, layout, params, des, ops)
+        n_des = layout[L_OFF_Y] - od
+        buf = np.empty(n_des + _work_len(layout))
+        des = buf[:n_des]
+        reason = _stpp_design(theta, layout, params, des, buf[n_des:], ops)
         good, bad = int(state[S_GOOD]), int(state[S_BAD])
         if reason == 0:
             state[od:od + des.size] = des
@@ -551,7 +577,8 @@ class SelfTuningPolePlacement:
         """Design the controller for ``theta`` without touching the state."""
         ops = new_counter()
         des = np.empty(self.layout[L_OFF_Y] - S_HEAD)
-        bits = _stpp_design(self._theta(theta), self.layout, self.params, des, ops)
+        work = np.empty(_work_len(self.layout))
+        bits = _stpp_design(self._theta(theta), self.layout, self.params, des, work, ops)
         n_r = self.layout[L_NR]
         return Design(R=np.r_[1.0, des[1:1 + n_r]], S=des[1 + n_r:].copy(), T=des[0] * self.ao,
                       reasons=_reason_names(bits), ops=OpCount.from_array(ops))
