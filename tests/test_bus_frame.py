@@ -165,9 +165,13 @@ def test_stuff_positions_carry_into_next_run():
         ({"data": bytes(65), "is_fd": True}, "exact", "CAN FD payload"),
         ({"data": bytes(2)}, "some", "stuffing"),
         ({"is_fd": True, "is_remote_frame": True}, "worst", "no remote frames"),
+        ({"arbitration_id": 0x800}, "worst", "11-bit"),
+        ({"arbitration_id": 0x20000000, "is_extended_id": True}, "exact", "29-bit"),
+        ({"arbitration_id": -1}, "none", "arbitration_id"),
     ],
 )
 def test_bad_frames_are_clear_errors(kwargs, stuffing, match):
-    msg = can.Message(arbitration_id=1, is_extended_id=False, **kwargs)
+    kwargs = {"arbitration_id": 1, "is_extended_id": False, **kwargs}
+    msg = can.Message(**kwargs)
     with pytest.raises(InputError, match=match):
         frame_bits(msg, stuffing=stuffing)

@@ -270,6 +270,8 @@ def test_payload_errors_raise_at_send(medium):
         a.send(can.Message(arbitration_id=1, data=bytes(12)))
     with pytest.raises(InputError, match="CAN FD"):
         a.send(can.Message(arbitration_id=1, data=bytes(12), is_fd=True))
+    with pytest.raises(InputError, match="11-bit"):
+        a.send(can.Message(arbitration_id=0x800, is_extended_id=False))
 
 
 MEDIUM_TIMINGS = {

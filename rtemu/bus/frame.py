@@ -70,6 +70,7 @@ def payload_length(msg: can.Message) -> int:
     InputError
         If the payload does not fit the frame type (classic > 8 bytes, FD not a valid size).
     """
+    check_identifier(msg)
     if msg.is_remote_frame:
         if msg.is_fd:
             raise InputError("msg: CAN FD has no remote frames (is_remote_frame=True, is_fd=True)")
@@ -83,6 +84,15 @@ def payload_length(msg: can.Message) -> int:
     elif n > 8:
         raise InputError(f"msg.data: classic CAN carries at most 8 bytes, found {n} (is_fd=False)")
     return n
+
+
+def check_identifier(msg: can.Message) -> None:
+    """Raise InputError unless the identifier fits 11 bits (29 with ``is_extended_id``)."""
+    top = 0x1FFFFFFF if msg.is_extended_id else 0x7FF
+    if not 0 <= msg.arbitration_id <= top:
+        kind = "29-bit" if msg.is_extended_id else "11-bit (is_extended_id=False)"
+        raise InputError(f"msg.arbitration_id: a {kind} identifier must be in 0..0x{top:X}, "
+                         f"found 0x{msg.arbitration_id:X}")
 
 
 def _check_stuffing(stuffing: str) -> None:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import can
 import numpy as np
 
+from rtemu.bus.frame import check_identifier
 from rtemu.bus.stats import StatsCollector
 from rtemu.errors import BusError, InputError
 
@@ -217,6 +218,8 @@ class Medium:
     def _send(self, bus: RtemuBus, msg: can.Message) -> None:
         # Called by RtemuBus.send: queue a snapshot of msg at the current emulated time.
         dur = self._frame_ns(msg)  # validates the payload for this timing model
+        if not 0 <= msg.arbitration_id <= (0x1FFFFFFF if msg.is_extended_id else 0x7FF):
+            check_identifier(msg)
         copy = _new_message(can.Message)
         copy.arbitration_id = msg.arbitration_id
         copy.is_extended_id = msg.is_extended_id
