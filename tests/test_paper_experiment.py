@@ -16,6 +16,7 @@ from rtemu.paper.experiment import (
     PAYLOAD,
     ExperimentSettings,
     gather,
+    gather_io,
     identify_tracks,
     run_experiment,
 )
@@ -138,3 +139,11 @@ def test_gather_rejects_bad_input(kwargs: dict, match: str) -> None:
     args = {"trajectory": "slow", "duration_s": 0.1, **kwargs}
     with pytest.raises(InputError, match=match):
         gather(**args)
+
+
+def test_gather_io_matches_read_io_csv_shape() -> None:
+    got = gather_io("fast", (2, 3), duration_s=0.2)
+    rec = gather("fast", (2, 3), duration_s=0.2)
+    assert list(got) == ["2", "3"]
+    np.testing.assert_array_equal(got["3"][0], rec.u[:, 1])
+    np.testing.assert_array_equal(got["3"][1], rec.q[:, 1])

@@ -240,6 +240,17 @@ def gather(
                        u=u_rec)
 
 
+def gather_io(trajectory: str, joints: Sequence[int] = JOINTS,
+              **kwargs) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """:func:`gather`, shaped like :func:`rtemu.ident.data.read_io_csv`: ``{"1": (u, y), ...}``.
+
+    For ``rtemu ident --trajectory slow|fast [--joints ...]``: the simulated data set takes the
+    place of a CSV file. Keyword arguments go to :func:`gather`.
+    """
+    rec = gather(trajectory, joints, **kwargs)
+    return {str(j): (rec.u[:, c].copy(), rec.q[:, c].copy()) for c, j in enumerate(rec.joints)}
+
+
 def _check_joints(joints: Sequence[int]) -> tuple[int, ...]:
     js = tuple(int(j) for j in joints)
     if not js or any(j < 1 or j > 6 for j in js) or len(set(js)) != len(js):
