@@ -7,7 +7,7 @@ import pytest
 
 from firmware_model.ops import N_OP_KINDS, OP_ADD, OP_CMP, OP_MUL, OpCount
 from rtemu._numba import njit
-from rtemu.control.pd import PdController, _pd_step, pd_gains
+from rtemu.control.pd import PdController, _pd_step, ops_per_step, pd_gains
 from rtemu.errors import InputError
 from rtemu.plant import HOME, PlantSim, Puma560, trajectory
 from rtemu.plant.trajectory import DWELL_S, segment_time
@@ -28,6 +28,16 @@ def test_law_and_ops_per_path(r, y, ff, use_ff, expected_ops) -> None:
     expected = 400.0 * (r - y) + 20.0 * (0.1 - 0.001 / 1e-3) + (ff if use_ff else 0.0)
     assert out.u[0] == pytest.approx(np.clip(expected, -10, 10), rel=1e-12)
     assert out.ops == expected_ops
+
+
+@pytest.mark.parametrize("gravity_ff", [False, True])
+def test_counted_ops_equal_the_closed_form(rng, gravity_ff) -> None:
+    pd = PdController(rng.uniform(50, 500, 3), rng.uniform(1, 20, 3), gravity_ff=gravity_ff)
+    for _ in range(50):
+        out = pd.step(rng.uniform(-0.05, 0.05, 3), rng.uniform(-1, 1, 3),
+                      rng.uniform(-0.05, 0.05, 3), rng.uniform(-2, 2, 3))
+        n_high = int(np.sum(out.u == pd.u_max))
+        assert out.ops == ops_per_step(3, gravity_ff=gravity_ff, n_clamped_high=n_high)
 
 
 def test_kernel_is_callable_from_compiled_code() -> None:

@@ -169,6 +169,19 @@ def test_inertia_and_gravity_match_jacobian_reference(robot, rng) -> None:
         assert_allclose(robot.gravity(q), naive.gravity(robot, q), rtol=1e-10, atol=1e-12)
 
 
+def test_locked_joints_solve_the_reduced_system(robot, rng) -> None:
+    for _ in range(10):
+        q = rng.uniform(-math.pi, math.pi, 6)
+        qd = np.zeros(6)
+        qd[1:3] = rng.uniform(-2, 2, 2)
+        tau = rng.uniform(-30, 30, 6)
+        got = robot.forward_dynamics(q, qd, tau, active_joints=(2, 3))
+        bias = robot.inverse_dynamics(q, qd, np.zeros(6))  # includes friction, as accel
+        expected = np.zeros(6)
+        expected[1:3] = np.linalg.solve(robot.inertia(q)[1:3, 1:3], (tau - bias)[1:3])
+        assert_allclose(got, expected, rtol=1e-10, atol=1e-12)
+
+
 def test_forward_inverts_inverse_dynamics(robot, rng) -> None:
     q, qd, qdd = _states(rng, 50)
     tau = robot.inverse_dynamics(q, qd, qdd)

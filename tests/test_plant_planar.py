@@ -55,6 +55,29 @@ def test_dynamics_agree_to_first_order_and_improve_with_smaller_step() -> None:
     assert np.all(fine < 0.3 * coarse)  # first order: 5x smaller step, ~5x smaller error
 
 
+def test_driven_motion_through_the_drive_chain_agrees() -> None:
+    """tau = g(qz) + [2, 1] sin(2 pi t), sent as voltages (32-bit DAC) every 1 ms to PlantSim
+    and as the same zero-order-hold torques to pymunk (puma560.md 6: ~3e-3 / 1.1e-2 rad)."""
+    robot = Puma560(Jm=0, B=0, Tc_pos=0, Tc_neg=0, dac_bits=32, qlim_lower=-100, qlim_upper=100)
+    vpn = robot.volts_per_newton_metre
+    g = robot.gravity(QZ)
+    pm = PlanarPuma(robot, QZ)
+    sim = PlantSim(robot, QZ, active_joints=(2, 3))
+    err = np.zeros(2)
+    for k in range(1000):
+        t = k * 1e-3
+        tau = g[1:3] + np.array([2.0, 1.0]) * np.sin(2 * np.pi * t)
+        sim.set_voltage(2, float(tau[0] * vpn[1]), k * 1_000_000)
+        sim.set_voltage(3, float(tau[1] * vpn[2]), k * 1_000_000)
+        sim.advance((k + 1) * 1_000_000)
+        applied = sim.joint_torque[1:3]
+        np.testing.assert_allclose(applied, tau, atol=3e-8)  # 32-bit DAC: ~2e-8 N m steps
+        pm.step(1e-3, *applied)
+        err = np.maximum(err, np.abs(np.array(pm.angles()) - sim.state().q[1:3]))
+    assert np.all(err < [0.01, 0.03])
+    assert np.ptp(sim.state().q) > 0  # it moved
+
+
 def test_plane_requires_joint1_at_zero() -> None:
     with pytest.raises(InputError, match="q1 = 0"):
         planar_bodies(Puma560(), QS + np.array([0.1, 0, 0, 0, 0, 0]))

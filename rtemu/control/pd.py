@@ -51,6 +51,15 @@ def _pd_step(kp, kd, r, rd, y, y_prev, u_ff, use_ff, inv_period, u_max, u_out, o
         y_prev[j] = y[j]
 
 
+def ops_per_step(n_joints: int, *, gravity_ff: bool, n_clamped_high: int = 0) -> OpCount:
+    """Closed-form op count of one sample over ``n_joints`` joints, of which
+    ``n_clamped_high`` hit the upper clamp (each saves one compare)."""
+    if not 0 <= n_clamped_high <= n_joints:
+        raise InputError(f"n_clamped_high must be in 0..{n_joints}, got {n_clamped_high}")
+    return OpCount(mul=3 * n_joints, add=(5 if gravity_ff else 4) * n_joints,
+                   cmp=2 * n_joints - n_clamped_high)
+
+
 def pd_gains(inertia, volts_per_newton_metre, *, bandwidth_hz: float = 3.0,
              damping: float = 0.8) -> tuple[np.ndarray, np.ndarray]:
     """Gains that place each joint, seen as the inertia ``inertia[j]``, at the given poles.

@@ -289,12 +289,11 @@ def _sign(x):
 
 
 @njit
-def _fd_batch(q, qd, tau, P, qdd):
-    """Toolbox-style forward dynamics over rows: friction sign from qd, every joint free."""
+def _fd_batch(q, qd, tau, P, held, qdd):
+    """Toolbox-style forward dynamics over rows: friction sign from qd; ``held`` joints locked."""
     R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
     F, N, M, L = np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, NJ)), np.zeros((NJ, NJ))
     h, b, drive, dirn = np.zeros(NJ), np.zeros(NJ), np.zeros(NJ), np.zeros(NJ)
-    held = np.zeros(NJ, dtype=np.int64)
     for r in range(q.shape[0]):
         for i in range(NJ):
             dirn[i] = _sign(qd[r, i])

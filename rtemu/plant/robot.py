@@ -117,16 +117,20 @@ class Puma560:
         dyn._rne_batch(q, zero, zero, self._P, 1.0, False, tau)
         return tau[0] if single else tau
 
-    def forward_dynamics(self, q, qd, tau) -> np.ndarray:
+    def forward_dynamics(self, q, qd, tau, *, active_joints=(1, 2, 3, 4, 5, 6)) -> np.ndarray:
         """Joint accelerations, rad/s^2, for joint torques ``tau``, as the toolbox's ``accel``.
 
         Friction (sign of qd, none at qd = 0) and motor inertia are included; this is the
-        stateless model: stick-slip lives in :class:`~rtemu.plant.PlantSim`.
+        stateless model: stick-slip lives in :class:`~rtemu.plant.PlantSim`. Joints not in
+        ``active_joints`` are locked (acceleration 0; their velocity should be 0 too).
         """
         (q, single), (qd, _), (tau, _) = as_rows(q, "q"), as_rows(qd, "qd"), as_rows(tau, "tau")
         _same_rows(q, qd, tau)
+        held = np.ones(N_JOINTS, dtype=np.int64)
+        for j in active_joints_tuple(active_joints):
+            held[j - 1] = 0
         qdd = np.empty_like(q)
-        dyn._fd_batch(q, qd, tau, self._P, qdd)
+        dyn._fd_batch(q, qd, tau, self._P, held, qdd)
         return qdd[0] if single else qdd
 
     def friction(self, qd) -> np.ndarray:
@@ -191,6 +195,16 @@ def drive_table(robot: Puma560) -> np.ndarray:
     D[:, 3] = robot.param("Vmax")
     D[:, 4] = robot.param("G") * robot.param("Km") * robot.param("Ka")
     return D
+
+
+def active_joints_tuple(active_joints) -> tuple[int, ...]:
+    """Validate a set of joint numbers 1..6 (distinct, non-empty); return them sorted."""
+    active = tuple(active_joints)
+    if not active or len(set(active)) != len(active) or not all(
+            isinstance(j, (int, np.integer)) and not isinstance(j, bool) and 1 <= j <= N_JOINTS
+            for j in active):
+        raise InputError(f"active_joints must be distinct joint numbers 1..6, got {active!r}")
+    return tuple(sorted(int(j) for j in active))
 
 
 def _same_rows(*arrays: np.ndarray) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 from rtemu.errors import InputError
 from rtemu.plant._integrate import LOCKED, MODE_NAMES, SLIP, _advance
 from rtemu.plant.params import N_JOINTS
-from rtemu.plant.robot import Puma560, as_rows, drive_table
+from rtemu.plant.robot import Puma560, active_joints_tuple, as_rows, drive_table
 
 #: Default integration sub-step: 200 us, 5 per 1 ms cycle. Classical RK4 at this step conserves
 #: the energy of the frictionless, unforced falling arm to ~2e-14 of its kinetic energy over 2 s
@@ -84,10 +84,7 @@ class PlantSim:
             raise InputError(f"substep_ns must be a positive integer (ns), got {substep_ns!r}")
         if isinstance(t0_ns, bool) or not isinstance(t0_ns, (int, np.integer)) or t0_ns < 0:
             raise InputError(f"t0_ns must be an integer >= 0, got {t0_ns!r}")
-        active = tuple(active_joints)
-        if not active or len(set(active)) != len(active) or not all(
-                isinstance(j, (int, np.integer)) and 1 <= j <= N_JOINTS for j in active):
-            raise InputError(f"active_joints must be distinct joint numbers 1..6, got {active!r}")
+        active = active_joints_tuple(active_joints)
         q, single = as_rows(q0, "q0")
         if not single:
             raise InputError(f"q0 must have shape (6,), got {np.shape(q0)}")
@@ -100,7 +97,7 @@ class PlantSim:
             raise InputError(f"qd0 must have shape (6,), got {np.shape(qd0)}")
         self.robot = robot
         self.substep_ns = int(substep_ns)
-        self.active_joints = tuple(int(j) for j in sorted(active))
+        self.active_joints = active
         self._P = robot.packed
         self._D = drive_table(robot)
         self._dac_range = float(robot.param("dac_range")[0])
