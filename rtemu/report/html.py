@@ -134,19 +134,27 @@ def _misses_table(run: RunData, limit: int = 12) -> str:
     if not run.misses:
         return "<p>No deadline misses.</p>"
     worst = sorted(run.misses, key=lambda m: -(m.get("lateness_ns") or 0))[:limit]
+    causes: dict[str, int] = {}
+    for m in run.misses:
+        causes[str(m.get("cause"))] = causes.get(str(m.get("cause")), 0) + 1
+    by_cause = ", ".join(f"{_e(c)} {n}" for c, n in sorted(causes.items()))
     rows = [[_e(m.get("cycle")), _e(m.get("node")), _e(m.get("task")), _e(m.get("joint")),
              _num(m.get("lateness_ns"), 1e3), _e(m.get("cause"))] for m in worst]
-    return (f"<p>{len(run.misses)} miss(es); the {len(worst)} latest:</p>"
+    return (f"<p>{len(run.misses)} miss(es) (by cause: {by_cause}); "
+            f"the {len(worst)} latest:</p>"
             + _table(["cycle", "node", "task", "joint", "lateness (us)", "cause"], rows,
                      [True, False, False, True, True, False]))
 
 
 def _joints_table(run: RunData) -> str:
-    rows = [[_e(j), _e(v.get("structure")), _num(v.get("rms_tracking_error_rad"), fmt="{:.3g}"),
+    rows = [[_e(j), _e(v.get("structure")), _e(v.get("law", "")),
+             _num(v.get("rms_tracking_error_rad"), fmt="{:.3g}"),
+             _num(v.get("max_tracking_error_rad"), fmt="{:.3g}"),
              _num(v.get("final_loss"), fmt="{:.3g}")]
             for j, v in run.summary.get("joints", {}).items()]
-    return _table(["joint", "structure", "RMS tracking error (rad)", "final loss (rad²)"],
-                  rows, [True, False, True, True])
+    return _table(["joint", "structure", "law", "RMS tracking error (rad)",
+                   "max tracking error (rad)", "final loss (rad²)"],
+                  rows, [True, False, False, True, True, True])
 
 
 def write_report(run_dir: Path, out: Path | None = None) -> Path:
