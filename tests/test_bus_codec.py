@@ -60,6 +60,8 @@ def test_round_trip_of_engine_messages():
     name, values = CODEC.decode(CODEC.encode("SP_J2", {"q_ref": -1.25, "ff": 2.0, "cycle": 3}))
     assert name == "SP_J2" and values["q_ref"] == pytest.approx(-1.25, abs=1e-6)
     assert CODEC.message("VOLT_J1").senders == ["DSP1"]
+    # choice names (VAL_) go through cantools
+    assert bytes(CODEC.encode("HB_HOST", {"state": "operational"}).data) == b"\x05"
     assert "HB_DSP3" in CODEC.names
 
 

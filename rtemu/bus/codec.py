@@ -7,6 +7,7 @@ cantools database (bit positions, scaling, ranges) for little-endian signals and
 
 from __future__ import annotations
 
+import math
 import struct
 from pathlib import Path
 from typing import Any
@@ -41,10 +42,17 @@ def load_dbc(path: str | Path | None = None) -> Any:
         raise DbcError(f"dbc_path: {str(path)!r} is not a valid DBC file: {exc}") from exc
 
 
+# Conversion modes of the fast path. Encode: identity round(v); linear round((v - offset) /
+# scale), exactly cantools' LinearConversion; method: cantools' own numeric_scaled_to_raw
+# (LinearIntegerConversion's divmod rule); float: IEEE bits. Decode: int raw, raw*scale+offset,
+# or IEEE float.
+_IDENTITY, _LINEAR, _METHOD, _FLOAT = 0, 1, 2, 3
+
+
 class _Plan:
     """Everything the fast path needs for one message, taken from its cantools object."""
 
-    __slots__ = ("ext", "fd", "frame_id", "length", "message", "signals")
+    __slots__ = ("dec", "enc", "ext", "fd", "frame_id", "length", "message")
 
     def __init__(self, message: Any) -> None:
         self.message = message
@@ -52,19 +60,34 @@ class _Plan:
         self.ext = message.is_extended_frame
         self.fd = message.is_fd
         self.length = message.length
-        sigs = []
+        self.enc: tuple | None = None  # None: not supported here, cantools handles the message
+        self.dec: tuple | None = None
+        enc, dec = [], []
         for s in message.signals:
             if s.byte_order != "little_endian" or s.multiplexer_ids or s.is_multiplexer:
-                self.signals = None  # not supported here: cantools handles this message
                 return
             conv = s.conversion
-            identity = conv.scale == 1 and conv.offset == 0
             tol = abs(conv.scale) * 1e-6
-            lo = None if s.minimum is None else s.minimum - tol
-            hi = None if s.maximum is None else s.maximum + tol
-            sigs.append((s.name, s.start, (1 << s.length) - 1, s.length, s.is_signed, s.is_float,
-                         identity, conv.numeric_scaled_to_raw, conv.scale, conv.offset, lo, hi))
-        self.signals = tuple(sigs)
+            lo = -math.inf if s.minimum is None else s.minimum - tol
+            hi = math.inf if s.maximum is None else s.maximum + tol
+            mask = (1 << s.length) - 1
+            sign = 1 << (s.length - 1) if s.is_signed else 0
+            if s.is_float:
+                fmt = "<f" if s.length == 32 else "<d"
+                enc.append((s.name, s.start, mask, lo, hi, _FLOAT, fmt, None))
+                dec.append((s.name, s.start, mask, 0, _FLOAT, conv.scale, conv.offset, fmt))
+                continue
+            identity = conv.scale == 1 and conv.offset == 0
+            if identity:
+                enc.append((s.name, s.start, mask, lo, hi, _IDENTITY, None, None))
+            elif type(conv).__name__ == "LinearConversion":
+                enc.append((s.name, s.start, mask, lo, hi, _LINEAR, conv.offset, conv.scale))
+            else:
+                enc.append((s.name, s.start, mask, lo, hi, _METHOD, conv.numeric_scaled_to_raw,
+                            None))
+            dec.append((s.name, s.start, mask, sign, _IDENTITY if identity else _LINEAR,
+                        conv.scale, conv.offset, None))
+        self.enc, self.dec = tuple(enc), tuple(dec)
 
 
 class FrameCodec:
@@ -110,9 +133,13 @@ class FrameCodec:
     def encode(self, name: str, signals: dict[str, float]) -> can.Message:
         """Build the ``can.Message`` for message ``name`` from physical signal values."""
         plan = self._plan(name)
-        if self.fast and plan.signals is not None:
-            data = self._fast_encode(plan, signals)
-        else:
+        data = None
+        if self.fast and plan.enc is not None:
+            try:
+                data = self._fast_encode(plan, signals)
+            except TypeError:  # a choice name ("operational") or another non-number: cantools
+                data = None
+        if data is None:
             try:
                 data = plan.message.encode(signals, scaling=True, strict=True)
             except Exception as exc:
@@ -135,21 +162,23 @@ class FrameCodec:
     @staticmethod
     def _fast_encode(plan: _Plan, signals: dict[str, float]) -> bytes:
         word = 0
-        for (sname, start, mask, nbits, _signed, is_float, identity, to_raw, _scale, _offset,
-             lo, hi) in plan.signals:
+        for sname, start, mask, lo, hi, mode, a, b in plan.enc:
             try:
                 value = signals[sname]
             except KeyError:
                 raise InputError(f"signals: {plan.message.name} needs signal {sname!r}; "
                                  f"given {sorted(signals)}") from None
-            if (lo is not None and value < lo) or (hi is not None and value > hi):
+            if not lo <= value <= hi:
                 raise InputError(f"signals: {plan.message.name}.{sname} must be in "
                                  f"[{lo}, {hi}], found {value!r}")
-            if is_float:
-                fmt = "<f" if nbits == 32 else "<d"
-                raw = int.from_bytes(struct.pack(fmt, value), "little")
+            if mode == _LINEAR:
+                raw = round((value - a) / b)
+            elif mode == _IDENTITY:
+                raw = round(value)
+            elif mode == _METHOD:
+                raw = a(value)
             else:
-                raw = round(value) if identity else to_raw(value)
+                raw = int.from_bytes(struct.pack(a, value), "little")
             word |= (raw & mask) << start
         return word.to_bytes(plan.length, "little")
 
@@ -166,20 +195,19 @@ class FrameCodec:
             width = 8 if msg.is_extended_id else 3
             raise DbcError(f"msg: identifier 0x{msg.arbitration_id:0{width}X} is not in the "
                            f"frame database")
-        if self.fast and plan.signals is not None and len(msg.data) >= plan.length:
+        if self.fast and plan.dec is not None and len(msg.data) >= plan.length:
             word = int.from_bytes(msg.data[: plan.length], "little")
             out = {}
-            for (sname, start, mask, nbits, signed, is_float, identity, _to_raw, scale, offset,
-                 _lo, _hi) in plan.signals:
+            for sname, start, mask, sign, mode, scale, offset, fmt in plan.dec:
                 raw = (word >> start) & mask
-                if is_float:
-                    fmt = "<f" if nbits == 32 else "<d"
-                    out[sname] = struct.unpack(fmt, raw.to_bytes(nbits // 8, "little"))[0] \
+                if mode == _FLOAT:
+                    width = 4 if fmt == "<f" else 8
+                    out[sname] = struct.unpack(fmt, raw.to_bytes(width, "little"))[0] \
                         * scale + offset
                     continue
-                if signed and raw >> (nbits - 1):
-                    raw -= 1 << nbits
-                out[sname] = raw if identity else raw * scale + offset
+                if raw & sign:
+                    raw -= sign << 1
+                out[sname] = raw if mode == _IDENTITY else raw * scale + offset
             return plan.message.name, out
         try:
             values = plan.message.decode(bytes(msg.data), decode_choices=False, scaling=True)
