@@ -196,11 +196,9 @@ def test_report_renders_in_chromium(paper_1ms: Path, tmp_path: Path) -> None:
 
 
 def shipped_run(name: str, out: Path, duration_s: float = 0.1) -> Path:
-    """Run a shipped scenario briefly with the engine and return its run directory."""
-    from rtemu.engine.run import Emulation
-    from rtemu.scenario import load_scenario, with_overrides
-
-    Emulation(with_overrides(load_scenario(name), duration_s=duration_s), out=out).run()
+    """Run a shipped scenario briefly with ``rtemu run`` and return its run directory."""
+    code = main(["run", name, "--duration", str(duration_s), "--out", str(out)])
+    assert code in (0, 1)  # 1: the run finished with a negative verdict
     return out
 
 
