@@ -32,8 +32,8 @@ def _scenario(tmp_path: Path, policy: str):
 def _run(tmp_path: Path, policy: str):
     emu = Emulation(_scenario(tmp_path, policy), out=tmp_path / policy)
     seen = []
-    emu.plant.on_voltage = lambda t, joint, cycle, volts, applied: seen.append(
-        (cycle, joint, t, volts, applied))
+    emu.plant.observers.append(lambda t, joint, cycle, volts, applied: seen.append(
+        (cycle, joint, t, volts, applied)))
     commanded = []
     original = emu.sim.set_voltage
     emu.sim.set_voltage = lambda joint, volts, t: (commanded.append((t, joint, volts)),

@@ -51,8 +51,8 @@ class PlantNode:
         self.cycle = 0
         self.dropped_late = 0
         self.applied = 0
-        #: Optional observer of every voltage frame: fn(t_ns, joint, cycle, volts, applied).
-        self.on_voltage: Callable[[int, int, int, float, bool], None] | None = None
+        #: Observers of every voltage frame received: fn(t_ns, joint, cycle, volts, applied).
+        self.observers: list[Callable[[int, int, int, float, bool], None]] = []
 
     def sample(self, cycle: int, t_ns: int) -> None:
         """Sampling instant t_k: integrate up to it, latch the encoders, send their frames."""
@@ -83,8 +83,8 @@ class PlantNode:
                 self.applied += 1
             else:
                 self.dropped_late += 1
-            if self.on_voltage is not None:
-                self.on_voltage(t_ns, joint, cycle, volts, apply)
+            for fn in self.observers:
+                fn(t_ns, joint, cycle, volts, apply)
 
 
 class ControllerNode:

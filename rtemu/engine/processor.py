@@ -153,7 +153,7 @@ class Processor:
         """Start ``job`` now: run its work, cost it, and schedule its finish."""
         now = self.env.now
         job.start_ns = now
-        ops = tuple(int(v) for v in job.work(job))
+        ops = tuple(job.work(job).tolist())
         job.ops = ops
         job.cost_ns = self.cost_ns(ops) + job.extra_ns
         job.finish_ns = now + job.cost_ns

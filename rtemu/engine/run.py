@@ -18,7 +18,7 @@ import numpy as np
 
 from rtemu.engine import system
 from rtemu.engine.core import PRIO_BUS, PRIO_SAMPLE, Environment
-from rtemu.engine.frames import Codec, frame_bytes_of, nearest_cycle
+from rtemu.engine.frames import Codec, frame_bytes_of
 from rtemu.engine.monitor import DeadlineMonitor, Miss
 from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
 from rtemu.engine.processor import Job, Processor
@@ -93,6 +93,7 @@ class Emulation:
         if s.bus.mirror_interface is not None:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
         self.medium.add_listener(self._on_delivery)
+        self.plant.observers.append(self._on_voltage)
 
         # --- instrumentation ----------------------------------------------------------
         self._bus_times: set[int] = set()
@@ -228,23 +229,20 @@ class Emulation:
             for node in self.route.get(ident, ()):
                 if node not in self._dirty:
                     self._dirty.append(node)
-        joint = self.codec.joint_of_volt_id.get(ident)
-        if joint is not None:
-            name, values = self.codec.fc.decode(msg)
-            k = nearest_cycle(int(values["cycle"]), d.end_ns // self.period,
-                              self.codec.modulus[name])
-            if not d.dropped:
-                self.monitor.frame_arrived(k, joint, d.end_ns)
-                chain = d.end_ns - k * self.period
-                worst = self.worst_chain[joint]
-                if worst is None or chain > worst:
-                    self.worst_chain[joint] = chain
         if self.rundir is not None:
-            name = self.codec.names_by_id.get(ident, hex(ident))
             self.rundir.trace.span(
-                "bus", name, d.start_ns, d.end_ns,
-                f'{{"sender":"{d.sender}","queued_ns":{d.queued_ns},"data":"{msg.data.hex()}",'
-                f'"attempts":{d.attempts},"dropped":{str(d.dropped).lower()}}}')
+                "bus", self.codec.names_by_id.get(ident, "?"), d.start_ns, d.end_ns,
+                f'{{"sender":"{d.sender}","queued_ns":{d.queued_ns},"attempts":{d.attempts},'
+                f'"dropped":{"true" if d.dropped else "false"}}}')
+
+    def _on_voltage(self, t_ns: int, joint: int, cycle: int, volts: float, applied: bool) -> None:
+        # The voltage frame as the plant received it (the plant decoded its cycle): check it
+        # against its deadline. Frames lost on the bus never come here; the sweep finds them.
+        self.monitor.frame_arrived(cycle, joint, t_ns)
+        chain = t_ns - cycle * self.period
+        worst = self.worst_chain[joint]
+        if worst is None or chain > worst:
+            self.worst_chain[joint] = chain
 
     def _busy(self, start: int, end: int) -> None:
         period = self.period

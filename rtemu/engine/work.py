@@ -40,49 +40,61 @@ def _to_code(u, lsb_inv, code_min, code_max, ops):
     return x
 
 
+# Columns of the per-row float array ``rows`` and entries of ``consts``: a dozen arguments
+# instead of thirty-five, because Numba's dispatcher checks every argument on every call.
+(C_COUNTS, C_R, C_RPREV, C_UFF, C_YPREV, C_RADPC, C_FORG, C_MAXTR, C_LOSS, C_KP, C_KD, C_U,
+ C_CODE, C_ACTIVE, C_SWITCHED, C_PRIMED) = range(16)
+N_COLS = 16
+K_INVP, K_LSB, K_LSBINV, K_CMIN, K_CMAX, K_UMAX, K_USEFF, K_LAW = range(8)
+N_CONSTS = 8
+
+
 @njit
-def _joint_jobs(lo, hi, counts, r, r_prev, u_ff, primed, rad_per_count, inv_period,
-                lsb, lsb_inv, code_min, code_max, u_max, use_ff,
-                layouts, theta, P, hist, forgetting, max_trace, loss,
-                law, kp, kd, y_prev, st_layout, st_params, st_state,
-                u_out, code_out, active_out, switched_out, ops_out):
+def _joint_jobs(lo, hi, rows, consts, layouts, theta, P, hist, st_layout, st_params,
+                st_state, ops_out):
     """Run the jobs of rows ``lo .. hi-1`` for one cycle.
 
-    Inputs per row: encoder ``counts``, setpoint ``r`` (rad) and feed-forward ``u_ff`` (V).
-    Outputs: ``u_out`` (volts commanded, after DAC quantisation), ``code_out``, whether the
-    adaptive law was used (``active_out``) or its guard switched (``switched_out``), and
-    ``ops_out`` (this job's counts, zeroed first). ``loss`` accumulates e^2 / (p + 1), the
-    paper's eq. 6 (monitoring, not target work: not counted).
+    Inputs per row (columns of ``rows``): encoder counts, setpoint r (rad), feed-forward (V).
+    Outputs: the volts commanded after DAC quantisation and the DAC code, whether the
+    adaptive law was used or its guard switched, and ``ops_out`` (this job's counts, zeroed
+    first). The loss column accumulates e^2 / (p + 1), the paper's eq. 6 (monitoring, not
+    target work: not counted).
     """
+    inv_period = consts[K_INVP]
+    lsb = consts[K_LSB]
+    use_ff = consts[K_USEFF] != 0.0
+    stpp = consts[K_LAW] == LAW_STPP
     for i in range(lo, hi):
+        row = rows[i]
         ops = ops_out[i]
         for k in range(N_OP_KINDS):
             ops[k] = 0
-        y = counts[i] * rad_per_count[i]
+        y = row[C_COUNTS] * row[C_RADPC]
         ops[OP_MUL] += 1
-        if primed[i] == 0:
+        r = row[C_R]
+        if row[C_PRIMED] == 0.0:
             # first sample: no previous position or setpoint; velocity estimates start at 0
-            y_prev[i] = y
-            r_prev[i] = r[i]
-            primed[i] = 1
-        rd = (r[i] - r_prev[i]) * inv_period
+            row[C_YPREV] = y
+            row[C_RPREV] = r
+            row[C_PRIMED] = 1.0
+        rd = (r - row[C_RPREV]) * inv_period
         ops[OP_ADD] += 1
         ops[OP_MUL] += 1
-        r_prev[i] = r[i]
-        e = _rls_update(layouts[i], theta[i], P[i], hist[i], y, forgetting[i], max_trace[i], ops)
-        loss[i] += e * e / (layouts[i, 6] + 1)
-        u = _pd_law(kp[i], kd[i], r[i], rd, y, y_prev[i], inv_period, u_ff[i], use_ff, u_max,
-                    ops)
-        y_prev[i] = y
-        if law == LAW_STPP:
-            u = _stpp_step(theta[i], st_layout[i], st_params[i], st_state[i], y, r[i], u, ops)
-            active_out[i] = st_state[i, S_ACTIVE] != 0.0
-            switched_out[i] = st_state[i, S_SWITCHED] != 0.0
-        code = _to_code(u, lsb_inv, code_min, code_max, ops)
+        row[C_RPREV] = r
+        e = _rls_update(layouts[i], theta[i], P[i], hist[i], y, row[C_FORG], row[C_MAXTR], ops)
+        row[C_LOSS] += e * e / (layouts[i, 6] + 1)
+        u = _pd_law(row[C_KP], row[C_KD], r, rd, y, row[C_YPREV], inv_period, row[C_UFF],
+                    use_ff, consts[K_UMAX], ops)
+        row[C_YPREV] = y
+        if stpp:
+            u = _stpp_step(theta[i], st_layout[i], st_params[i], st_state[i], y, r, u, ops)
+            row[C_ACTIVE] = 1.0 if st_state[i, S_ACTIVE] != 0.0 else 0.0
+            row[C_SWITCHED] = 1.0 if st_state[i, S_SWITCHED] != 0.0 else 0.0
+        code = _to_code(u, consts[K_LSBINV], consts[K_CMIN], consts[K_CMAX], ops)
         u_applied = code * lsb
         _push_input(layouts[i], hist[i], u_applied)
-        u_out[i] = u_applied
-        code_out[i] = int(code)
+        row[C_U] = u_applied
+        row[C_CODE] = code
 
 
 class JointWork:
@@ -122,49 +134,41 @@ class JointWork:
         for i, s in enumerate(structures):
             self.P[i, : s.n_params, : s.n_params] = np.eye(s.n_params) * p0[i]
         self.hist = np.zeros((n, hmax))
-        self.forgetting = np.asarray(forgetting, dtype=np.float64)
+        self.rows = np.zeros((n, N_COLS))
+        self.consts = np.zeros(N_CONSTS)
+        rows, c = self.rows, self.consts
+        rows[:, C_FORG] = forgetting
         # the estimator's bounded-trace safeguard at its default: the initial trace p * p0
-        self.max_trace = np.array([s.n_params * p for s, p in zip(structures, p0, strict=True)])
-        self.loss = np.zeros(n)
-        self.rad_per_count = np.asarray(rad_per_count, dtype=np.float64)
-        self.inv_period = 1e9 / period_ns
-        self.lsb, self.code_min, self.code_max, self.u_max = (float(x) for x in drive)
-        self.lsb_inv = 1.0 / self.lsb
-        self.use_ff = bool(gravity_ff)
-        self.law = LAW_STPP if law == "stpp" else LAW_PD
-        self.kp = np.asarray(kp, dtype=np.float64)
-        self.kd = np.asarray(kd, dtype=np.float64)
-        self.y_prev = np.zeros(n)
+        rows[:, C_MAXTR] = [s.n_params * p for s, p in zip(structures, p0, strict=True)]
+        rows[:, C_RADPC] = rad_per_count
+        rows[:, C_KP] = kp
+        rows[:, C_KD] = kd
+        lsb, code_min, code_max, u_max = (float(x) for x in drive)
+        c[K_INVP] = 1e9 / period_ns
+        c[K_LSB], c[K_LSBINV], c[K_CMIN], c[K_CMAX], c[K_UMAX] = (
+            lsb, 1.0 / lsb, code_min, code_max, u_max)
+        c[K_USEFF] = 1.0 if gravity_ff else 0.0
+        c[K_LAW] = LAW_STPP if law == "stpp" else LAW_PD
+        self.law = int(c[K_LAW])
+        # column views for the node (inputs written before a batch, outputs read after)
+        self.counts, self.r, self.u_ff = rows[:, C_COUNTS], rows[:, C_R], rows[:, C_UFF]
+        self.u, self.loss = rows[:, C_U], rows[:, C_LOSS]
+        self.active, self.switched = rows[:, C_ACTIVE], rows[:, C_SWITCHED]
         if stpp:
-            self.st_layout = np.stack([c.layout for c in stpp])
-            self.st_params = _pad([c.params for c in stpp])
-            self.st_state = _pad([c.new_state() for c in stpp])
+            self.st_layout = np.stack([ctl.layout for ctl in stpp])
+            self.st_params = _pad([ctl.params for ctl in stpp])
+            self.st_state = _pad([ctl.new_state() for ctl in stpp])
         else:
             self.st_layout = np.zeros((n, 16), dtype=np.int64)
             self.st_params = np.zeros((n, 1))
             self.st_state = np.zeros((n, 1))
-        # inputs and outputs of the current batch
-        self.counts = np.zeros(n)
-        self.r = np.zeros(n)
-        self.r_prev = np.zeros(n)
-        self.u_ff = np.zeros(n)
-        self.primed = np.zeros(n, dtype=np.int64)
-        self.u = np.zeros(n)
-        self.code = np.zeros(n, dtype=np.int64)
-        self.active = np.zeros(n, dtype=np.bool_)
-        self.switched = np.zeros(n, dtype=np.bool_)
         self.ops = np.zeros((n, N_OP_KINDS), dtype=np.int64)
         self.updates = np.zeros(n, dtype=np.int64)
 
     def run(self, lo: int, hi: int) -> None:
         """Run the jobs of rows ``lo .. hi-1`` on the inputs in ``counts``, ``r``, ``u_ff``."""
-        _joint_jobs(lo, hi, self.counts, self.r, self.r_prev, self.u_ff, self.primed,
-                    self.rad_per_count, self.inv_period, self.lsb, self.lsb_inv,
-                    self.code_min, self.code_max, self.u_max, self.use_ff,
-                    self.layouts, self.theta, self.P, self.hist, self.forgetting,
-                    self.max_trace, self.loss, self.law, self.kp, self.kd, self.y_prev,
-                    self.st_layout, self.st_params, self.st_state,
-                    self.u, self.code, self.active, self.switched, self.ops)
+        _joint_jobs(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
+                    self.hist, self.st_layout, self.st_params, self.st_state, self.ops)
         self.updates[lo:hi] += 1
 
 

@@ -1,0 +1,75 @@
+"""Emulation speed: emulated seconds per wall second for paper-1ms and paper-6joint.
+
+Run as ``python bench/bench_engine.py [--duration S]``. A short warm-up run first loads every
+compiled kernel from the Numba cache, so the figures are warm-cache speeds. In the same run,
+as peers: the same scenario without a run directory (no logs, no trace), and the plant
+simulation alone driven with the same number of voltage changes per cycle, which bounds what
+the rest of the engine could ever reach on this machine. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+
+
+def _emulate(name: str, duration: float, out: str | None) -> tuple[float, dict]:
+    from rtemu.engine.run import Emulation
+    from rtemu.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario(name), duration_s=duration)
+    emu = Emulation(s, out=out)
+    t0 = time.perf_counter()
+    summary = emu.run()
+    return time.perf_counter() - t0, summary
+
+
+def _plant_alone(name: str, duration: float) -> float:
+    from rtemu.engine import system
+    from rtemu.plant import PlantSim
+    from rtemu.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario(name), duration_s=duration)
+    ref = system.reference(s)
+    sim = PlantSim(system.make_robot(s), ref[0], substep_ns=s.plant.substep_ns,
+                   active_joints=s.plant.active_joints)
+    period = s.period_ns
+    t0 = time.perf_counter()
+    for k in range(1, s.n_cycles + 1):
+        sim.advance(k * period)
+        sim.encoders()
+        for i, j in enumerate(s.plant.active_joints):
+            sim.set_voltage(j, 0.1, k * period + 170_000 + 2_000 * i)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--duration", type=float, default=2.0, help="emulated seconds per run")
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in ("paper-1ms", "paper-6joint"):
+            _emulate(name, 0.05, None)  # warm-up: load the cached kernels
+            wall, summary = _emulate(name, args.duration, os.path.join(tmp, name))
+            wall_bare, _ = _emulate(name, args.duration, None)
+            plant = _plant_alone(name, args.duration)
+            rows.append((name, summary["verdict"], args.duration / wall,
+                         args.duration / wall_bare, args.duration / plant,
+                         1e6 * wall / summary["cycles"]))
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"Emulation speed, {args.duration:g} s emulated per run, warm Numba cache, "
+          f"load average {load:.1f} on {os.cpu_count()} cores (`python bench/bench_engine.py"
+          f" --duration {args.duration:g}`)\n")
+    print("| scenario | verdict | emulated s / wall s (full run directory) | "
+          "without run directory | plant simulation alone | wall us per cycle |")
+    print("|---|---|---|---|---|---|")
+    for name, verdict, full, bare, plant, per_cycle in rows:
+        print(f"| {name} | {verdict} | {full:.2f}x | {bare:.2f}x | {plant:.2f}x | "
+              f"{per_cycle:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
