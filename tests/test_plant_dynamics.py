@@ -11,6 +11,7 @@ from numpy.testing import assert_allclose
 
 from rtemu.errors import InputError
 from rtemu.plant import QN, QR, QS, QZ, PlantSim, Puma560
+from rtemu.plant.params import as_markdown
 
 
 @pytest.fixture(scope="module")
@@ -208,6 +209,10 @@ def test_table_marks_every_unsourced_quantity_as_assumption(robot) -> None:
     assert not robot.params["G"].assumption
     r2 = Puma560(Ka=0.5)
     assert r2.params["Ka"].source == "override" and r2.param("Ka").tolist() == [0.5] * 6
+    text = as_markdown(robot.params)
+    assert all(f"| {name} |" in text for name in robot.params)
+    with pytest.raises(TypeError):
+        robot.params["Ka"] = None  # read-only
 
 
 @pytest.mark.parametrize(("call", "match"), [
