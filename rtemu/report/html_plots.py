@@ -124,9 +124,15 @@ def plot_joints(run: RunData, path: Path) -> Path:
     """RMS tracking error and final identification loss per joint (from summary.json)."""
     plt = _pyplot()
     joints = run.summary.get("joints", {})
-    names = list(joints)
-    err = [float(joints[j].get("rms_tracking_error_rad") or np.nan) for j in names]
-    loss = [float(joints[j].get("final_loss") or np.nan) for j in names]
+    names = sorted(joints, key=lambda j: (not str(j).isdigit(), int(j) if str(j).isdigit() else 0,
+                                          str(j)))
+
+    def value(j: str, key: str) -> float:
+        v = joints[j].get(key)
+        return float(v) if isinstance(v, (int, float)) else np.nan  # 0 is a value, None is not
+
+    err = [value(j, "rms_tracking_error_rad") for j in names]
+    loss = [value(j, "final_loss") for j in names]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.4))
     # "VARMAX(na=2, ...)" -> "VARMAX": the full structure is in the table above the plot
     labels = [f"joint {j}\n{str(joints[j].get('structure', '')).split('(')[0]}" for j in names]
