@@ -133,46 +133,57 @@ def test_integral_action_removes_load_offset():
 
 
 def test_adaptive_loop_with_rls_converges_and_tracks():
-    # PUMA-like joint with a gravity-like load; PD baseline while the RLS (MARMA) converges
+    # PUMA-like joint with a gravity-like load; PD baseline while the RLS (MARMA) converges.
+    # The scenario's 200-sample warmup is far too short for this RLS: the guard (wrong-sign
+    # B(1), unstable R') must keep the baseline in charge until the estimate is usable.
     ident = pytest.importorskip("rtemu.ident")
     rls = ident.Rls(ident.make_structure("marma", na=2, nb=2, nk=1), forgetting=0.995, p0=1e3)
-    ctl = make(warmup=3000, wn=20.0, zeta=1.0)
+    ctl = make(warmup=200, wn=20.0, zeta=1.0)
     rng = np.random.default_rng(7)
     n, half = 9000, 750
     r = 0.2 * np.sign(np.sin(np.pi * np.arange(n) / half))
     yh, uh = [0.0] * 4, [0.0] * 4
-    ys = np.empty(n)
+    ys, thetas = np.empty(n), np.empty((n, 5))
     for k in range(n):
         y = simulate_plant(THETA[:2], THETA[2:], 1, yh, uh, d=-3e-6) + 1e-6 * rng.normal()
         if k:
             rls.update(uh[0], yh[0])  # the wrapper's order: y(k-1), then u(k-1) (one-sample lag)
+        thetas[k] = rls.theta
         pd = float(np.clip(60.0 * (r[k] - y) - 2.0 * (y - yh[0]) / T_S, -10.0, 10.0))
-        u = ctl.step(rls.theta, y, r[k], pd)
+        u = ctl.step(thetas[k], y, r[k], pd)
         yh.insert(0, y)
         uh.insert(0, u)
         ys[k] = y
-    assert ctl.switches == [(3004, True)]  # warmup, then release_after = 5 good designs
+    assert len(ctl.switches) == 1 and ctl.switches[0][1] is True
+    switch = ctl.switches[0][0]
+    assert 200 < switch < 3000
+    assert np.abs(thetas[switch, :2] - THETA[:2]).max() < 0.1  # released on a usable estimate
     assert_allclose(rls.theta[:4], THETA, rtol=0.02)
     ends = np.arange(half - 1, n, half)
     offset = np.abs(ys[ends] - r[ends])
-    assert np.all(offset[ends < 3000] > 5e-4)  # the PD leaves the load offset
-    assert np.all(offset[ends > 3000] < 5e-4)  # integral action removes it
-    # each adaptive step follows the designed model t0 B / Am within 0.5 % of the step
+    assert np.all(offset[ends < switch] > 5e-4)  # the PD leaves the load offset
+    assert np.all(offset[ends > switch + half] < 5e-4)  # integral action removes it
+    # the steps follow the designed model t0 B / Am: within 5 % of the 0.4 rad step on the
+    # first full step after the switch (the estimate still converging), then within 0.5 %
     expected = model_response(ctl.am, ctl.am.sum() / (B1 + B2), [B1, B2], 1, r)
-    after = slice(3 * n // 9 + half, n)
-    assert np.abs(ys[after] - expected[after]).max() < 2e-3
+    first = (switch // half + 2) * half
+    assert np.abs(ys[first:] - expected[first:]).max() < 0.02
+    assert np.abs(ys[first + half:] - expected[first + half:]).max() < 2e-3
 
 
 GUARD_CASES = [  # id, theta, controller overrides, expected reasons, degenerate
     # degenerate rows: the solve itself is meaningless (inf, NaN), so only "includes" is checked
     ("exact-cancellation", [1 + POLE, -POLE, B1, -POLE * B1], {}, {"ill-conditioned"}, True),
     ("zero-b", [0.0, 0.0, 0.0, 0.0], {},
-     {"ill-conditioned", "small-b-sum", "coefficient-bound"}, True),
-    ("near-cancellation", [1 + POLE, -POLE, B1, -1.2 * B1], {"rho_min": 1e-6},
+     {"ill-conditioned", "b-sum", "coefficient-bound"}, True),
+    ("near-cancellation", [1 + POLE, -POLE, B1, -1.2 * B1], {"rho_min": 1e-6, "b_sign": 0},
      {"ill-conditioned"}, False),
-    ("small-b-sum", list(THETA), {"b_sum_min": 1e-4}, {"small-b-sum"}, False),
+    ("b-sum", list(THETA), {"b_sum_min": 1e-4}, {"b-sum"}, False),
     ("coefficient-bound", list(THETA), {"coef_max": 100.0}, {"coefficient-bound"}, False),
     ("unstable-R", [1 + POLE, -POLE, B1, -0.99 * B1], {"rho_min": 1e-30}, {"unstable-R"}, False),
+    ("wrong-sign-b", [1 + POLE, -POLE, -B1, -B2], {}, {"b-sum"}, False),
+    ("no-sign-check", [1 + POLE, -POLE, -B1, -B2], {"b_sign": 0}, set(), False),
+    ("negative-drive", [1 + POLE, -POLE, -B1, -B2], {"b_sign": -1}, set(), False),
     ("accepted", list(THETA), {}, set(), False),
 ]
 
@@ -196,7 +207,9 @@ def test_guard_reasons_agree_with_the_reference(theta, overrides, expected, dege
     assert (np.abs(np.roots(r_prime)).max() >= 1) == ("unstable-R" in got.reasons)
     biggest = max(np.abs(S).max(), np.abs(T[0]), np.abs(r_prime).max())
     assert (biggest > ctl.params[stpp.P_COEF_MAX]) == ("coefficient-bound" in got.reasons)
-    assert (abs(theta[2:].sum()) < ctl.params[stpp.P_BSUM_MIN]) == ("small-b-sum" in got.reasons)
+    b1, b_min, sign = theta[2:].sum(), ctl.params[stpp.P_BSUM_MIN], overrides.get("b_sign", 1)
+    b_bad = {1: b1 < b_min, -1: b1 > -b_min, 0: abs(b1) < b_min}[sign]
+    assert b_bad == ("b-sum" in got.reasons)
 
 
 def test_guard_engages_holds_releases_and_logs():
@@ -313,6 +326,7 @@ BAD_CONSTRUCT = [
     ({"warmup": -1}, "warmup: expected an integer >= 0, got -1"),
     ({"release_after": 0}, "release_after: expected an integer >= 1, got 0"),
     ({"u_max": 0.0}, "u_max: expected a number > 0, got 0.0"),
+    ({"b_sign": 2}, "b_sign: expected -1, 0 or 1, got 2"),
 ]
 
 

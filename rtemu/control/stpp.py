@@ -19,14 +19,26 @@ firmware build options, not run-time compares.
 Guard: the baseline output ``u_fallback`` (computed by the caller, e.g. the PD law) is used while
 the estimate is not usable: fewer than ``warmup`` samples; an ill-conditioned Sylvester matrix
 (det^2 <= rho_min * ||A'||^(2 deg R'+2) ||B||^(2 deg A'), the Hadamard bound, so rho is scale
-free and 0 at an exact pole-zero cancellation); |B(1)| < b_sum_min; a non-finite or huge
-coefficient; unstable R' (Schur-Cohn); or an adaptive output beyond u_max. A rejected design
-may be bridged by the last good one for ``max_hold`` samples; once engaged, the guard releases
-after ``release_after`` accepted designs in a row. Past u are the *applied* inputs (bumpless).
+free and 0 at an exact pole-zero cancellation); |B(1)| < b_sum_min or of the wrong sign
+(``b_sign``); a non-finite or huge coefficient; unstable R' (Schur-Cohn); or an adaptive output
+beyond u_max. A rejected design may be bridged by the last good one for ``max_hold`` samples;
+once engaged, the guard releases after ``release_after`` accepted designs in a row. Past u are
+the *applied* inputs (bumpless).
 
-Cost for the record (na = nb = 2, nk = 1, integral action, deg Am = 2, per joint and sample,
-adaptive branch: 58 mul, 44 add, 5 div, 15 cmp): see ``docs`` in the report; the paper's NLQG
-estimate is 0.6 ms.
+Cost for the record (na = nb = 2, nk = 1, integral action, deg Am = 2; per joint and sample;
+``ops_per_step()`` costed with ``firmware_model.load_processor(p).cost_ns``, profiles as of
+2026-12-14). Adaptive branch 58 mul, 44 add, 5 div, 15 cmp (design-only branch 50/37/5/14):
+
+=================  ==========  ================  =====================  =================
+profile            own job     inside RLS job    VARMAX RLS + law, one  vs 0.6 ms NLQG
+=================  ==========  ================  =====================  =================
+upd77230           40.8 us     39.5 us           171 us                 0.066 x
+upd77230-table1    46.6 us     46.5 us           217 us                 0.078 x
+i386-387           626 us      624 us            3906 us                1.04 x
+=================  ==========  ================  =====================  =================
+
+On a DSP board the law is about 13-15 times cheaper than the paper's NLQG estimate (section 4);
+on the 80386/80387 host it alone takes about as long as that estimate and two thirds of 1 ms.
 """
 
 from __future__ import annotations
@@ -41,8 +53,8 @@ from rtemu.errors import InputError
 
 # layout (int64): orders, options and offsets into ``state``
 (L_NA, L_NB, L_NK, L_INTEGRAL, L_CHECK_R, L_NAO, L_WARMUP, L_MAX_HOLD, L_RELEASE,
- L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN) = range(16)
-LAYOUT_LEN = 16
+ L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN, L_B_SIGN) = range(17)
+LAYOUT_LEN = 17
 # params (float64): thresholds, Am(1), then Ac[0..N-1] and Ao[0..nao]
 P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1 = range(5)
 P_AC = 5
@@ -55,7 +67,7 @@ CODE_WARMUP, CODE_ADAPTIVE, CODE_HELD, CODE_REJECTED, CODE_PENDING, CODE_SATURAT
 CODES = ("warmup", "adaptive", "held", "rejected", "pending", "saturated")
 #: Reason bits in ``state[S_REASON]``: why a design was rejected or the output not used.
 R_WARMUP, R_ILLCOND, R_BSUM, R_BOUND, R_UNSTABLE, R_SATURATED = 1, 2, 4, 8, 16, 32
-REASONS = ("warmup", "ill-conditioned", "small-b-sum", "coefficient-bound", "unstable-R",
+REASONS = ("warmup", "ill-conditioned", "b-sum", "coefficient-bound", "unstable-R",
            "saturated")
 
 
@@ -204,7 +216,15 @@ def _stpp_design(theta, layout, params, des, work, ops):
     cmp += 2
     if not det * det > params[P_RHO_MIN] * (pa * pb):  # strict: 0 > 0 rejects B = 0
         reason |= R_ILLCOND
-    if not abs(bsum) >= params[P_BSUM_MIN]:
+    # B(1) away from 0, and with the drive's known sign when one is configured (one compare)
+    sign = layout[L_B_SIGN]
+    if sign > 0:
+        b_ok = bsum >= params[P_BSUM_MIN]
+    elif sign < 0:
+        b_ok = bsum <= -params[P_BSUM_MIN]
+    else:
+        b_ok = abs(bsum) >= params[P_BSUM_MIN]
+    if not b_ok:
         reason |= R_BSUM
     t0 = params[P_AM1] / bsum
     div += 1
@@ -493,6 +513,10 @@ class SelfTuningPolePlacement:
         Rejected designs in a row bridged by the last good one before the guard engages.
     release_after : int
         Accepted designs in a row needed before the guard releases.
+    b_sign : int
+        Known sign of the static gain B(1) (1: positive voltage moves the joint forward, as in
+        rtemu's PUMA drive chain), or 0 for no sign check. An early RLS estimate with the wrong
+        sign can still give a well-posed design that would drive the joint away.
     """
 
     def __init__(
@@ -500,7 +524,7 @@ class SelfTuningPolePlacement:
         zeta: float = 1.0, poles: object = None, observer_pole: float | None = None,
         integral: bool = True, check_r_stable: bool = True, warmup: int | None = None,
         u_max: float = 10.0, rho_min: float = 1e-12, b_sum_min: float = 1e-9,
-        coef_max: float = 1e9, max_hold: int = 10, release_after: int = 5,
+        coef_max: float = 1e9, max_hold: int = 10, release_after: int = 5, b_sign: int = 1,
     ) -> None:
         for name, value, low in (("na", na, 1), ("nb", nb, 1), ("nk", nk, 1),
                                  ("max_hold", max_hold, 0), ("release_after", release_after, 1)):
@@ -511,6 +535,8 @@ class SelfTuningPolePlacement:
         for name, value in (("u_max", u_max), ("rho_min", rho_min),
                             ("b_sum_min", b_sum_min), ("coef_max", coef_max)):
             _check_pos(name, value)
+        if b_sign not in (-1, 0, 1) or isinstance(b_sign, bool):
+            raise InputError(f"b_sign: expected -1, 0 or 1, got {b_sign!r}")
         self.na, self.nb, self.nk, self.integral = na, nb, nk, bool(integral)
         n_a, n_b, n, _ = _dims(na, nb, nk, self.integral)
         if poles is None:
@@ -539,7 +565,8 @@ class SelfTuningPolePlacement:
         off_u, off_r = off_y + n_s, off_y + n_s + n_r
         self.layout = np.array(
             [na, nb, nk, int(self.integral), int(self.check_r_stable), nao, warmup, max_hold,
-             release_after, n_r, n_s, off_des, off_y, off_u, off_r, off_r + nao], dtype=np.int64)
+             release_after, n_r, n_s, off_des, off_y, off_u, off_r, off_r + nao, b_sign],
+            dtype=np.int64)
         self.params = np.concatenate(
             [[rho_min, b_sum_min, coef_max, u_max, self.am.sum()], ac, self.ao])
         self.state = self.new_state()

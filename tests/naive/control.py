@@ -165,6 +165,7 @@ class CountedStpp:
         self.integral, self.check_r = ctl.integral, ctl.check_r_stable
         lay = ctl.layout
         self.warmup, self.max_hold, self.release = int(lay[6]), int(lay[7]), int(lay[8])
+        self.b_sign = int(lay[16])
         p = ctl.params
         self.rho_min, self.bsum_min, self.cmax, self.u_max, self.am1 = (float(x) for x in p[:5])
         self.ac = np.convolve(ctl.am, ctl.ao)
@@ -258,8 +259,14 @@ class CountedStpp:
             pb = pb * nb2
         if not det * det > (pa * pb) * self.rho_min:
             reasons.add("ill-conditioned")
-        if not abs(bsum) >= self.bsum_min:
-            reasons.add("small-b-sum")
+        if self.b_sign > 0:
+            b_ok = bsum >= self.bsum_min
+        elif self.b_sign < 0:
+            b_ok = bsum <= -self.bsum_min
+        else:
+            b_ok = abs(bsum) >= self.bsum_min
+        if not b_ok:
+            reasons.add("b-sum")
         t0 = self.am1 / bsum
         bounded = True
         for coef in [*x, t0]:
