@@ -124,8 +124,8 @@ _TABLE: tuple[Param, ...] = (
     _p("qd_max", (1.0, 1.0, 1.0, 2.0, 2.0, 2.0), "rad/s", "assumption", True,
        "maximum joint speeds [X] (ARTE: 'not available'; 0.5 m/s tool speed 'from datasheet'). "
        "1 rad/s on the major axes moves the wrist centre of the stretched arm at about 0.9 m/s, "
-       "the order of the quoted tool speed and 1.1-2 krpm at the motors; the lighter wrist gets "
-       "2 rad/s. The 'fast' trajectory runs at 100 % and 'slow' at 50 % of these"),
+       "the order of the quoted tool speed (0.5-1 krpm at the motors); the lighter wrist gets "
+       "2 rad/s (about 1.5 krpm). The 'fast' trajectory runs at 100 % and 'slow' at 50 %"),
 )
 
 for _entry in _TABLE:
