@@ -33,7 +33,7 @@ CRC15_POLY = 0x4599
 CRC17_POLY = 0x1685B
 CRC21_POLY = 0x102899
 
-_RUNS = re.compile("0+|1+")
+_LONG_RUNS = re.compile("0{4,}|1{4,}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,7 +117,8 @@ def frame_bits(msg: can.Message, *, stuffing: str = "worst") -> int:
     int
         Bits from SOF to the end of the 3-bit intermission.
     """
-    return frame_phase_bits(msg, stuffing=stuffing).total
+    arb, data = phase_bits(msg, stuffing)
+    return arb + data
 
 
 def frame_phase_bits(msg: can.Message, *, stuffing: str = "worst") -> PhaseBits:
@@ -128,6 +129,12 @@ def frame_phase_bits(msg: can.Message, *, stuffing: str = "worst") -> PhaseBits:
     data, remaining stuff bits, CRC field with its fixed stuff bits) is data phase
     (reference/hardware.md 4.4).
     """
+    return PhaseBits(*phase_bits(msg, stuffing))
+
+
+def phase_bits(msg: can.Message, stuffing: str) -> tuple[int, int]:
+    """:func:`frame_phase_bits` as a plain ``(arbitration, data)`` tuple (the timing models'
+    hot path: building the frozen dataclass costs more than the arithmetic)."""
     _check_stuffing(stuffing)
     n = payload_length(msg)
     ext = bool(msg.is_extended_id)
@@ -140,7 +147,7 @@ def frame_phase_bits(msg: can.Message, *, stuffing: str = "worst") -> PhaseBits:
         else:
             stuff = _exact_classic_stuff(msg.arbitration_id, ext, bool(msg.is_remote_frame),
                                          int(msg.dlc), bytes(msg.data[:n]))
-        return PhaseBits(region + stuff + _CLASSIC_TAIL, 0)
+        return region + stuff + _CLASSIC_TAIL, 0
     header = _FD_HEADER[ext]
     arb = _FD_ARB[ext]
     crc_field = 28 if n <= 16 else 33
@@ -156,8 +163,8 @@ def frame_phase_bits(msg: can.Message, *, stuffing: str = "worst") -> PhaseBits:
     nominal = arb + stuff_arb + _FD_FOOTER
     rest = region - arb + stuff_data + crc_field
     if not msg.bitrate_switch:
-        return PhaseBits(nominal + rest, 0)
-    return PhaseBits(nominal, rest)
+        return nominal + rest, 0
+    return nominal, rest
 
 
 # --- bit streams -----------------------------------------------------------------------------
@@ -165,6 +172,10 @@ def frame_phase_bits(msg: can.Message, *, stuffing: str = "worst") -> PhaseBits:
 
 def _bits(value: int, width: int) -> str:
     return format(value, f"0{width}b") if width else ""
+
+
+def _data_bits(data: bytes) -> str:
+    return format(int.from_bytes(data, "big"), f"0{8 * len(data)}b") if data else ""
 
 
 def classic_header_bits(arbitration_id: int, ext: bool, remote: bool, dlc: int) -> str:
@@ -221,27 +232,25 @@ def crc_bits(bits: str, width: int, poly: int, init: int = 0) -> int:
 def stuff_positions(bits: str) -> list[int]:
     """Indices (into ``bits``) of the bits after which a stuff bit is inserted.
 
-    Works on runs: a run of equal bits that starts with ``carry`` equal bits already on the wire
-    (a stuff bit of the same value) gets a stuff bit after every fifth equal bit.
+    Works on runs of at least 4 equal bits (shorter runs never reach five equal bits, even
+    with a carried stuff bit): a stuff bit follows every fifth equal bit, and a stuff bit after
+    the last bit of a run has the next run's value, so that run starts with one bit counted.
     """
     out = []
-    carry = 0
-    for m in _RUNS.finditer(bits):
+    carry_at = -1  # index where a run starts with a carried stuff bit
+    for m in _LONG_RUNS.finditer(bits):
         start, end = m.span()
-        first = start + 4 - carry  # index of the fifth equal bit counting the carried stuff bit
-        carry = 0
+        first = start + (3 if start == carry_at else 4)
         for pos in range(first, end, 5):
             out.append(pos)
-            if pos == end - 1:
-                carry = 1  # the stuff bit equals the next run's value
+        if out and out[-1] == end - 1:
+            carry_at = end
     return out
 
 
 def classic_bitstream(arbitration_id: int, ext: bool, remote: bool, dlc: int, data: bytes) -> str:
     """SOF..CRC sequence of a classic frame, unstuffed (the region that bit stuffing covers)."""
-    region = classic_header_bits(arbitration_id, ext, remote, dlc) + "".join(
-        _bits(b, 8) for b in data
-    )
+    region = classic_header_bits(arbitration_id, ext, remote, dlc) + _data_bits(data)
     return region + _bits(crc_bits(region, 15, CRC15_POLY), 15)
 
 
@@ -267,9 +276,7 @@ def fd_bitstream(arbitration_id: int, ext: bool, brs: bool, esi: bool, data: byt
     the register initialised to a leading 1 (ISO 11898-1:2015). The CRC value never changes the
     frame length; it is computed so that the stream is the real one.
     """
-    region = fd_header_bits(arbitration_id, ext, brs, esi, _FD_DLC[len(data)]) + "".join(
-        _bits(b, 8) for b in data
-    )
+    region = fd_header_bits(arbitration_id, ext, brs, esi, _FD_DLC[len(data)]) + _data_bits(data)
     positions = stuff_positions(region)
     stuffed = _insert_stuff(region, positions)
     count = fd_stuff_count_field(len(positions))
@@ -302,9 +309,7 @@ def _exact_fd_stuff(
 ) -> tuple[int, int]:
     # A dynamic stuff bit due after the last data bit is counted, as the Linux worst-case bound
     # does, so that exact <= worst holds for every frame.
-    region = fd_header_bits(arbitration_id, ext, brs, esi, _FD_DLC[len(data)]) + "".join(
-        _bits(b, 8) for b in data
-    )
+    region = fd_header_bits(arbitration_id, ext, brs, esi, _FD_DLC[len(data)]) + _data_bits(data)
     positions = stuff_positions(region)
     arb = _FD_ARB[ext]
     n_arb = sum(1 for p in positions if p < arb)

@@ -12,7 +12,7 @@ from typing import Protocol
 
 import can
 
-from rtemu.bus.frame import _CLASSIC_G, _CLASSIC_TAIL, frame_phase_bits, payload_length
+from rtemu.bus.frame import _CLASSIC_G, _CLASSIC_TAIL, payload_length, phase_bits
 from rtemu.errors import InputError
 
 #: Error flag 6 + superposed flags up to 6 + error delimiter 8 + intermission 3 (CAN 2.0).
@@ -61,14 +61,14 @@ class CanTiming:
         self.bit_ns = _bit_ns("bitrate", bitrate)
         self.bitrate = bitrate
         self.stuffing = stuffing
-        frame_phase_bits(can.Message(is_extended_id=False), stuffing=stuffing)  # validates
+        phase_bits(can.Message(is_extended_id=False), stuffing)  # validates stuffing
         # For worst/none the length depends only on (extended, bytes): a table keeps send() lean.
         self._table: dict[tuple[bool, int], int] = {}
         if stuffing != "exact":
             for ext in (False, True):
                 for n in range(9):
                     msg = can.Message(is_extended_id=ext, data=bytes(n))
-                    bits = frame_phase_bits(msg, stuffing=stuffing).total
+                    bits = sum(phase_bits(msg, stuffing))
                     self._table[ext, n] = self.bits_ns(bits)
 
     def bits_ns(self, bits: int) -> int:
@@ -83,7 +83,7 @@ class CanTiming:
             n = len(msg.data)
             if n <= 8:
                 return self._table[msg.is_extended_id, n]
-        return self.bits_ns(frame_phase_bits(msg, stuffing=self.stuffing).total)
+        return self.bits_ns(sum(phase_bits(msg, self.stuffing)))
 
     def error_ns(self, msg: can.Message, fraction: float) -> int:
         """Bus time of an attempt destroyed by a bit error at ``fraction`` of the frame: the
@@ -109,7 +109,7 @@ class CanFdTiming:
         self.bit_ns = _bit_ns("bitrate", bitrate)
         self.data_bit_ns = _bit_ns("data_bitrate", data_bitrate)
         self.bitrate, self.data_bitrate, self.stuffing = bitrate, data_bitrate, stuffing
-        frame_phase_bits(can.Message(is_extended_id=False), stuffing=stuffing)
+        phase_bits(can.Message(is_extended_id=False), stuffing)
         self._cache: dict[tuple[bool, bool, bool, int], int] = {}
 
     def frame_ns(self, msg: can.Message) -> int:
@@ -119,8 +119,8 @@ class CanFdTiming:
             hit = self._cache.get(key)
             if hit is not None:
                 return hit
-        bits = frame_phase_bits(msg, stuffing=self.stuffing)
-        ns = _ceil_ns(bits.arbitration * self.bit_ns + bits.data * self.data_bit_ns)
+        arb, data = phase_bits(msg, self.stuffing)
+        ns = _ceil_ns(arb * self.bit_ns + data * self.data_bit_ns)
         if self.stuffing != "exact" and not msg.is_remote_frame:
             self._cache[key] = ns
         return ns
