@@ -66,6 +66,16 @@ def test_bad_log_paths(tmp_path, name, error, match):
         FrameLog(tmp_path / name)
 
 
+def test_medium_flush_pushes_log_lines(tmp_path):
+    path = tmp_path / "live.log"
+    with Medium(CanTiming(), channel="live") as m:
+        m.log_to(path)
+        m.bus("a").send(can.Message(arbitration_id=0x10, is_extended_id=False, data=[7]))
+        m.advance(1_000_000)
+        m.flush()
+        assert path.read_text() == "(0.000065) live 010#07\n"
+
+
 def test_mirror_to_python_can_virtual():
     codec = FrameCodec()
     with can.Bus(interface="virtual", channel="mirror-test") as watcher:

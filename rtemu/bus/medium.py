@@ -162,6 +162,7 @@ class Medium:
         self._nodes: list[RtemuBus] = []
         self._listeners: list[Callable[[Delivery], None]] = []
         self._closers: list[Callable[[], None]] = []
+        self._logs: list = []
         self._lock = threading.RLock()
         self._stats = StatsCollector(stats_window_ns)
         self._closed = False
@@ -366,6 +367,12 @@ class Medium:
         log = FrameLog(path, channel=self.channel, **kwargs)
         self.add_listener(log)
         self._add_closer(log.close)
+        self._logs.append(log)
+
+    def flush(self) -> None:
+        """Push every log's buffered frames to its file (text formats; BLF on close)."""
+        for log in self._logs:
+            log.flush()
 
     def mirror_to(self, interface: str, channel: object, **kwargs: object) -> None:
         """Copy every delivered frame onto another python-can bus; fails now if it cannot open."""
