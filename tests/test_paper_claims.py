@@ -129,3 +129,9 @@ def test_claims_writers(tmp_path: Path) -> None:
     assert "| claim | paper | rtemu | holds |" in text
     assert "Which conclusions survive" in text
     assert f"{sum(r.holds is True for r in rows)} of {len(rows)} claims hold" in text
+
+
+def test_startup_share_is_computed_from_the_loss() -> None:
+    got = C.startup_share(data_from(PAPER_LIKE), samples=10)
+    # the hand-made loss rises linearly to half its final value over the first 50 samples
+    np.testing.assert_allclose(list(got.values()), 0.5 * 9 / 50)

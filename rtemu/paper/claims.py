@@ -290,6 +290,22 @@ def claim_fast_convergence(data: PaperData) -> ClaimResult:
     )
 
 
+def startup_share(data: PaperData, samples: int = 10) -> dict[str, float]:
+    """Median share of the final loss accrued in the first ``samples`` updates, per structure.
+
+    A diagnostic printed beside the claims: with theta(0) = 0 the first predictions miss the
+    joint's absolute position, and when that dominates the cumulative loss, loss comparisons
+    between structures say more about the start-up than about the models.
+    """
+    def share(tr: IdentTrace) -> float:
+        last = float(tr.loss[-1])
+        return float(tr.loss[min(samples, len(tr.loss)) - 1]) / last if last > 0 else np.nan
+
+    per = data.per_case(share)
+    return {s: float(np.nanmedian(per[s])) if np.any(np.isfinite(per[s])) else float("nan")
+            for s in STRUCTURES}
+
+
 #: The claims computed from identification data, in table order.
 DATA_CLAIMS: tuple[Callable[[PaperData], ClaimResult], ...] = (
     claim_loss_ordering,

@@ -6,7 +6,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from rtemu.paper.claims import ClaimResult, CostRow, evaluate
+from rtemu.paper.claims import ClaimResult, CostRow, evaluate, startup_share
 from rtemu.paper.data import PaperData
 from rtemu.paper.experiment import UNLOADED, VARIANTS, ExperimentSettings, Variant, run_experiment
 
@@ -107,8 +107,24 @@ def reproduce(
         say("figures")
         figs = paper_figures(data, out_dir)
     js, md = write_claims(out_dir, rows, variants=table2, settings=dict(data.settings),
-                          variant_settings=variant_settings)
+                          variant_settings=variant_settings, diagnostics=diagnostics(data))
     return PaperResult(data, rows, table2, figs, js, md)
+
+
+def diagnostics(data: PaperData) -> dict[str, str]:
+    """Computed observations printed under the claims table."""
+    from rtemu.paper.data import LABELS
+
+    n = 10
+    share = startup_share(data, n)
+    ms = n * float(data.settings.get("sample_ms", 5.0))
+    text = ", ".join(f"{LABELS[s]} {v:.1%}" for s, v in share.items())
+    return {"startup_share": (
+        f"share of the final cumulative loss accrued in the first {n} updates ({ms:g} ms), "
+        f"median over joints and trajectories: {text}. With theta(0) = 0 the first "
+        "predictions miss each joint's absolute position; where this share is near 100 %, "
+        "the loss comparisons reflect the start-up more than the models."
+    )}
 
 
 def with_forgetting(settings: ExperimentSettings, mu: float) -> ExperimentSettings:

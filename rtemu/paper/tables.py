@@ -56,6 +56,7 @@ def write_claims(
     variants: Mapping[str, Sequence[ClaimResult]] | None = None,
     settings: Mapping[str, object] | None = None,
     variant_settings: Mapping[str, Mapping[str, object]] | None = None,
+    diagnostics: Mapping[str, str] | None = None,
 ) -> tuple[Path, Path]:
     """Write ``claims.json`` and ``claims.md`` into ``out_dir``; return their paths.
 
@@ -69,12 +70,15 @@ def write_claims(
         ``{variant name: claim rows}`` for the second table (payload, encoder noise, ...).
     settings, variant_settings : dict, optional
         The experiment's inputs, recorded beside the tables.
+    diagnostics : dict, optional
+        ``{name: sentence}`` of computed observations that help read the table.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     doc = {
         "settings": dict(settings or {}),
         "claims": [r.as_dict() for r in rows],
+        "diagnostics": dict(diagnostics or {}),
         "variants": {
             name: {
                 "settings": dict((variant_settings or {}).get(name, {})),
@@ -98,6 +102,9 @@ def write_claims(
         "",
     ]
     md += [f"- {r.claim}: {r.test}" for r in rows]
+    if diagnostics:
+        md += ["", "Diagnostics (computed from the same data):", ""]
+        md += [f"- {text}" for text in diagnostics.values()]
     if variants:
         md += ["", "## Which conclusions survive a payload and encoder noise", ""]
         for name, s in (variant_settings or {}).items():
