@@ -73,7 +73,7 @@ def test_medium_flush_pushes_log_lines(tmp_path):
         m.bus("a").send(can.Message(arbitration_id=0x10, is_extended_id=False, data=[7]))
         m.advance(1_000_000)
         m.flush()
-        assert path.read_text() == "(0.000065) live 010#07\n"
+        assert path.read_text() == "(0.000065) live 010#07 R\n"  # R: received on the bus
 
 
 def test_mirror_to_python_can_virtual():
