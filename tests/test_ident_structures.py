@@ -52,7 +52,8 @@ def test_unused_orders_are_zero_and_kind_is_case_insensitive() -> None:
 def test_varmax_history_covers_the_longest_input_lag() -> None:
     # u(k-nk-m) is needed even when nb is short: nk - 1 + max(nb, m + 1) past inputs
     s = make_structure("varmax", na=1, nb=1, nc=1, nk=2, m=3)
-    assert s.hist_len == 1 + (2 - 1 + 4) + 1
+    assert s.past_len == 1 + (2 - 1 + 4) + 1
+    assert s.hist_len == s.past_len + 2 * s.n_params  # then the kernel's work slots
 
 
 def test_structures_compare_by_value_and_print_orders() -> None:

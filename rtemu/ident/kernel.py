@@ -23,12 +23,17 @@ from rtemu.ident.structures import (
     L_P,
 )
 
-# hist layout, newest first: [y(k-1) .. y(k-na) | u(k-1) .. u(k-L) | e(k-1) .. e(k-nc)]
-# with L = nk - 1 + nb (VARMAX: nk - 1 + max(nb, m + 1)). Shifting it moves data only; a DSP
-# would use circular buffers, so no floating-point operation is counted for it.
+# hist layout, newest first: [y(k-1) .. y(k-na) | u(k-1) .. u(k-L) | e(k-1) .. e(k-nc) | work]
+# with L = nk - 1 + nb (VARMAX: nk - 1 + max(nb, m + 1)) and 2p work slots (the regressor and
+# P phi) so that an update allocates nothing, like a DSP's fixed per-joint memory block.
+# Shifting the past values moves data only; a DSP would use circular buffers, so no
+# floating-point operation is counted for it.
+#
+# The small helpers are inlined at the Numba IR level: as separate calls they cost more than
+# the arithmetic of a small update (array arguments are passed as structs, refcounted).
 
 
-@njit
+@njit(inline="always")
 def _u_len(layout):
     lags = layout[L_NB]
     if layout[L_KIND] == KIND_VARMAX and layout[L_M] + 1 > lags:
@@ -36,12 +41,17 @@ def _u_len(layout):
     return layout[L_NK] - 1 + lags
 
 
-@njit
-def _hist_len(layout):
+@njit(inline="always")
+def _past_len(layout):
     return layout[L_NA] + _u_len(layout) + layout[L_NC]
 
 
 @njit
+def _hist_len(layout):
+    return _past_len(layout) + 2 * layout[L_P]
+
+
+@njit(inline="always")
 def _fill_regressor(layout, hist, phi, ops):
     """Write the regressor for predicting y(k) into ``phi``; count the nonlinear products."""
     kind = layout[L_KIND]
@@ -78,7 +88,7 @@ def _fill_regressor(layout, hist, phi, ops):
         ops[OP_MUL] += (m + 1) * (m + 2) // 2
 
 
-@njit
+@njit(inline="always")
 def _push_output(layout, hist, y_k, e_k):
     """Shift y(k) and the residual e(k) into ``hist`` (data moves only)."""
     na, nc = layout[L_NA], layout[L_NC]
@@ -101,7 +111,7 @@ def _push_input(layout, hist, u_k):
     hist[u0] = u_k
 
 
-@njit
+@njit(inline="always")
 def _bound_trace(P, p, max_trace, ops):
     """Bounded-trace safeguard: scale P down so that trace(P) <= max_trace; True if it did."""
     trace = P[0, 0]
@@ -131,8 +141,9 @@ def _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops):
     a-posteriori residual into ``hist``. Counts every operation into ``ops``.
     """
     p = layout[L_P]
-    phi = np.empty(p)
-    g = np.empty(p)
+    w0 = _past_len(layout)
+    phi = hist[w0 : w0 + p]
+    g = hist[w0 + p : w0 + 2 * p]
     _fill_regressor(layout, hist, phi, ops)
 
     yhat = theta[0] * phi[0]

@@ -75,8 +75,8 @@ def _initial_state(
 
 
 def min_samples(structure: Structure) -> int:
-    """Fewest samples :func:`identify` accepts: the history filled plus one sample per parameter."""
-    return structure.hist_len + structure.n_params
+    """Fewest samples :func:`identify` accepts: the past values filled plus one per parameter."""
+    return structure.past_len + structure.n_params
 
 
 class Rls:

@@ -56,9 +56,15 @@ class Structure:
         return len(self.names)
 
     @property
-    def hist_len(self) -> int:
-        """Length of the per-joint history array the compiled kernels keep (y, u, e)."""
+    def past_len(self) -> int:
+        """Number of past y, u and e values the regressor needs."""
         return self.na + u_hist_len(self.kind, self.nb, self.nk, self.m) + self.nc
+
+    @property
+    def hist_len(self) -> int:
+        """Length of the per-joint state array ``hist`` of the compiled kernels: the past
+        values (``past_len``), then 2p work slots (allocate it zeroed)."""
+        return self.past_len + 2 * self.n_params
 
     def __str__(self) -> str:
         orders = f"na={self.na}, nb={self.nb}"
