@@ -19,17 +19,25 @@ QN = np.array([0.0, math.pi / 4, -math.pi, 0.0, math.pi / 4, 0.0])
 
 
 def as_rows(x, name: str) -> tuple[np.ndarray, bool]:
-    """Validate a joint vector ``(6,)`` or a batch ``(n, 6)``; return ``(rows, was_single)``."""
+    """Validate a joint vector ``(6,)`` or a batch ``(n, 6)``; return ``(rows, was_single)``.
+
+    No copy when ``x`` already is a contiguous float64 array (the kernels only read inputs).
+    """
     try:
-        arr = np.array(x, dtype=np.float64)
+        arr = np.asarray(x, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be numeric, got {x!r}") from exc
     single = arr.ndim == 1
     if arr.ndim not in (1, 2) or arr.shape[-1] != N_JOINTS:
         raise InputError(f"{name} must have shape (6,) or (n, 6), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise InputError(f"{name} must be finite, got {arr.tolist()}")
-    return np.ascontiguousarray(arr.reshape(-1, N_JOINTS)), single
+    if single:
+        arr = arr.reshape(1, N_JOINTS)
+    return (arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)), single
+
+
+_ALL_JOINTS = (1, 2, 3, 4, 5, 6)
 
 
 class Puma560:
@@ -117,7 +125,7 @@ class Puma560:
         dyn._rne_batch(q, zero, zero, self._P, 1.0, False, tau)
         return tau[0] if single else tau
 
-    def forward_dynamics(self, q, qd, tau, *, active_joints=(1, 2, 3, 4, 5, 6)) -> np.ndarray:
+    def forward_dynamics(self, q, qd, tau, *, active_joints=_ALL_JOINTS) -> np.ndarray:
         """Joint accelerations, rad/s^2, for joint torques ``tau``, as the toolbox's ``accel``.
 
         Friction (sign of qd, none at qd = 0) and motor inertia are included; this is the
@@ -126,9 +134,12 @@ class Puma560:
         """
         (q, single), (qd, _), (tau, _) = as_rows(q, "q"), as_rows(qd, "qd"), as_rows(tau, "tau")
         _same_rows(q, qd, tau)
-        held = np.ones(N_JOINTS, dtype=np.int64)
-        for j in active_joints_tuple(active_joints):
-            held[j - 1] = 0
+        if active_joints is _ALL_JOINTS:
+            held = np.zeros(N_JOINTS, dtype=np.int64)
+        else:
+            held = np.ones(N_JOINTS, dtype=np.int64)
+            for j in active_joints_tuple(active_joints):
+                held[j - 1] = 0
         qdd = np.empty_like(q)
         dyn._fd_batch(q, qd, tau, self._P, held, qdd)
         return qdd[0] if single else qdd
