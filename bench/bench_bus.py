@@ -41,7 +41,7 @@ def run_medium(cycles: int, start: list, late: list) -> tuple[float, int]:
     with Medium(CanTiming(1_000_000), channel="bench") as medium:
         buses = [medium.bus(n) for n in NODES]
         delivered = 0
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for k in range(cycles):
             t = k * 1_000_000
             medium.advance(t)
@@ -52,26 +52,26 @@ def run_medium(cycles: int, start: list, late: list) -> tuple[float, int]:
                 buses[i].send(msg)
             medium.advance(t + 999_000)
             delivered += _drain(buses)
-        wall = time.perf_counter() - t0
-    return wall, delivered
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return wall, cpu, delivered
 
 
 def run_virtual(cycles: int, start: list, late: list) -> tuple[float, int]:
     buses = [can.Bus(interface="virtual", channel="bench-virtual") for _ in NODES]
     try:
         delivered = 0
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for _ in range(cycles):
             for i, msg in start:
                 buses[i].send(msg)
             for i, msg in late:
                 buses[i].send(msg)
             delivered += _drain(buses)
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         for bus in buses:
             bus.shutdown()
-    return wall, delivered
+    return wall, cpu, delivered
 
 
 def bench_codec(codec: FrameCodec, n: int) -> list[tuple[str, float]]:
@@ -99,11 +99,12 @@ def main() -> None:
     args = parser.parse_args()
     codec = FrameCodec()
     start, late = _cycle_frames(codec)
-    best_m = best_v = float("inf")
+    best_m = best_v = cpu_m = cpu_v = float("inf")
     for _ in range(args.repeat):
-        wall_m, got_m = run_medium(args.cycles, start, late)
-        wall_v, got_v = run_virtual(args.cycles, start, late)
+        wall_m, c_m, got_m = run_medium(args.cycles, start, late)
+        wall_v, c_v, got_v = run_virtual(args.cycles, start, late)
         best_m, best_v = min(best_m, wall_m), min(best_v, wall_v)
+        cpu_m, cpu_v = min(cpu_m, c_m), min(cpu_v, c_v)
     if got_m != got_v:
         raise SystemExit(f"traffic differs: medium delivered {got_m}, virtual {got_v}")
     frames = args.cycles * (len(start) + len(late))
@@ -114,8 +115,10 @@ def main() -> None:
     print(f"can virtual  : {got_v / best_v:12,.0f} delivered frames/s "
           f"({best_v / frames * 1e6:.2f} us per sent frame, no arbitration, no timing)")
     print(f"ratio medium/virtual: {best_v / best_m:.2f}x")
+    print(f"CPU time per sent frame: medium {cpu_m / frames * 1e6:.2f} us, virtual "
+          f"{cpu_v / frames * 1e6:.2f} us (process_time, less sensitive to other load)")
     print(f"emulated/real time : {args.cycles * 1e-3 / best_m:.1f}x faster than real time "
-          "(bus alone)")
+          f"(bus alone; {args.cycles * 1e-3 / cpu_m:.1f}x by CPU time)")
     for label, us in bench_codec(codec, 20_000):
         print(f"codec {label:16s}: {us:6.2f} us per call")
 
