@@ -203,6 +203,16 @@ def _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops):
 
 
 @njit
+def _rls_step(layout, theta, P, hist, u_k, y_k, forgetting, max_trace, ops_last, ops_total):
+    """Update and push the input in one compiled call (one dispatch per sample for `Rls`)."""
+    ops_last[:] = 0
+    e = _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops_last)
+    _push_input(layout, hist, u_k)
+    ops_total += ops_last
+    return e
+
+
+@njit
 def _identify(layout, u, y, theta, P, hist, forgetting, max_trace,
               theta_out, err_out, loss_out, guard_out, ops, ops_nominal, ops_guarded):
     """Run the update over whole arrays; record theta, error, cumulative loss, safeguard use.

@@ -131,14 +131,10 @@ class Rls:
         for name, value in (("u_k", u_value), ("y_k", y_value)):
             if not math.isfinite(value):
                 raise InputError(f"{name}: expected a finite number, got {value!r}")
-        k = self._kernel
-        self._ops_last[:] = 0
-        e = k._rls_update(
-            self._layout, self._theta, self._P, self.hist, y_value,
-            self.forgetting, self.max_trace, self._ops_last,
+        e = self._kernel._rls_step(
+            self._layout, self._theta, self._P, self.hist, u_value, y_value,
+            self.forgetting, self.max_trace, self._ops_last, self._ops,
         )
-        k._push_input(self._layout, self.hist, u_value)
-        self._ops += self._ops_last
         self.n_updates += 1
         return float(e)
 
