@@ -138,7 +138,7 @@ def test_adaptive_loop_with_rls_converges_and_tracks():
     # B(1), unstable R') must keep the baseline in charge until the estimate is usable.
     ident = pytest.importorskip("rtemu.ident")
     rls = ident.Rls(ident.make_structure("marma", na=2, nb=2, nk=1), forgetting=0.995, p0=1e3)
-    ctl = make(warmup=200, wn=20.0, zeta=1.0)
+    ctl = make(warmup=200, wn=20.0, zeta=1.0, b_sign=1)  # this plant's drive gain is > 0
     rng = np.random.default_rng(7)
     n, half = 9000, 750
     r = 0.2 * np.sign(np.sin(np.pi * np.arange(n) / half))
@@ -176,13 +176,13 @@ GUARD_CASES = [  # id, theta, controller overrides, expected reasons, degenerate
     ("exact-cancellation", [1 + POLE, -POLE, B1, -POLE * B1], {}, {"ill-conditioned"}, True),
     ("zero-b", [0.0, 0.0, 0.0, 0.0], {},
      {"ill-conditioned", "b-sum", "coefficient-bound"}, True),
-    ("near-cancellation", [1 + POLE, -POLE, B1, -1.2 * B1], {"rho_min": 1e-6, "b_sign": 0},
+    ("near-cancellation", [1 + POLE, -POLE, B1, -1.2 * B1], {"rho_min": 1e-6},
      {"ill-conditioned"}, False),
     ("b-sum", list(THETA), {"b_sum_min": 1e-4}, {"b-sum"}, False),
     ("coefficient-bound", list(THETA), {"coef_max": 100.0}, {"coefficient-bound"}, False),
     ("unstable-R", [1 + POLE, -POLE, B1, -0.99 * B1], {"rho_min": 1e-30}, {"unstable-R"}, False),
-    ("wrong-sign-b", [1 + POLE, -POLE, -B1, -B2], {}, {"b-sum"}, False),
-    ("no-sign-check", [1 + POLE, -POLE, -B1, -B2], {"b_sign": 0}, set(), False),
+    ("wrong-sign-b", [1 + POLE, -POLE, -B1, -B2], {"b_sign": 1}, {"b-sum"}, False),
+    ("no-sign-check", [1 + POLE, -POLE, -B1, -B2], {}, set(), False),
     ("negative-drive", [1 + POLE, -POLE, -B1, -B2], {"b_sign": -1}, set(), False),
     ("accepted", list(THETA), {}, set(), False),
 ]
@@ -207,7 +207,7 @@ def test_guard_reasons_agree_with_the_reference(theta, overrides, expected, dege
     assert (np.abs(np.roots(r_prime)).max() >= 1) == ("unstable-R" in got.reasons)
     biggest = max(np.abs(S).max(), np.abs(T[0]), np.abs(r_prime).max())
     assert (biggest > ctl.params[stpp.P_COEF_MAX]) == ("coefficient-bound" in got.reasons)
-    b1, b_min, sign = theta[2:].sum(), ctl.params[stpp.P_BSUM_MIN], overrides.get("b_sign", 1)
+    b1, b_min, sign = theta[2:].sum(), ctl.params[stpp.P_BSUM_MIN], overrides.get("b_sign", 0)
     b_bad = {1: b1 < b_min, -1: b1 > -b_min, 0: abs(b1) < b_min}[sign]
     assert b_bad == ("b-sum" in got.reasons)
 

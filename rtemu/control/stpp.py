@@ -514,9 +514,10 @@ class SelfTuningPolePlacement:
     release_after : int
         Accepted designs in a row needed before the guard releases.
     b_sign : int
-        Known sign of the static gain B(1) (1: positive voltage moves the joint forward, as in
-        rtemu's PUMA drive chain), or 0 for no sign check. An early RLS estimate with the wrong
-        sign can still give a well-posed design that would drive the joint away.
+        Known sign of the static gain B(1) of this joint's drive chain (+1 or -1), or 0 for no
+        sign check. An early RLS estimate with the wrong sign can give a well-posed design that
+        drives the joint away. In rtemu's PUMA 560 joints 1 and 3 have negative gear ratios
+        (+8 V turns them backwards), so the sign is per joint: sign(G Km Ka).
     """
 
     def __init__(
@@ -524,7 +525,7 @@ class SelfTuningPolePlacement:
         zeta: float = 1.0, poles: object = None, observer_pole: float | None = None,
         integral: bool = True, check_r_stable: bool = True, warmup: int | None = None,
         u_max: float = 10.0, rho_min: float = 1e-12, b_sum_min: float = 1e-9,
-        coef_max: float = 1e9, max_hold: int = 10, release_after: int = 5, b_sign: int = 1,
+        coef_max: float = 1e9, max_hold: int = 10, release_after: int = 5, b_sign: int = 0,
     ) -> None:
         for name, value, low in (("na", na, 1), ("nb", nb, 1), ("nk", nk, 1),
                                  ("max_hold", max_hold, 0), ("release_after", release_after, 1)):
