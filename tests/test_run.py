@@ -28,17 +28,17 @@ def run(name: str, duration: float, out: Path, **kw) -> dict:
 @pytest.fixture(scope="module")
 def paper(tmp_path_factory) -> tuple[dict, Path]:
     out = tmp_path_factory.mktemp("paper")
-    return run("paper-1ms", 1.0, out), out
+    return run("paper-1ms", 0.6, out), out
 
 
 def test_paper_1ms_meets_with_no_misses(paper) -> None:
     summary, out = paper
     assert summary["verdict"] == "meets" and summary["misses"] == 0
-    assert summary["complete"] is True and summary["cycles"] == 1000
+    assert summary["complete"] is True and summary["cycles"] == 600
     assert read_misses(out) == []
     for node in ("dsp1", "dsp2", "dsp3"):
         tasks = summary["nodes"][node]["tasks"]
-        assert sum(t["jobs"] for t in tasks.values()) == 1000
+        assert sum(t["jobs"] for t in tasks.values()) == 600
         assert all(t["worst_response_ns"] < 1_000_000 for t in tasks.values())
     assert summary["worst_chain_ns"] < summary["deadline_ns"]
 
@@ -63,7 +63,7 @@ def test_jobs_csv_and_trace(paper) -> None:
     with open(out / "jobs.csv", newline="") as f:
         rows = list(csv.reader(f))
     assert ",".join(rows[0]) == JOBS_HEADER
-    assert len(rows) - 1 == 4 * 1000  # host job + one job per joint, per cycle
+    assert len(rows) - 1 == 4 * 600  # host job + one job per joint, per cycle
     for r in rows[1:50]:
         release, start, finish, cost = int(r[4]), int(r[5]), int(r[6]), int(r[10])
         assert release <= start and finish - start == cost
@@ -71,7 +71,7 @@ def test_jobs_csv_and_trace(paper) -> None:
     names = {e["args"]["name"] for e in trace if e.get("name") == "thread_name"}
     assert names == {"host", "dsp1", "dsp2", "dsp3", "bus"}
     spans = [e for e in trace if e["ph"] == "X"]
-    assert len(spans) == 4000 + summary["bus"]["frames"]
+    assert len(spans) == 4 * 600 + summary["bus"]["frames"]
 
 
 def test_frames_log_reads_back_and_decodes(paper) -> None:

@@ -1,10 +1,11 @@
 """The compiled work of the controller nodes: one call runs a batch of joint jobs of one node.
 
 A node's joints keep their state in plain arrays, one row per joint (RLS theta, P, history,
-control-law state). :func:`_joint_jobs` runs, for each joint of the batch, the cycle's work of
-the design: encoder counts to radians, the RLS update of the joint's structure, the control
-law (PD, or self-tuning pole placement guarded by PD), the voltage as a DAC code, and the
-applied input pushed into the RLS history; every operation is counted, per joint.
+control-law state). :func:`_joint_jobs_pd` (or ``_joint_jobs_stpp``) runs, for each joint of
+the batch, the cycle's work of the design: encoder counts to radians, the RLS update of the
+joint's structure, the control law (PD, or self-tuning pole placement guarded by PD), the
+voltage as a DAC code, and the applied input pushed into the RLS history; every operation is
+counted, per joint.
 """
 
 from __future__ import annotations
@@ -50,51 +51,68 @@ N_CONSTS = 8
 
 
 @njit
-def _joint_jobs(lo, hi, rows, consts, layouts, theta, P, hist, st_layout, st_params,
-                st_state, ops_out):
-    """Run the jobs of rows ``lo .. hi-1`` for one cycle.
+def _begin_job(i, row, consts, layouts, theta, P, hist, ops):
+    """Counts to radians, reference velocity, the RLS update and the PD law; returns (u, y, r).
 
-    Inputs per row (columns of ``rows``): encoder counts, setpoint r (rad), feed-forward (V).
-    Outputs: the volts commanded after DAC quantisation and the DAC code, whether the
-    adaptive law was used or its guard switched, and ``ops_out`` (this job's counts, zeroed
-    first). The loss column accumulates e^2 / (p + 1), the paper's eq. 6 (monitoring, not
-    target work: not counted).
+    ``ops`` is zeroed first. The loss column accumulates e^2 / (p + 1), the paper's eq. 6
+    (monitoring, not target work: not counted).
     """
+    for k in range(N_OP_KINDS):
+        ops[k] = 0
     inv_period = consts[K_INVP]
-    lsb = consts[K_LSB]
-    use_ff = consts[K_USEFF] != 0.0
-    stpp = consts[K_LAW] == LAW_STPP
+    y = row[C_COUNTS] * row[C_RADPC]
+    ops[OP_MUL] += 1
+    r = row[C_R]
+    if row[C_PRIMED] == 0.0:
+        # first sample: no previous position or setpoint; velocity estimates start at 0
+        row[C_YPREV] = y
+        row[C_RPREV] = r
+        row[C_PRIMED] = 1.0
+    rd = (r - row[C_RPREV]) * inv_period
+    ops[OP_ADD] += 1
+    ops[OP_MUL] += 1
+    row[C_RPREV] = r
+    e = _rls_update(layouts[i], theta[i], P[i], hist[i], y, row[C_FORG], row[C_MAXTR], ops)
+    row[C_LOSS] += e * e / (layouts[i, 6] + 1)
+    u = _pd_law(row[C_KP], row[C_KD], r, rd, y, row[C_YPREV], inv_period, row[C_UFF],
+                consts[K_USEFF] != 0.0, consts[K_UMAX], ops)
+    row[C_YPREV] = y
+    return u, y, r
+
+
+@njit
+def _end_job(i, row, consts, layouts, hist, u, ops):
+    """The DAC code of ``u``, the applied volts into the row and the RLS input history."""
+    code = _to_code(u, consts[K_LSBINV], consts[K_CMIN], consts[K_CMAX], ops)
+    u_applied = code * consts[K_LSB]
+    _push_input(layouts[i], hist[i], u_applied)
+    row[C_U] = u_applied
+    row[C_CODE] = code
+
+
+@njit
+def _joint_jobs_pd(lo, hi, rows, consts, layouts, theta, P, hist, ops_out):
+    """Jobs of rows ``lo .. hi-1`` under the PD law (inputs and outputs in ``rows``)."""
+    for i in range(lo, hi):
+        u, _, _ = _begin_job(i, rows[i], consts, layouts, theta, P, hist, ops_out[i])
+        _end_job(i, rows[i], consts, layouts, hist, u, ops_out[i])
+
+
+@njit
+def _joint_jobs_stpp(lo, hi, rows, consts, layouts, theta, P, hist, st_layout, st_params,
+                     st_state, ops_out):
+    """Jobs of rows ``lo .. hi-1`` under self-tuning pole placement guarded by PD.
+
+    A separate kernel from the PD one so that PD scenarios never compile the STPP design.
+    """
     for i in range(lo, hi):
         row = rows[i]
         ops = ops_out[i]
-        for k in range(N_OP_KINDS):
-            ops[k] = 0
-        y = row[C_COUNTS] * row[C_RADPC]
-        ops[OP_MUL] += 1
-        r = row[C_R]
-        if row[C_PRIMED] == 0.0:
-            # first sample: no previous position or setpoint; velocity estimates start at 0
-            row[C_YPREV] = y
-            row[C_RPREV] = r
-            row[C_PRIMED] = 1.0
-        rd = (r - row[C_RPREV]) * inv_period
-        ops[OP_ADD] += 1
-        ops[OP_MUL] += 1
-        row[C_RPREV] = r
-        e = _rls_update(layouts[i], theta[i], P[i], hist[i], y, row[C_FORG], row[C_MAXTR], ops)
-        row[C_LOSS] += e * e / (layouts[i, 6] + 1)
-        u = _pd_law(row[C_KP], row[C_KD], r, rd, y, row[C_YPREV], inv_period, row[C_UFF],
-                    use_ff, consts[K_UMAX], ops)
-        row[C_YPREV] = y
-        if stpp:
-            u = _stpp_step(theta[i], st_layout[i], st_params[i], st_state[i], y, r, u, ops)
-            row[C_ACTIVE] = 1.0 if st_state[i, S_ACTIVE] != 0.0 else 0.0
-            row[C_SWITCHED] = 1.0 if st_state[i, S_SWITCHED] != 0.0 else 0.0
-        code = _to_code(u, consts[K_LSBINV], consts[K_CMIN], consts[K_CMAX], ops)
-        u_applied = code * lsb
-        _push_input(layouts[i], hist[i], u_applied)
-        row[C_U] = u_applied
-        row[C_CODE] = code
+        u, y, r = _begin_job(i, row, consts, layouts, theta, P, hist, ops)
+        u = _stpp_step(theta[i], st_layout[i], st_params[i], st_state[i], y, r, u, ops)
+        row[C_ACTIVE] = 1.0 if st_state[i, S_ACTIVE] != 0.0 else 0.0
+        row[C_SWITCHED] = 1.0 if st_state[i, S_SWITCHED] != 0.0 else 0.0
+        _end_job(i, row, consts, layouts, hist, u, ops)
 
 
 class JointWork:
@@ -167,8 +185,12 @@ class JointWork:
 
     def run(self, lo: int, hi: int) -> None:
         """Run the jobs of rows ``lo .. hi-1`` on the inputs in ``counts``, ``r``, ``u_ff``."""
-        _joint_jobs(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
-                    self.hist, self.st_layout, self.st_params, self.st_state, self.ops)
+        if self.law == LAW_STPP:
+            _joint_jobs_stpp(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
+                             self.hist, self.st_layout, self.st_params, self.st_state, self.ops)
+        else:
+            _joint_jobs_pd(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
+                           self.hist, self.ops)
         self.updates[lo:hi] += 1
 
 
