@@ -12,9 +12,9 @@ from explicit discrete poles; Ao = (1 - p_o q^-1)^deg Ao holds the remaining (ob
 Target work per sample, counted op by op on the path taken: the Diophantine solve (R'_0..R'_nk-1
 by forward substitution, the rest by Gaussian elimination with partial pivoting on the reduced
 Sylvester system), the checks and the control law. The design always runs in full (constant
-time, which is what the budget wants); the checks only decide which output is used. Sign changes
-and data moves are not counted; configuration switches (integral action, stability check) are
-firmware build options, not run-time compares.
+time, which is what the budget wants); the checks only decide which output is used. Sign
+changes, absolute values and data moves are not counted; configuration switches (integral
+action, stability check, drive sign) are firmware build options, not run-time compares.
 
 Guard: the baseline output ``u_fallback`` (computed by the caller, e.g. the PD law) is used while
 the estimate is not usable: fewer than ``warmup`` samples; an ill-conditioned Sylvester matrix
