@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from firmware_model import OpCount
-from rtemu.engine.core import PRIO_FINISH, PRIO_START, Environment
+from rtemu.engine.core import PRIO_FINISH, Environment
 from rtemu.engine.monitor import DeadlineMonitor
 
 
@@ -130,10 +130,12 @@ class Processor:
 
     def submit(self, job: Job) -> None:
         """Release ``job`` now; it starts when every job submitted before it has finished."""
-        self.queue.append(job)
         if not self.busy:
+            # idle: the job starts at its release instant, no need for an event of its own
             self.busy = True
-            self.env.schedule(self.env.now, PRIO_START, self._start_next)
+            self.run_job(job)
+        else:
+            self.queue.append(job)
 
     def cost_ns(self, ops: tuple[int, ...]) -> int:
         """Cost in ns of a job with these op counts on this processor (cached)."""
