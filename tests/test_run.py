@@ -166,3 +166,32 @@ def test_cli_run_bad_scenario_is_an_error(capsys) -> None:
 
     assert main(["run", "no-such-scenario"]) == 2
     assert "unknown scenario 'no-such-scenario'" in capsys.readouterr().err
+
+
+def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rtemu", "run", "--duration", "60", "--out", str(tmp_path),
+         "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # wait until the run is under way
+            jobs = tmp_path / "jobs.csv"
+            if jobs.exists() and jobs.stat().st_size > 20_000:
+                break
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130
+    assert "interrupted after" in err
+    summary = read_summary(tmp_path)
+    assert summary["complete"] is False and 0 < summary["cycles"] < 60_000
+    json.loads((tmp_path / "trace.json").read_text())
+    with open(tmp_path / "jobs.csv", newline="") as f:
+        assert all(len(r) == 11 for r in csv.reader(f))
