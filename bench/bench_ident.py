@@ -10,15 +10,22 @@ favours them.
 
 from __future__ import annotations
 
-import argparse
-import platform
-import time
+import os
 
-import numpy as np
+# One BLAS thread: the peers' tiny matrix products gain nothing from more, and idle OpenBLAS
+# threads spin on a shared 2-core machine, stealing time from whatever is measured next.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from rtemu._numba import njit
-from rtemu.ident import Rls, identify, make_structure, regressors
-from rtemu.ident.kernel import _push_input, _rls_update
+import argparse  # noqa: E402
+import platform  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from rtemu._numba import njit  # noqa: E402
+from rtemu.ident import Rls, identify, make_structure, regressors  # noqa: E402
+from rtemu.ident.kernel import _push_input, _rls_update  # noqa: E402
 
 CASES = [
     ("arma", {}),
@@ -42,14 +49,14 @@ def _best_ns(runs: dict, repeats: int) -> dict:
     """Best CPU time per update of each ``name: (run, n_updates)``, in ns.
 
     The runs are interleaved in every repeat so that a load change on a shared machine hits
-    them alike; CPU time (``process_time``) leaves out the time other processes hold the core.
+    them alike; the thread's CPU time leaves out the time other processes hold the core.
     """
     best = dict.fromkeys(runs, np.inf)
     for _ in range(repeats):
         for name, (run, n_updates) in runs.items():
-            start = time.process_time_ns()
+            start = time.thread_time_ns()
             run()
-            best[name] = min(best[name], (time.process_time_ns() - start) / n_updates)
+            best[name] = min(best[name], (time.thread_time_ns() - start) / n_updates)
     return best
 
 
@@ -90,7 +97,7 @@ def main() -> None:
     print(f"# RLS update: rtemu (compiled) vs padasip {version('padasip')} FilterRLS vs numpy"
           f" {np.__version__}, mu={FORGETTING}, p0={P0:g}")
     print(f"# {platform.processor() or platform.machine()}, Python {platform.python_version()},"
-          f" {n_fast} compiled / {n_slow} Python updates, best CPU time of {repeats}\n")
+          f" {n_fast} compiled / {n_slow} Python updates, best thread CPU time of {repeats}\n")
     print("| structure | p | rtemu kernel ns | rtemu identify ns | rtemu Rls.update ns "
           "| numpy ns | padasip ns | padasip / kernel | numpy / kernel |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -153,12 +153,16 @@ def _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops):
     ops[OP_MUL] += p
     ops[OP_ADD] += p
 
-    # g = P phi, d = mu + phi' P phi
+    # g = P phi, d = mu + phi' P phi. P is exactly symmetric, so g is summed row of P by row
+    # (an axpy over contiguous memory the compiler vectorises); each g[i] still adds its
+    # terms in the order j = 0, 1, ..., bit-identical to the textbook row-times-vector form.
+    x = phi[0]
     for i in range(p):
-        s = P[i, 0] * phi[0]
-        for j in range(1, p):
-            s += P[i, j] * phi[j]
-        g[i] = s
+        g[i] = P[0, i] * x
+    for j in range(1, p):
+        x = phi[j]
+        for i in range(p):
+            g[i] += P[j, i] * x
     d = forgetting
     for i in range(p):
         d += phi[i] * g[i]
