@@ -21,9 +21,9 @@ def _emulate(name: str, duration: float, out: str | None) -> tuple[float, dict]:
 
     s = with_overrides(load_scenario(name), duration_s=duration)
     emu = Emulation(s, out=out)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     summary = emu.run()
-    return time.perf_counter() - t0, summary
+    return time.perf_counter() - t0, time.process_time() - c0, summary
 
 
 def _plant_alone(name: str, duration: float) -> float:
@@ -36,13 +36,13 @@ def _plant_alone(name: str, duration: float) -> float:
     sim = PlantSim(system.make_robot(s), ref[0], substep_ns=s.plant.substep_ns,
                    active_joints=s.plant.active_joints)
     period = s.period_ns
-    t0 = time.perf_counter()
+    c0 = time.process_time()
     for k in range(1, s.n_cycles + 1):
         sim.advance(k * period)
         sim.encoders()
         for i, j in enumerate(s.plant.active_joints):
             sim.set_voltage(j, 0.1, k * period + 170_000 + 2_000 * i)
-    return time.perf_counter() - t0
+    return time.process_time() - c0
 
 
 def main() -> None:
@@ -53,22 +53,24 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("paper-1ms", "paper-6joint"):
             _emulate(name, 0.05, None)  # warm-up: load the cached kernels
-            wall, summary = _emulate(name, args.duration, os.path.join(tmp, name))
-            wall_bare, _ = _emulate(name, args.duration, None)
+            wall, cpu, summary = _emulate(name, args.duration, os.path.join(tmp, name))
+            _, cpu_bare, _ = _emulate(name, args.duration, None)
             plant = _plant_alone(name, args.duration)
-            rows.append((name, summary["verdict"], args.duration / wall,
-                         args.duration / wall_bare, args.duration / plant,
-                         1e6 * wall / summary["cycles"]))
+            d = args.duration
+            rows.append((name, summary["verdict"], d / wall, d / cpu, d / cpu_bare, d / plant,
+                         1e6 * cpu / summary["cycles"]))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"Emulation speed, {args.duration:g} s emulated per run, warm Numba cache, "
           f"load average {load:.1f} on {os.cpu_count()} cores (`python bench/bench_engine.py"
           f" --duration {args.duration:g}`)\n")
-    print("| scenario | verdict | emulated s / wall s (full run directory) | "
-          "without run directory | plant simulation alone | wall us per cycle |")
-    print("|---|---|---|---|---|---|")
-    for name, verdict, full, bare, plant, per_cycle in rows:
-        print(f"| {name} | {verdict} | {full:.2f}x | {bare:.2f}x | {plant:.2f}x | "
-              f"{per_cycle:.0f} |")
+    print("Speeds are emulated seconds per second; 'CPU' uses the process's CPU time, which a "
+          "shared machine disturbs less than the wall clock.\n")
+    print("| scenario | verdict | wall (full run directory) | CPU (full run directory) | "
+          "CPU, no run directory | CPU, plant simulation alone | CPU us per cycle |")
+    print("|---|---|---|---|---|---|---|")
+    for name, verdict, wall, full, bare, plant, per_cycle in rows:
+        print(f"| {name} | {verdict} | {wall:.2f}x | {full:.2f}x | {bare:.2f}x | "
+              f"{plant:.2f}x | {per_cycle:.0f} |")
 
 
 if __name__ == "__main__":

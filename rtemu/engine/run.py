@@ -82,7 +82,9 @@ class Emulation:
         while channel in taken:
             channel = f"rtemu{next(_channels) + 1}"
         self.medium = Medium(system.make_timing(s), channel=channel, seed=s.seed,
-                             drop_prob=s.bus.drop_rate, error_prob=s.bus.bit_error_rate)
+                             drop_prob=s.bus.drop_rate, error_prob=s.bus.bit_error_rate,
+                             stats_window_ns=self.period)
+        self.bus_stats = None
         try:
             self._build_nodes(s, robot, q0, codec, _host_setpoints)
         except BaseException:
@@ -98,10 +100,6 @@ class Emulation:
         # --- instrumentation ----------------------------------------------------------
         self._bus_times: set[int] = set()
         self._dirty: list[object] = []
-        self.frames = 0
-        self.dropped = 0
-        self.worst_latency = 0
-        self.bus_busy = np.zeros(self.n_cycles + 1, dtype=np.int64)
         active = s.plant.active_joints
         self.err_sq = np.zeros(6)
         self.err_max = np.zeros(6)
@@ -217,18 +215,14 @@ class Emulation:
     # --- observers ----------------------------------------------------------------------
 
     def _on_delivery(self, d) -> None:
-        msg = d.msg
-        ident = msg.arbitration_id
-        self.frames += 1
-        if d.queued_ns >= 0 and d.end_ns - d.queued_ns > self.worst_latency:
-            self.worst_latency = d.end_ns - d.queued_ns
-        self._busy(d.start_ns, d.end_ns)
-        if d.dropped:
-            self.dropped += 1
-        else:
+        # Runs for every frame: only wake the receivers and trace it (the medium keeps the
+        # bus statistics itself).
+        ident = d.msg.arbitration_id
+        if not d.dropped:
+            dirty = self._dirty
             for node in self.route.get(ident, ()):
-                if node not in self._dirty:
-                    self._dirty.append(node)
+                if node not in dirty:
+                    dirty.append(node)
         if self.rundir is not None:
             self.rundir.trace.span(
                 "bus", self.codec.names_by_id.get(ident, "?"), d.start_ns, d.end_ns,
@@ -243,17 +237,6 @@ class Emulation:
         worst = self.worst_chain[joint]
         if worst is None or chain > worst:
             self.worst_chain[joint] = chain
-
-    def _busy(self, start: int, end: int) -> None:
-        period = self.period
-        k = start // period
-        last = len(self.bus_busy) - 1
-        while start < end and k <= last:
-            edge = (k + 1) * period
-            stop = end if end < edge else edge
-            self.bus_busy[k] += stop - start
-            start = stop
-            k += 1
 
     def _on_job(self, node: str, job: Job) -> None:
         self._advance_bus(job.finish_ns)
@@ -300,6 +283,7 @@ class Emulation:
             interrupted = True
         finally:
             self.wall_s = time.perf_counter() - wall0
+            self.bus_stats = self.medium.stats()
             self.close()
         summary = self.summary()
         if self.rundir is not None:

@@ -33,14 +33,18 @@ def build_summary(emu: Emulation) -> dict[str, Any]:
                 for task, st in proc.stats.items()
             },
         }
-    load = emu.bus_busy[:n] / emu.period if n else emu.bus_busy[:1] * 0.0
+    st = emu.bus_stats
+    loads = st.window_load[:n] if st is not None else []
     bus = {
         "timing": s.bus.timing,
-        "load_mean": float(load.mean()) if n else 0.0,
-        "load_max": float(load.max()) if n else 0.0,
-        "worst_frame_latency_ns": int(emu.worst_latency),
-        "frames": int(emu.frames),
-        "dropped": int(emu.dropped),
+        "load_mean": (sum(loads) / n) if n and st is not None else 0.0,
+        "load_max": max(loads, default=0.0),
+        "worst_frame_latency_ns": max((i.worst_response_ns for i in st.per_id.values()),
+                                      default=0) if st is not None else 0,
+        "worst_queuing_ns": st.worst_queuing_ns if st is not None else 0,
+        "frames": st.frames if st is not None else 0,
+        "dropped": st.dropped if st is not None else 0,
+        "error_frames": st.error_frames if st is not None else 0,
         "late_voltages_dropped_by_plant": int(emu.plant.dropped_late),
     }
     joints = {}

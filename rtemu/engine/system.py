@@ -122,7 +122,8 @@ def receive_ids(codec: Codec, s: Scenario, joints: tuple[int, ...], *, host: boo
     if host:
         ids += [codec.frame_id(f"STATUS_DSP{i + 1}") for i in range(len(s.boards))]
     else:
-        ids += [codec.frame_id(f"SP_J{j}") for j in joints] + [codec.frame_id("SYNC")]
+        # SYNC is not needed: a board knows the cycle from the encoder frame's counter
+        ids += [codec.frame_id(f"SP_J{j}") for j in joints]
     return ids
 
 
