@@ -33,9 +33,9 @@ def ops_per_update(structure: Structure, *, safeguard_active: bool = False) -> O
     r = 1/(mu d), 1/d, 1/mu       3                                     1 div
     k = g/d, theta += k e         2p               p
     P = (P - k g')/mu, upper      2T               T
-    trace bound test              .                p-1                  1 cmp
-    trace scaling (if it fires)   T                                     1 div
-    a-posteriori e (ARMAX family) 2
+    trace bound test              0                p-1                  1 cmp
+    trace scaling (if it fires)   T                0                    1 div
+    a-posteriori e (ARMAX family) 2                0
     ============================  ===============  ===================  =====
 
     so a nominal update costs 2p^2 + 5p + 3 (+2, + nonlinear) multiplies,
@@ -53,10 +53,11 @@ def ops_per_update(structure: Structure, *, safeguard_active: bool = False) -> O
     VARMAX    12  359 / 257      429 / 269
     ========  ==  =============  =============
 
-    rtemu spends more multiplies on the small structures (scaling the whole of P by 1/mu
-    costs T multiplies that the paper's counts cannot contain) and fewer on VARMAX; its adds
-    are close for HARMAX and VARMAX. The paper does not give its algorithm, so the rows are
-    not expected to agree exactly.
+    rtemu's multiplies are higher for p <= 8 (by 7-31 %) and lower for VARMAX (by 16 %);
+    its adds are lower throughout (by 2-18 %). The paper does not describe its algorithm,
+    and its counts follow no single polynomial in p (42, 65, 83 for p = 4, 5, 6 grow by 23
+    then 18), so the rows are not expected to agree exactly. The division is not in
+    Table 1 at all; rtemu counts one per update (two when the safeguard fires).
 
     Parameters
     ----------
