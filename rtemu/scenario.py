@@ -356,6 +356,24 @@ class _Reader:
         substep_ns = round(substep_us * 1000)
         if substep_ns <= 0 or abs(substep_ns - substep_us * 1000) > 1e-6:
             raise self.fail(f"{p}.substep_us", "a whole number of nanoseconds", substep_us)
+        if self.check_deps and overrides:
+            from rtemu.plant.params import apply_overrides, default_table
+
+            for name, value in overrides.items():
+                try:
+                    apply_overrides(default_table(), {name: value})
+                except ValueError as exc:
+                    raise self.fail(f"{p}.overrides.{name}",
+                                    f"a valid PUMA 560 parameter override ({exc})",
+                                    value) from None
+        if self.check_deps and traj_file is not None:
+            from rtemu.plant.trajectory import trajectory_from_csv
+
+            try:
+                trajectory_from_csv(traj_file)
+            except ValueError as exc:
+                raise self.fail(f"{p}.trajectory_file", f"a readable trajectory CSV ({exc})",
+                                t["trajectory_file"]) from None
         return PlantSpec(
             active_joints=self.joints(t, "active_joints", p, (1, 2, 3)),
             payload_kg=self.get(t, "payload_kg", p, "number", 0.0, lo=0, hi=10),

@@ -49,6 +49,7 @@ timing = "backplane"
 
 
 def _write(tmp_path: Path, text: str) -> Path:
+    (tmp_path / "bad.csv").write_text("t_s,x9\n0,1\n")
     path = tmp_path / "bad.toml"
     path.write_text(text, encoding="utf-8")
     return path
@@ -78,6 +79,15 @@ def test_base_file_is_valid(tmp_path: Path) -> None:
     s = load_scenario(_write(tmp_path, BASE))
     assert s.n_cycles == 10 and s.seed == 3
     assert s.controller_of(2).name == "dsp1"
+
+
+def test_trajectory_file_and_overrides(tmp_path: Path) -> None:
+    (tmp_path / "traj.csv").write_text("t_s,q1,q2,q3\n0,0,0.7,-1.5\n1,0.1,0.6,-1.4\n")
+    text = BASE.replace('trajectory = "slow"', 'trajectory = "file"\ntrajectory_file = "traj.csv"'
+                        '\npayload_kg = 1.5\n[plant.overrides]\nKm = 0.3')
+    s = load_scenario(_write(tmp_path, text))
+    assert s.plant.trajectory_file == (tmp_path / "traj.csv").resolve()
+    assert s.plant.overrides == (("Km", 0.3),) and s.plant.payload_kg == 1.5
 
 
 def test_per_joint_identification_override(tmp_path: Path) -> None:
@@ -166,6 +176,12 @@ BAD_DEPS = [
      "identification.joint.2.structure", "a known model structure"),
     (_sub('timing = "backplane"', 'timing = "backplane"\nbackplane = "vme"'), "bus.backplane",
      "an existing backplane profile"),
+    (_sub('trajectory = "slow"', 'trajectory = "slow"\n[plant.overrides]\nwarp = 9'),
+     "plant.overrides.warp", "unknown PUMA 560 parameter 'warp'"),
+    (_sub('trajectory = "slow"', 'trajectory = "slow"\n[plant.overrides]\nKm = [1, 2]'),
+     "plant.overrides.Km", "must have shape"),
+    (_sub('trajectory = "slow"', 'trajectory = "file"\ntrajectory_file = "bad.csv"'),
+     "plant.trajectory_file", "a readable trajectory CSV"),
 ]
 
 
