@@ -145,6 +145,7 @@ class ControllerNode:
         self.misses = 0
         self.cycle = 0
         self._batch: set[int] = set()  # rows already computed by the running batch
+        self._enc_sigs = [(i, f"enc_{j}") for i, j in enumerate(joints)]
         self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
 
     # --- inputs -------------------------------------------------------------------------
@@ -161,12 +162,13 @@ class ControllerNode:
         name, kind, values = codec.decode(msg)
         if kind == "encoder":
             cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
-            self.cycle = max(self.cycle, cycle)
-            for joint, i in self.row.items():
-                sig = f"enc_{joint}"
-                if sig in values:
+            if cycle > self.cycle:
+                self.cycle = cycle
+            for i, sig in self._enc_sigs:
+                count = values.get(sig)
+                if count is not None:
                     self.enc_cycle[i] = cycle
-                    self.enc_counts[i] = int(values[sig])
+                    self.enc_counts[i] = int(count)
                     self._try_release(i, cycle)
         elif kind == "setpoint":
             i = self.row.get(codec.sp_joint[name])
@@ -187,11 +189,13 @@ class ControllerNode:
     def _try_release(self, i: int, cycle: int) -> None:
         if cycle < 0 or self.enc_cycle[i] != cycle or self.released[i] >= cycle:
             return
-        sp = self.sp[i].pop(cycle, None)
+        pending = self.sp[i]
+        sp = pending.pop(cycle, None)
         if sp is None:
             return
-        for old in [c for c in self.sp[i] if c < cycle]:
-            del self.sp[i][old]
+        if pending:  # setpoints of cycles that will never run (their encoder frame was lost)
+            for old in [c for c in pending if c < cycle]:
+                del pending[old]
         self.released[i] = cycle
         joint = self.joints[i]
         now = self.processor.env.now
