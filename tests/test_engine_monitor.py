@@ -88,7 +88,7 @@ def test_overrunning_job_is_a_compute_miss_and_its_frame_not_counted_twice() -> 
 
 
 def test_blocked_job() -> None:
-    env, monitor, proc, misses, _ = _setup()
+    env, _, proc, misses, _ = _setup()
     env.schedule(0, 3, lambda: proc.submit(_job(0, "j1", 1, 0, 6000)))  # 600.5 us
     env.schedule(0, 3, lambda: proc.submit(_job(0, "j2", 2, 0, 6000)))
     env.run()
@@ -135,3 +135,11 @@ def test_busy_time_splits_across_windows() -> None:
     env.schedule(PERIOD - 1000, 3, lambda: proc.submit(_job(0, "a", 1, PERIOD - 1000, 25)))
     env.run()
     assert proc.busy_ns[0] == 1000 and proc.busy_ns[1] == 2000
+
+
+def test_never_released_on_a_backlogged_node_is_blocked() -> None:
+    _, monitor, _, misses, _ = _setup()
+    monitor.expect(0, 1, "host", "j1", 0, PERIOD)
+    monitor.expect(0, 2, "dsp2", "j2", 0, PERIOD)
+    monitor.sweep(3 * PERIOD, lambda node: node == "host")
+    assert [(m.joint, m.cause) for m in misses] == [(1, "blocked"), (2, "lost")]

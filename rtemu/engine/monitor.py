@@ -173,11 +173,14 @@ class DeadlineMonitor:
             )
         return True
 
-    def sweep(self, now_ns: int) -> None:
+    def sweep(self, now_ns: int, backlogged: Callable[[str], bool] | None = None) -> None:
         """Settle every expected frame whose deadline plus grace lies before ``now_ns``.
 
-        Never released (inputs lost) or finished on time without its frame arriving: ``lost``.
-        A job still queued or running stays open until it finishes (or the run ends).
+        A job never released while its node is still ``backlogged(node)`` (its processor busy
+        with earlier jobs, so the inputs of this cycle were superseded before it got to them):
+        ``blocked``. Otherwise never released (inputs lost) or finished on time without its
+        frame arriving: ``lost``. A job still queued or running stays open until it finishes
+        (or the run ends).
         """
         order = self._order
         limit = now_ns - self._grace_ns
@@ -191,7 +194,13 @@ class DeadlineMonitor:
             if flags & _RELEASED and not flags & _FINISHED:
                 continue  # job outstanding: its finish records it
             del pending[key]
-            if not flags & _COUNTED:
+            if flags & _COUNTED:
+                continue
+            if not flags & _RELEASED and backlogged is not None and backlogged(entry[0]):
+                node, task, release_ns, deadline_ns = entry[:4]
+                self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
+                                  None, "blocked"))
+            else:
                 self._lost(key, entry)
 
     def finalize(self, end_ns: int, worst_cost_ns: Callable[[str, str], int | None]) -> None:

@@ -175,7 +175,7 @@ class Emulation:
         t = env.now
         k = t // self.period
         self._advance_bus(t)
-        self.monitor.sweep(t)
+        self.monitor.sweep(t, self._backlogged)
         for j in self.scenario.plant.active_joints:
             self.monitor.expect(k, j, self.owner[j], f"j{j}", t, t + self.deadline)
         self.plant.sample(k, t)
@@ -293,6 +293,10 @@ class Emulation:
                 f"run of {self.scenario.name} interrupted after {self.cycles_done} of "
                 f"{self.n_cycles} cycles" + (f"; logs in {self.out}" if self.out else ""))
         return summary
+
+    def _backlogged(self, node: str) -> bool:
+        proc = self.processors[node]
+        return proc.busy and bool(proc.queue)
 
     def _worst_cost(self, node: str, task: str) -> int | None:
         stats = self.processors[node].stats.get(task)
