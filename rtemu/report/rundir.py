@@ -43,6 +43,7 @@ class TraceWriter:
         self._f = open(path, "w", encoding="utf-8")
         self._f.write("[\n")
         self._first = True
+        self._heads: dict[tuple[str, str], str] = {}
         self.tid = {name: i + 1 for i, name in enumerate(tracks)}
         self._meta("process_name", 0, {"name": "rtemu"})
         for name, tid in self.tid.items():
@@ -61,11 +62,13 @@ class TraceWriter:
 
     def span(self, track: str, name: str, start_ns: int, end_ns: int, args_json: str) -> None:
         """A complete event on ``track``; ``args_json`` is a ready JSON object text."""
-        self._emit(
-            f'{{"name":"{name}","ph":"X","pid":1,"tid":{self.tid[track]},'
-            f'"ts":{start_ns / 1000:.3f},"dur":{(end_ns - start_ns) / 1000:.3f},'
-            f'"args":{args_json}}}'
-        )
+        # called for every job and frame: the constant head of the event is built once
+        head = self._heads.get((track, name))
+        if head is None:
+            head = self._heads[(track, name)] = (
+                f',\n{{"name":{json.dumps(name)},"ph":"X","pid":1,"tid":{self.tid[track]},"ts":')
+        self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{(end_ns - start_ns) / 1000:.3f},'
+                      f'"args":{args_json}}}')
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
         """An instant event (a deadline miss) on ``track``."""
