@@ -48,21 +48,28 @@ def _plant_alone(name: str, duration: float) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=2.0, help="emulated seconds per run")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per figure (best is kept)")
     args = parser.parse_args()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in ("paper-1ms", "paper-6joint"):
             _emulate(name, 0.05, None)  # warm-up: load the cached kernels
-            wall, cpu, summary = _emulate(name, args.duration, os.path.join(tmp, name))
-            _, cpu_bare, _ = _emulate(name, args.duration, None)
-            plant = _plant_alone(name, args.duration)
+            # best of ``--repeat`` runs: other processes on a shared machine only slow a run
+            runs = [_emulate(name, args.duration, os.path.join(tmp, name))
+                    for _ in range(args.repeat)]
+            wall = min(r[0] for r in runs)
+            cpu = min(r[1] for r in runs)
+            summary = runs[0][2]
+            cpu_bare = min(_emulate(name, args.duration, None)[1] for _ in range(args.repeat))
+            plant = min(_plant_alone(name, args.duration) for _ in range(args.repeat))
             d = args.duration
             rows.append((name, summary["verdict"], d / wall, d / cpu, d / cpu_bare, d / plant,
                          1e6 * cpu / summary["cycles"]))
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"Emulation speed, {args.duration:g} s emulated per run, warm Numba cache, "
-          f"load average {load:.1f} on {os.cpu_count()} cores (`python bench/bench_engine.py"
-          f" --duration {args.duration:g}`)\n")
+    print(f"Emulation speed, {args.duration:g} s emulated per run, best of {args.repeat}, warm "
+          f"Numba cache, load average {load:.1f} on {os.cpu_count()} cores "
+          f"(`python bench/bench_engine.py --duration {args.duration:g} --repeat "
+          f"{args.repeat}`)\n")
     print("Speeds are emulated seconds per second; 'CPU' uses the process's CPU time, which a "
           "shared machine disturbs less than the wall clock.\n")
     print("| scenario | verdict | wall (full run directory) | CPU (full run directory) | "
