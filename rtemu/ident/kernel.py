@@ -29,8 +29,8 @@ from rtemu.ident.structures import (
 # Shifting the past values moves data only; a DSP would use circular buffers, so no
 # floating-point operation is counted for it.
 #
-# The small helpers are inlined at the Numba IR level: as separate calls they cost more than
-# the arithmetic of a small update (array arguments are passed as structs, refcounted).
+# The small helpers are inlined at the Numba IR level; as separate calls they made the small
+# structures' updates measurably slower (bench/bench_ident.py, about 20 % for p <= 8).
 
 
 @njit(inline="always")
