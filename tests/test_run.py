@@ -195,3 +195,18 @@ def test_ctrl_c_on_the_command_line(tmp_path: Path) -> None:
     json.loads((tmp_path / "trace.json").read_text())
     with open(tmp_path / "jobs.csv", newline="") as f:
         assert all(len(r) == 11 for r in csv.reader(f))
+
+
+def test_live_pacing_is_the_same_engine(tmp_path: Path) -> None:
+    import time
+
+    from rtemu.engine.rt import RealtimeEnvironment
+
+    s = with_overrides(load_scenario("paper-1ms"), duration_s=0.05)
+    Emulation(s, out=tmp_path / "emulated").run()
+    t0 = time.monotonic()
+    Emulation(s, out=tmp_path / "live", env=RealtimeEnvironment(factor=2.0)).run()
+    assert time.monotonic() - t0 >= 0.1  # 50 ms emulated at half speed
+    for name in ("jobs.csv", "misses.jsonl", "frames.log"):
+        assert (tmp_path / "live" / name).read_bytes() == \
+            (tmp_path / "emulated" / name).read_bytes()

@@ -273,6 +273,9 @@ class Emulation:
         if self.rundir is not None:
             self.rundir.write_summary(self.summary())
         interrupted = False
+        sync = getattr(self.env, "sync", None)
+        if sync is not None:
+            sync()  # live pacing: the wall-clock reference starts now, not at set-up
         try:
             self.env.schedule(0, PRIO_SAMPLE, self._sample)
             self.env.run(until=self.n_cycles * self.period)
