@@ -374,8 +374,11 @@ class _Reader:
             except ValueError as exc:
                 raise self.fail(f"{p}.trajectory_file", f"a readable trajectory CSV ({exc})",
                                 t["trajectory_file"]) from None
+        active = self.joints(t, "active_joints", p, (1, 2, 3))
+        if not active:
+            raise self.fail(f"{p}.active_joints", "at least one joint", [])
         return PlantSpec(
-            active_joints=self.joints(t, "active_joints", p, (1, 2, 3)),
+            active_joints=active,
             payload_kg=self.get(t, "payload_kg", p, "number", 0.0, lo=0, hi=10),
             trajectory=trajectory,
             trajectory_file=traj_file,

@@ -128,6 +128,8 @@ BAD = [
     (_sub('overrun = "hold"', 'overrun = "panic"'), "overrun", "one of hold, apply-late"),
     (_sub("active_joints = [1, 2, 3]", "active_joints = [1, 2, 7]"), "plant.active_joints",
      "joint numbers 1..6"),
+    (_sub("active_joints = [1, 2, 3]", "active_joints = []"), "plant.active_joints",
+     "at least one joint"),
     (_sub("active_joints = [1, 2, 3]", "active_joints = [1, 2, 3, 4]"), "plant.active_joints",
      "joint 4 assigned to no node"),
     (_sub('trajectory = "slow"', 'trajectory = "wobbly"'), "plant.trajectory", "one of slow"),
