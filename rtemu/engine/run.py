@@ -188,10 +188,11 @@ class Emulation:
         if k + 1 < self.n_cycles:
             env.schedule(t + self.period, PRIO_SAMPLE, self._sample)
         self._kick()
-        if self.progress is not None and (k + 1) % self.progress_every == 0:
+        if (k + 1) % self.progress_every == 0:
             if self.rundir is not None:
-                self.rundir.flush()
-            self.progress(k + 1, self.n_cycles)
+                self.rundir.flush()  # the logs on disk never lag more than a progress step
+            if self.progress is not None:
+                self.progress(k + 1, self.n_cycles)
 
     def _advance_bus(self, t: int) -> None:
         self.medium.advance(t)
