@@ -28,12 +28,9 @@ from rtemu.ident.structures import (
 # P phi) so that an update allocates nothing, like a DSP's fixed per-joint memory block.
 # Shifting the past values moves data only; a DSP would use circular buffers, so no
 # floating-point operation is counted for it.
-#
-# The small helpers are inlined at the Numba IR level; as separate calls they made the small
-# structures' updates measurably slower (bench/bench_ident.py, about 20 % for p <= 8).
 
 
-@njit(inline="always")
+@njit
 def _u_len(layout):
     lags = layout[L_NB]
     if layout[L_KIND] == KIND_VARMAX and layout[L_M] + 1 > lags:
@@ -41,7 +38,7 @@ def _u_len(layout):
     return layout[L_NK] - 1 + lags
 
 
-@njit(inline="always")
+@njit
 def _past_len(layout):
     return layout[L_NA] + _u_len(layout) + layout[L_NC]
 
@@ -51,13 +48,37 @@ def _hist_len(layout):
     return _past_len(layout) + 2 * layout[L_P]
 
 
-@njit(inline="always")
-def _fill_regressor(layout, hist, phi, ops):
-    """Write the regressor for predicting y(k) into ``phi``; count the nonlinear products."""
+@njit
+def _push_input(layout, hist, u_k):
+    """Record the input u(k) applied after this cycle's update (data moves only)."""
+    u0 = layout[L_NA]
+    for i in range(_u_len(layout) - 1, 0, -1):
+        hist[u0 + i] = hist[u0 + i - 1]
+    hist[u0] = u_k
+
+
+@njit
+def _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops):
+    """One RLS update (eq. 7-8) for y(k); returns the a-priori error e(k) = y(k) - theta'phi.
+
+    Builds the regressor from the past values in ``hist`` (left in its work slots), updates
+    ``theta`` and the symmetric ``P`` in place (upper triangle computed, mirrored), applies
+    the bounded-trace safeguard and pushes y(k) and, for the ARMAX family, the a-posteriori
+    residual into ``hist``. Counts every operation into ``ops``.
+
+    One function on purpose: split into helpers (even inlined ones) it ran 10-40 % slower,
+    the helpers' array arguments costing more than a small update's arithmetic.
+    """
     kind = layout[L_KIND]
     na, nb, nc, nk, m = layout[L_NA], layout[L_NB], layout[L_NC], layout[L_NK], layout[L_M]
+    p = layout[L_P]
     u0 = na + nk - 1  # index of u(k-nk) in hist
-    e0 = na + _u_len(layout)
+    e0 = na + _u_len(layout)  # index of e(k-1)
+    w0 = e0 + nc  # work slots: phi, then g = P phi
+    phi = hist[w0 : w0 + p]
+    g = hist[w0 + p : w0 + 2 * p]
+
+    # regressor: y(k-1..k-na), u(k-nk..k-nk-nb+1), [1], [e(k-1..k-nc)], [nonlinear terms]
     j = 0
     for i in range(na):
         phi[j] = hist[i]
@@ -71,7 +92,7 @@ def _fill_regressor(layout, hist, phi, ops):
     for i in range(nc):
         phi[j] = hist[e0 + i]
         j += 1
-    if kind == KIND_HARMAX:
+    if kind == KIND_HARMAX:  # u(k-nk)^2 .. u(k-nk)^(m+1), one multiply each
         x = hist[u0]
         power = x
         for _ in range(m):
@@ -79,72 +100,13 @@ def _fill_regressor(layout, hist, phi, ops):
             phi[j] = power
             j += 1
         ops[OP_MUL] += m
-    elif kind == KIND_VARMAX:
+    elif kind == KIND_VARMAX:  # u(k-nk-i) u(k-nk-jj), 0 <= i <= jj <= m
         for i in range(m + 1):
             ui = hist[u0 + i]
             for jj in range(i, m + 1):
                 phi[j] = ui * hist[u0 + jj]
                 j += 1
         ops[OP_MUL] += (m + 1) * (m + 2) // 2
-
-
-@njit(inline="always")
-def _push_output(layout, hist, y_k, e_k):
-    """Shift y(k) and the residual e(k) into ``hist`` (data moves only)."""
-    na, nc = layout[L_NA], layout[L_NC]
-    for i in range(na - 1, 0, -1):
-        hist[i] = hist[i - 1]
-    hist[0] = y_k
-    if nc > 0:
-        e0 = na + _u_len(layout)
-        for i in range(nc - 1, 0, -1):
-            hist[e0 + i] = hist[e0 + i - 1]
-        hist[e0] = e_k
-
-
-@njit
-def _push_input(layout, hist, u_k):
-    """Record the input u(k) applied after this cycle's update (data moves only)."""
-    u0 = layout[L_NA]
-    for i in range(_u_len(layout) - 1, 0, -1):
-        hist[u0 + i] = hist[u0 + i - 1]
-    hist[u0] = u_k
-
-
-@njit(inline="always")
-def _bound_trace(P, p, max_trace, ops):
-    """Bounded-trace safeguard: scale P down so that trace(P) <= max_trace; True if it did."""
-    trace = P[0, 0]
-    for i in range(1, p):
-        trace += P[i, i]
-    ops[OP_ADD] += p - 1
-    ops[OP_CMP] += 1
-    if trace > max_trace:
-        scale = max_trace / trace
-        for i in range(p):
-            for j in range(i, p):
-                v = P[i, j] * scale
-                P[i, j] = v
-                P[j, i] = v
-        ops[OP_DIV] += 1
-        ops[OP_MUL] += p * (p + 1) // 2
-        return True
-    return False
-
-
-@njit
-def _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops):
-    """One RLS update (eq. 7-8) for y(k); returns the a-priori error e(k) = y(k) - theta'phi.
-
-    Updates ``theta`` and the symmetric ``P`` in place (upper triangle computed, mirrored),
-    applies the bounded-trace safeguard and pushes y(k) and, for the ARMAX family, the
-    a-posteriori residual into ``hist``. Counts every operation into ``ops``.
-    """
-    p = layout[L_P]
-    w0 = _past_len(layout)
-    phi = hist[w0 : w0 + p]
-    g = hist[w0 + p : w0 + 2 * p]
-    _fill_regressor(layout, hist, phi, ops)
 
     yhat = theta[0] * phi[0]
     for i in range(1, p):
@@ -177,32 +139,46 @@ def _rls_update(layout, theta, P, hist, y_k, forgetting, max_trace, ops):
     ops[OP_MUL] += 3
     ops[OP_DIV] += 1
 
-    # Gain k = g / d (kept in phi, which is no longer needed) and theta += k e.
+    # Row i: gain k_i = g_i / d, theta_i += k_i e, and P = (P - k g') / mu on the upper
+    # triangle, mirrored, so P stays exactly symmetric. Mirrored writes land below the
+    # diagonal, which no later row reads.
     for i in range(p):
         k = g[i] * inv_d
-        phi[i] = k
         theta[i] += k * e
-    ops[OP_MUL] += 2 * p
-    ops[OP_ADD] += p
-
-    # P = (P - k g') / mu on the upper triangle, mirrored: P stays exactly symmetric.
-    for i in range(p):
-        k = phi[i]
         for j in range(i, p):
             v = (P[i, j] - k * g[j]) * inv_mu
             P[i, j] = v
             P[j, i] = v
-    ops[OP_MUL] += p * (p + 1)
-    ops[OP_ADD] += p * (p + 1) // 2
+    ops[OP_MUL] += 2 * p + p * (p + 1)
+    ops[OP_ADD] += p + p * (p + 1) // 2
 
-    _bound_trace(P, p, max_trace, ops)
+    # Bounded-trace safeguard: with mu < 1 and no excitation P grows as mu^-k; scale it back.
+    trace = P[0, 0]
+    for i in range(1, p):
+        trace += P[i, i]
+    ops[OP_ADD] += p - 1
+    ops[OP_CMP] += 1
+    if trace > max_trace:
+        scale = max_trace / trace
+        for i in range(p):
+            for j in range(i, p):
+                v = P[i, j] * scale
+                P[i, j] = v
+                P[j, i] = v
+        ops[OP_DIV] += 1
+        ops[OP_MUL] += p * (p + 1) // 2
 
-    e_post = 0.0
-    if layout[L_NC] > 0:
+    # push y(k) and the residual (data moves only)
+    for i in range(na - 1, 0, -1):
+        hist[i] = hist[i - 1]
+    hist[0] = y_k
+    if nc > 0:
         # a-posteriori residual y - theta_new' phi = e mu / d: two multiplies instead of p + p
         e_post = e * (forgetting * inv_d)
         ops[OP_MUL] += 2
-    _push_output(layout, hist, y_k, e_post)
+        for i in range(nc - 1, 0, -1):
+            hist[e0 + i] = hist[e0 + i - 1]
+        hist[e0] = e_post
     return e
 
 
@@ -247,10 +223,22 @@ def _identify(layout, u, y, theta, P, hist, forgetting, max_trace,
 
 @njit
 def _regressors(layout, u, y, e, phi_out):
-    """Fill the (N, p) regressor matrix for given u, y and residuals e (zero pre-history)."""
+    """Fill the (N, p) regressor matrix for given u, y and residuals e (zero pre-history).
+
+    The regressor is assembled in one place only, inside ``_rls_update``: run with theta = 0
+    and P = 0 the update leaves theta and P at zero and the regressor in the work slots; the
+    residual it pushed is then replaced by the given e(k).
+    """
+    p = layout[L_P]
     hist = np.zeros(_hist_len(layout))
+    theta = np.zeros(p)
+    P = np.zeros((p, p))
     ops = np.zeros(N_OP_KINDS, dtype=np.int64)
+    w0 = _past_len(layout)
+    e0 = w0 - layout[L_NC]
     for k in range(y.shape[0]):
-        _fill_regressor(layout, hist, phi_out[k], ops)
-        _push_output(layout, hist, y[k], e[k])
+        _rls_update(layout, theta, P, hist, y[k], 1.0, 1.0, ops)
+        phi_out[k, :] = hist[w0 : w0 + p]
+        if layout[L_NC] > 0:
+            hist[e0] = e[k]
         _push_input(layout, hist, u[k])
