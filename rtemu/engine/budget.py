@@ -167,7 +167,7 @@ def static_budget(s: Scenario) -> Budget:
             remote = [j for j in s.plant.active_joints if j not in spec.joints]
             # cycle 0 computes the setpoints of cycles 0 and 1
             ops = HOST_OPS_PER_JOINT * (2 * len(s.plant.active_joints))
-            extra = fr(length["SYNC"]) + len(remote) * fr(length["SP_J1"])
+            extra = fr(length["SYNC"]) + 2 * len(remote) * fr(length["SP_J1"])
             own.append(("host", None, ops, extra))
         for pos, j in enumerate(spec.joints):
             extra = fr(length[encoder_message(j)]) + fr(length["SP_J1"]) + fr(length["VOLT_J1"])

@@ -147,12 +147,13 @@ class Emulation:
                     host_kernel(k, ref, cols, out, ops)
                     return out
 
-                host_extra = model.frame_ns(frame_bytes_of(codec, "SYNC")) + len(remote) * \
-                    model.frame_ns(frame_bytes_of(codec, "SP_J1"))
+                sp_set = len(remote) * model.frame_ns(frame_bytes_of(codec, "SP_J1"))
+                host_extra = model.frame_ns(frame_bytes_of(codec, "SYNC")) + sp_set
                 bus = medium.bus(spec.name, can_filters=system.filters(
                     system.receive_ids(codec, s, spec.joints, host=True)))
                 node = HostNode(spec.name, bus, proc, codec, host_job=host_job,
-                                host_extra_ns=host_extra, remote_joints=remote,
+                                host_extra_ns=host_extra, setpoints_extra_ns=sp_set,
+                                remote_joints=remote,
                                 all_joints=s.plant.active_joints, **common)
                 self.host = node
             else:
