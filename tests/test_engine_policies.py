@@ -2,7 +2,7 @@
 
 With D = 220 us on the paper's system only cycle 0 is late: its setpoints are computed in
 cycle 0 itself (every later cycle's setpoints travel one cycle ahead), so the boards start
-about 70 us later than in the other cycles and the voltages arrive about 245 us after t_0.
+about 95 us later than in the other cycles and the voltages arrive about 270 us after t_0.
 """
 
 from __future__ import annotations
