@@ -38,7 +38,9 @@ CASES = [
 FORGETTING, P0 = 0.95, 1000.0
 
 
-@njit
+# Not cached: Numba's cache does not notice changes in the kernels a cached caller calls, and a
+# stale copy of an older kernel would be timed.
+@njit(cache=False)
 def _kernel_loop(layout, theta, P, hist, u, y, max_trace, ops):
     for k in range(y.shape[0]):
         _rls_update(layout, theta, P, hist, y[k], FORGETTING, max_trace, ops)

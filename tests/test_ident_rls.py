@@ -102,7 +102,8 @@ def test_parameter_jump_tracked_with_forgetting_only(rng: np.random.Generator) -
     assert abs(frozen[2] - after[2]) > 0.3
 
 
-@njit
+# not cached: a cached caller would keep a stale copy of the kernel after kernel.py changes
+@njit(cache=False)
 def _run_joints(layouts, thetas, Ps, hists, u, y, forgetting, max_trace, ops):
     """Several joints in one compiled call, as a DSP worker does (update, law, push input)."""
     for k in range(y.shape[1]):
