@@ -73,6 +73,19 @@ class _Progress:
             sys.stderr.flush()
 
 
+def _static_line(scenario, summary: dict) -> str:
+    """One line comparing the run with the static budget (``rtemu budget``)."""
+    from rtemu.engine.budget import static_budget
+
+    b = static_budget(scenario)
+    bounds = [c.chain_bound_ns for c in b.chains]
+    bound = "unbounded" if None in bounds else f"{max(bounds) / 1000:.1f} us"
+    seen = summary.get("worst_chain_ns")
+    seen_text = "none" if seen is None else f"{seen / 1000:.1f} us"
+    return (f"  static budget ({'meets' if b.verdict == 'meets' else 'misses'}): worst "
+            f"sampling-to-voltage bound {bound}, observed {seen_text} (see `rtemu budget`)")
+
+
 def _do_run(args: argparse.Namespace) -> int:
     import json
 
@@ -102,7 +115,11 @@ def _do_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        print(summary_text(summary))
+        text = summary_text(summary)
+        first, _, rest = text.partition("\n")
+        print(first)
+        print(_static_line(scenario, summary))
+        print(rest)
         speed = summary["emulated_s"] / summary["wall_s"] if summary["wall_s"] else 0.0
         print(f"\nrun directory: {out}  ({summary['emulated_s']:g} s emulated in "
               f"{summary['wall_s']:.1f} s wall, {speed:.2f}x real time)")

@@ -203,12 +203,14 @@ class DeadlineMonitor:
             else:
                 self._lost(key, entry)
 
-    def finalize(self, end_ns: int, worst_cost_ns: Callable[[str, str], int | None]) -> None:
+    def finalize(self, end_ns: int, worst_cost_ns: Callable[[str, str], int | None],
+                 backlogged: Callable[[str], bool] | None = None) -> None:
         """At the end of a run, settle what is still open and past its deadline.
 
-        A frame that never came is ``lost``; a job still waiting or running at the end is a
-        miss without finish, ``compute`` when its task's worst cost alone overruns the
-        deadline (``worst_cost_ns(node, task)``), else ``blocked``.
+        A job still waiting or running at the end is a miss without finish, ``compute`` when
+        its task's worst cost alone overruns the deadline (``worst_cost_ns(node, task)``),
+        else ``blocked``; one never released on a node still ``backlogged`` is ``blocked``;
+        any other frame that never came is ``lost``.
         """
         for key in sorted(self._pending):
             entry = self._pending[key]
@@ -223,6 +225,9 @@ class DeadlineMonitor:
                 cause = "compute" if cost is not None and t_k + cost > deadline_ns else "blocked"
                 self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
                                   None, cause))
+            elif not flags & _RELEASED and backlogged is not None and backlogged(node):
+                self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
+                                  None, "blocked"))
             else:
                 self._lost(key, entry)
         self._order.clear()

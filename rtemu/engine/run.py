@@ -282,7 +282,8 @@ class Emulation:
             self.env.schedule(0, PRIO_SAMPLE, self._sample)
             self.env.run(until=self.n_cycles * self.period)
             self._advance_bus(self.env.now)
-            self.monitor.finalize(self.n_cycles * self.period, self._worst_cost)
+            self.monitor.finalize(self.n_cycles * self.period, self._worst_cost,
+                                  self._backlogged)
             self.complete = True
         except KeyboardInterrupt:
             interrupted = True
@@ -300,8 +301,9 @@ class Emulation:
         return summary
 
     def _backlogged(self, node: str) -> bool:
-        proc = self.processors[node]
-        return proc.busy and bool(proc.queue)
+        # still running or queuing earlier work at the sweep instant (a sampling instant,
+        # when a processor that keeps up is idle)
+        return self.processors[node].busy
 
     def _worst_cost(self, node: str, task: str) -> int | None:
         stats = self.processors[node].stats.get(task)
