@@ -146,6 +146,7 @@ class ControllerNode:
         self.cycle = 0
         self._batch: set[int] = set()  # rows already computed by the running batch
         self._enc_sigs = [(i, f"enc_{j}") for i, j in enumerate(joints)]
+        self._tasks = [f"j{j}" for j in joints]
         self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
 
     # --- inputs -------------------------------------------------------------------------
@@ -212,10 +213,9 @@ class ControllerNode:
                 extra += self.status_extra_ns
             if cycle % HEARTBEAT_EVERY == 0:
                 extra += self.status_extra_ns
-        self.processor.submit(Job(
-            cycle=cycle, task=f"j{joint}", joint=joint, cycle_start_ns=t_k, release_ns=now,
-            deadline_ns=t_k + self.deadline_ns, work=self._work, on_finish=self._finish,
-            extra_ns=extra, data=(self.enc_counts[i], sp[0], sp[1]),
+        self.processor.submit(Job(  # positional: this runs for every job
+            cycle, self._tasks[i], joint, t_k, now, t_k + self.deadline_ns, self._work,
+            self._finish, extra, (self.enc_counts[i], sp[0], sp[1]),
         ))
 
     # --- the jobs -----------------------------------------------------------------------

@@ -173,17 +173,9 @@ class Processor:
         if job.cost_ns > stats.worst_cost_ns:
             stats.worst_cost_ns = job.cost_ns
         self._account_busy(job.start_ns, job.finish_ns)
-        job.missed = self.monitor.job_finished(
-            cycle=job.cycle,
-            node=self.node,
-            task=job.task,
-            joint=job.joint,
-            cycle_start_ns=job.cycle_start_ns,
-            release_ns=job.release_ns,
-            start_ns=job.start_ns,
-            finish_ns=job.finish_ns,
-            cost_ns=job.cost_ns,
-            deadline_ns=job.deadline_ns,
+        job.missed = self.monitor.check_job(
+            job.cycle, self.node, job.task, job.joint, job.cycle_start_ns, job.release_ns,
+            job.start_ns, job.finish_ns, job.cost_ns, job.deadline_ns,
         )
         if job.missed:
             stats.misses += 1

@@ -212,7 +212,8 @@ class Emulation:
         nxt = self.medium.next_completion_ns()
         if nxt is not None and nxt not in self._bus_times:
             self._bus_times.add(nxt)
-            self.env.schedule(max(nxt, self.env.now), PRIO_BUS, self._bus_event)
+            now = self.env.now
+            self.env.schedule(nxt if nxt > now else now, PRIO_BUS, self._bus_event)
 
     # --- observers ----------------------------------------------------------------------
 
@@ -241,7 +242,8 @@ class Emulation:
             self.worst_chain[joint] = chain
 
     def _on_job(self, node: str, job: Job) -> None:
-        self._advance_bus(job.finish_ns)
+        if self.medium.now_ns != job.finish_ns or self._dirty:
+            self._advance_bus(job.finish_ns)
         if self.rundir is not None:
             self.rundir.job(node, job.task, job.cycle, job.joint, job.release_ns, job.start_ns,
                             job.finish_ns, job.ops, job.cost_ns)
