@@ -85,3 +85,29 @@ def test_data_source_is_required(capsys: pytest.CaptureFixture[str]) -> None:
         main(["ident"])
     assert info.value.code == 2
     assert "--data" in capsys.readouterr().err
+
+
+def test_simulated_trajectory_source(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from rtemu.paper.experiment import gather_io
+
+    args = ["ident", "--trajectory", "slow", "--joints", "2", "--duration", "1",
+            "--structure", "marma", "--out", str(tmp_path), "--no-plots"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "simulated slow trajectory, 1 joint(s)" in out
+    u, y = gather_io("slow", (2,), duration_s=1.0)["2"]
+    expected = identify(make_structure("marma"), u, y)
+    history = np.genfromtxt(tmp_path / "history_joint2_marma.csv", delimiter=",", names=True)
+    np.testing.assert_allclose(history["y"], y, rtol=1e-9)
+    np.testing.assert_allclose(history["loss"], expected.loss, rtol=1e-9, atol=1e-15)
+
+
+def test_data_and_trajectory_are_exclusive(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        main(["ident", "--data", str(EXAMPLE), "--trajectory", "fast"])
+    assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_trajectory_with_bad_joint_is_named(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["ident", "--trajectory", "fast", "--joints", "7", "--no-plots"]) == 2
+    assert "joints" in capsys.readouterr().err

@@ -30,6 +30,19 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
         "--data", type=Path, metavar="FILE.csv",
         help="CSV with a header row and columns u,y (one joint) or u1,y1,u2,y2,...",
     )
+    source.add_argument(
+        "--trajectory", choices=("slow", "fast"),
+        help="simulate the paper's data gathering instead: the PUMA 560 plant tracks the slow "
+             "(50 %% speed) or fast (100 %%) trajectory under the PD baseline, sampled every 5 ms",
+    )
+    parser.add_argument(
+        "--joints", type=int, nargs="+", default=[1, 2, 3], metavar="J",
+        help="joints to simulate with --trajectory (default: 1 2 3)",
+    )
+    parser.add_argument(
+        "--duration", type=positive_float, default=None, metavar="S",
+        help="simulated seconds with --trajectory (default: the whole trajectory)",
+    )
     parser.add_argument(
         "--structure", choices=(*STRUCTURES, "all"), default="all",
         help="model structure to identify (default: all)",
@@ -57,6 +70,11 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def _load_series(args: argparse.Namespace) -> dict[str, tuple]:
     """{joint label: (u, y)} from the chosen data source."""
+    if args.trajectory is not None:
+        from rtemu.paper.experiment import gather_io
+
+        kwargs = {} if args.duration is None else {"duration_s": args.duration}
+        return gather_io(args.trajectory, tuple(args.joints), **kwargs)
     from rtemu.ident.data import read_io_csv
 
     return read_io_csv(args.data)
@@ -89,7 +107,8 @@ def _do_ident(args: argparse.Namespace) -> int:
                      round(100.0 * float(r.safeguard.mean()), 1)])
     table = format_table(headers, rows)
     n_samples = len(next(iter(series.values()))[1])
-    print(f"rtemu ident: {args.data}, {len(series)} joint(s) x {n_samples} samples,"
+    source = args.data if args.trajectory is None else f"simulated {args.trajectory} trajectory"
+    print(f"rtemu ident: {source}, {len(series)} joint(s) x {n_samples} samples,"
           f" forgetting {args.forgetting}, p0 {args.p0:g}")
     print(table)
     print("final loss: eq. 6 at the last sample; 2nd-half loss: what it gained over the second "
