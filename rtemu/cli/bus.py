@@ -53,11 +53,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("rta", help="worst-case response-time table of a frame set",
                        description="Worst-case response times (Davis et al. 2007) of a periodic "
-                                   "frame set on classic CAN: a built-in layout, or every "
-                                   "message with a GenMsgCycleTime in a DBC file. Exit status "
-                                   "1 when a message or a control chain misses its deadline.")
-    p.add_argument("file", type=Path, nargs="?", metavar="FILE.dbc",
-                   help="DBC file to analyse instead of a built-in layout")
+                                   "frame set on classic CAN: a built-in layout, every "
+                                   "message with a GenMsgCycleTime in a DBC file, or the "
+                                   "frame set, bitrate and DSP job cost of a scenario. Exit "
+                                   "status 1 when a message or a control chain misses its "
+                                   "deadline.")
+    p.add_argument("file", type=Path, nargs="?", metavar="FILE.dbc|SCENARIO",
+                   help="DBC file, or a scenario name or .toml file, to analyse instead of a "
+                        "built-in layout")
     p.add_argument("--layout", choices=LAYOUTS, default="3joint",
                    help="built-in frame set (default: 3joint)")
     p.add_argument("--bitrate", type=positive_float, default=1_000_000.0,
@@ -162,6 +165,8 @@ def _do_rta(args: argparse.Namespace) -> int:
     from rtemu.bus.rta import RtaFrame, response_times, utilisation
     from rtemu.bus.timing import CanTiming
 
+    if args.file is not None and (args.file.suffix == ".toml" or not args.file.exists()):
+        _scenario_rta_args(args)
     timing = CanTiming(args.bitrate, "worst")
     if args.file is not None:
         from rtemu.bus.codec import load_dbc
@@ -201,6 +206,27 @@ def _do_rta(args: argparse.Namespace) -> int:
               us(c.total_ns), "yes" if c.met else "NO"] for c in chains]))
         ok = ok and all(c.met for c in chains)
     return 0 if ok else 1
+
+
+def _scenario_rta_args(args: argparse.Namespace) -> None:
+    """Turn ``rtemu bus rta SCENARIO`` into the layout, bitrate and DSP time it implies."""
+    from rtemu.engine.budget import static_budget
+    from rtemu.scenario import load_scenario
+
+    scenario = load_scenario(str(args.file))
+    args.layout = "3joint" if len(scenario.plant.active_joints) <= 3 else "6joint"
+    if scenario.bus.timing == "can":
+        args.bitrate = float(scenario.bus.bitrate)
+    else:
+        print(f"note: {scenario.name} runs on the {scenario.bus.timing} bus model; analysed as "
+              f"classic CAN at {args.bitrate:g} bit/s")
+    # The board's worst job cost per joint, frame handling included, as `rtemu budget` has it.
+    costs = [t.cost_ns for t in static_budget(scenario).tasks
+             if t.joint is not None and t.node != "host"]
+    if costs:
+        args.dsp_us = max(costs) / 1000
+    args.file = None
+    print(f"scenario {scenario.name}: layout {args.layout}, DSP job {args.dsp_us:g} us per joint")
 
 
 def _do_replay(args: argparse.Namespace) -> int:
