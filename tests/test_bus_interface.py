@@ -228,3 +228,32 @@ def test_leak_fixture_fails_a_leaking_test(tmp_path):
     # the leaking test errors at teardown; the clean one passes
     assert "ERROR test_leaky.py::test_leaks" in got.stdout
     assert "2 passed, 1 error" in got.stdout
+
+
+def test_receivers_follow_filter_attach_and_own_changes_after_traffic(medium):
+    # the medium remembers who receives each identifier: every change must be seen at once
+    tx, rx = medium.bus("tx"), medium.bus("rx")
+    t = 0
+
+    def deliver(ident):
+        nonlocal t
+        tx.send(_msg(ident))
+        t += 1_000_000
+        medium.advance(t)
+
+    deliver(0x10)
+    assert rx.recv(0).arbitration_id == 0x10
+    rx.set_filters([{"can_id": 0x20, "can_mask": 0x7FF}])
+    deliver(0x10)
+    assert rx.recv(0) is None
+    late = medium.bus("late")
+    deliver(0x10)
+    assert late.recv(0).arbitration_id == 0x10 and rx.recv(0) is None
+    tx.receive_own_messages = True
+    deliver(0x10)
+    own = tx.recv(0)
+    assert own.arbitration_id == 0x10 and own.is_rx is False
+    late.shutdown()
+    rx.set_filters(None)
+    deliver(0x10)
+    assert rx.recv(0).arbitration_id == 0x10 and tx.recv(0) is not None

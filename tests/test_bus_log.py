@@ -108,3 +108,35 @@ def test_mirror_to_vcan0_when_the_kernel_has_it():
             m.bus("a").send(can.Message(arbitration_id=0x10, is_extended_id=False, data=[1]))
             m.advance(1_000_000)
             assert watcher.recv(1.0).arbitration_id == 0x10
+
+
+def test_candump_lines_same_as_python_can_writer(tmp_path, rng):
+    # FrameLog writes candump lines itself (the constant parts built once per identifier):
+    # the text must be python-can's CanutilsLogWriter's, flags, channels and stamps included.
+    from types import SimpleNamespace
+
+    msgs = []
+    for _ in range(2000):
+        fd = bool(rng.random() < 0.3)
+        ext = bool(rng.random() < 0.4)
+        n = int(rng.choice([0, 1, 8, 12, 64] if fd else [0, 1, 8]))
+        msgs.append(can.Message(
+            arbitration_id=int(rng.integers(1 << 29 if ext else 1 << 11)), is_extended_id=ext,
+            data=rng.integers(0, 256, n).astype("uint8").tobytes(), is_fd=fd,
+            bitrate_switch=fd and bool(rng.random() < 0.5),
+            error_state_indicator=fd and bool(rng.random() < 0.5),
+            is_rx=bool(rng.random() < 0.5), is_error_frame=bool(rng.random() < 0.05),
+            is_remote_frame=not fd and bool(rng.random() < 0.05), check=False,
+            channel=[None, "rtemu0", 0, "1"][int(rng.integers(4))],
+            timestamp=[None, 0.0, float(rng.random() * 10), 1e-6 * int(rng.integers(100))][
+                int(rng.integers(4))]))
+    got_log = FrameLog(tmp_path / "got.log", channel="rtemu0")
+    expected_log = can.CanutilsLogWriter(str(tmp_path / "expected.log"), channel="rtemu0")
+    for msg in msgs:
+        got_log(SimpleNamespace(msg=msg, dropped=False))
+        expected_log.on_message_received(msg)
+    got_log.close()
+    expected_log.stop()
+    got = (tmp_path / "got.log").read_text()
+    expected = (tmp_path / "expected.log").read_text()
+    assert got == expected

@@ -62,7 +62,7 @@ class RtemuBus(can.BusABC):
         self._medium = medium
         self.channel = medium.channel
         self.node_name = node_name if node_name is not None else f"node{next(_auto_names)}"
-        self.receive_own_messages = bool(receive_own_messages)
+        self._receive_own = bool(receive_own_messages)
         self.channel_info = f"rtemu medium {self.channel!r}, node {self.node_name!r}"
         self._queue: deque[can.Message] = deque()
         self._cond = threading.Condition()
@@ -81,10 +81,21 @@ class RtemuBus(can.BusABC):
     def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
         if not filters:
             self._filter_list = None
-            return
-        self._filter_list = [
-            (int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters
-        ]
+        else:
+            self._filter_list = [
+                (int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters
+            ]
+        self._medium._routes_changed()
+
+    @property
+    def receive_own_messages(self) -> bool:
+        """Whether this node also receives its own frames (``is_rx=False``)."""
+        return self._receive_own
+
+    @receive_own_messages.setter
+    def receive_own_messages(self, value: bool) -> None:
+        self._receive_own = bool(value)
+        self._medium._routes_changed()
 
     def _accepts(self, msg: can.Message) -> bool:
         ident = msg.arbitration_id

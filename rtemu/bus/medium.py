@@ -160,6 +160,10 @@ class Medium:
         self._flight: tuple | None = None  # (entry, start_ns, end_ns, failed)
         self._idle_at = 0
         self._nodes: list[RtemuBus] = []
+        # (identifier, extended, sender) -> ((bus, is_rx), ...): who receives such a frame.
+        # Filters and attachments change rarely, frames every few microseconds: the receivers
+        # are worked out once per identifier and sender and dropped on any change.
+        self._routes: dict[tuple, tuple] = {}
         self._listeners: list[Callable[[Delivery], None]] = []
         self._closers: list[Callable[[], None]] = []
         self._logs: list = []
@@ -201,11 +205,28 @@ class Medium:
         with self._lock:
             self._check_attach(bus.node_name)
             self._nodes.append(bus)
+            self._routes.clear()
 
     def _detach(self, bus: RtemuBus) -> None:
         with self._lock:
             if bus in self._nodes:
                 self._nodes.remove(bus)
+            self._routes.clear()
+
+    def _routes_changed(self) -> None:
+        # a node's filters or receive_own_messages changed
+        self._routes.clear()
+
+    def _receivers(self, msg: can.Message, sender: RtemuBus) -> tuple:
+        out = []
+        for bus in self._nodes:
+            if bus is sender and not bus.receive_own_messages:
+                continue
+            if bus._filter_list is not None and not bus._accepts(msg):
+                continue
+            out.append((bus, bus is not sender))
+        route = self._routes[(msg.arbitration_id, msg.is_extended_id, sender)] = tuple(out)
+        return route
 
     def add_listener(self, fn: Callable[[Delivery], None]) -> None:
         """Call ``fn(delivery)`` for every frame that finishes (dropped ones included)."""
@@ -316,11 +337,10 @@ class Medium:
             ident, ext, remote = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame
             err, dlc, data, fd = msg.is_error_frame, msg.dlc, msg.data, msg.is_fd
             brs, esi, channel = msg.bitrate_switch, msg.error_state_indicator, msg.channel
-            for bus in self._nodes:
-                if bus is sender and not bus.receive_own_messages:
-                    continue
-                if bus._filter_list is not None and not bus._accepts(msg):
-                    continue
+            route = self._routes.get((ident, ext, sender))
+            if route is None:
+                route = self._receivers(msg, sender)
+            for bus, is_rx in route:
                 out = _new_message(can.Message)
                 out.arbitration_id = ident
                 out.is_extended_id = ext
@@ -333,7 +353,7 @@ class Medium:
                 out.error_state_indicator = esi
                 out.channel = channel
                 out.timestamp = stamp
-                out.is_rx = bus is not sender
+                out.is_rx = is_rx
                 bus._queue.append(out)
                 if bus._waiting:
                     bus._wake()
