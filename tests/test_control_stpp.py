@@ -184,6 +184,11 @@ GUARD_CASES = [  # id, theta, controller overrides, expected reasons, degenerate
     ("wrong-sign-b", [1 + POLE, -POLE, -B1, -B2], {"b_sign": 1}, {"b-sum"}, False),
     ("no-sign-check", [1 + POLE, -POLE, -B1, -B2], {}, set(), False),
     ("negative-drive", [1 + POLE, -POLE, -B1, -B2], {"b_sign": -1}, set(), False),
+    ("b-sum-too-big", list(THETA), {"b_sum_max": 0.5 * (B1 + B2)}, {"b-sum"}, False),
+    ("b-sum-max-negative-drive", [1 + POLE, -POLE, -B1, -B2],
+     {"b_sign": -1, "b_sum_max": 0.5 * (B1 + B2)}, {"b-sum"}, False),
+    ("b-sum-inside-window", list(THETA), {"b_sum_min": 0.5 * (B1 + B2), "b_sum_max": 2 * (B1 + B2)},
+     set(), False),
     ("accepted", list(THETA), {}, set(), False),
 ]
 
@@ -208,7 +213,8 @@ def test_guard_reasons_agree_with_the_reference(theta, overrides, expected, dege
     biggest = max(np.abs(S).max(), np.abs(T[0]), np.abs(r_prime).max())
     assert (biggest > ctl.params[stpp.P_COEF_MAX]) == ("coefficient-bound" in got.reasons)
     b1, b_min, sign = theta[2:].sum(), ctl.params[stpp.P_BSUM_MIN], overrides.get("b_sign", 0)
-    b_bad = {1: b1 < b_min, -1: b1 > -b_min, 0: abs(b1) < b_min}[sign]
+    b_mag = {1: b1, -1: -b1, 0: abs(b1)}[sign]
+    b_bad = not b_min <= b_mag <= ctl.params[stpp.P_BSUM_MAX]
     assert b_bad == ("b-sum" in got.reasons)
 
 
@@ -264,8 +270,8 @@ def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r):
 
 def test_ops_default_structure_figures():
     # na = nb = 2, nk = 1, integral, Am of degree 2: the numbers quoted in the module docstring
-    assert ops_per_step(branch="adaptive").as_tuple() == (58, 44, 5, 0, 15)
-    assert ops_per_step(branch="design").as_tuple() == (50, 37, 5, 0, 14)
+    assert ops_per_step(branch="adaptive").as_tuple() == (58, 44, 5, 0, 16)
+    assert ops_per_step(branch="design").as_tuple() == (50, 37, 5, 0, 15)
     assert ops_per_step(branch="warmup").total == 0
 
 
@@ -305,7 +311,7 @@ def test_kernel_bodies_run_without_jit():
     root = Path(__file__).resolve().parents[1]
     out = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True,
                          text=True, check=True)
-    ctl = make(wn=30.0, zeta=1.0, warmup=0, release_after=1, u_max=1e6)
+    ctl = make(wn=60.0, zeta=1.0, warmup=0, release_after=1, u_max=1e6)  # the defaults
     expected = [ctl.step(THETA, 0.0, 0.1, 0.0) for _ in range(3)]
     assert_allclose(eval(out.stdout), expected, rtol=1e-12)
 
@@ -327,6 +333,7 @@ BAD_CONSTRUCT = [
     ({"release_after": 0}, "release_after: expected an integer >= 1, got 0"),
     ({"u_max": 0.0}, "u_max: expected a number > 0, got 0.0"),
     ({"b_sign": 2}, "b_sign: expected -1, 0 or 1, got 2"),
+    ({"b_sum_max": 1e-10}, "b_sum_max: expected a number > b_sum_min=1e-09, got 1e-10"),
 ]
 
 

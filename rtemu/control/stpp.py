@@ -19,22 +19,22 @@ action, stability check, drive sign) are firmware build options, not run-time co
 Guard: the baseline output ``u_fallback`` (computed by the caller, e.g. the PD law) is used while
 the estimate is not usable: fewer than ``warmup`` samples; an ill-conditioned Sylvester matrix
 (det^2 <= rho_min * ||A'||^(2 deg R'+2) ||B||^(2 deg A'), the Hadamard bound, so rho is scale
-free and 0 at an exact pole-zero cancellation); |B(1)| < b_sum_min or of the wrong sign
-(``b_sign``); a non-finite or huge coefficient; unstable R' (Schur-Cohn); or an adaptive output
-beyond u_max. A rejected design may be bridged by the last good one for ``max_hold`` samples;
-once engaged, the guard releases after ``release_after`` accepted designs in a row. Past u are
-the *applied* inputs (bumpless).
+free and 0 at an exact pole-zero cancellation); |B(1)| outside [b_sum_min, b_sum_max] or of the
+wrong sign (``b_sign``); a non-finite or huge coefficient; unstable R' (Schur-Cohn); or an
+adaptive output beyond u_max. A rejected design may be bridged by the last good one for
+``max_hold`` samples; once engaged, the guard releases after ``release_after`` accepted designs
+in a row. Past u are the *applied* inputs (bumpless).
 
 Cost for the record (na = nb = 2, nk = 1, integral action, deg Am = 2; per joint and sample;
 ``ops_per_step()`` costed with ``firmware_model.load_processor(p).cost_ns``, profiles as of
-2026-12-14). Adaptive branch 58 mul, 44 add, 5 div, 15 cmp (design-only branch 50/37/5/14):
+2026-12-14). Adaptive branch 58 mul, 44 add, 5 div, 16 cmp (design-only branch 50/37/5/15):
 
 =================  ==========  ================  =====================  =================
 profile            own job     inside RLS job    VARMAX RLS + law, one  vs 0.6 ms NLQG
 =================  ==========  ================  =====================  =================
-upd77230           40.8 us     39.5 us           171 us                 0.066 x
-upd77230-table1    46.6 us     46.5 us           217 us                 0.078 x
-i386-387           626 us      624 us            3906 us                1.04 x
+upd77230           41.1 us     39.8 us           171 us                 0.066 x
+upd77230-table1    46.9 us     46.8 us           217 us                 0.078 x
+i386-387           630 us      627 us            3910 us                1.05 x
 =================  ==========  ================  =====================  =================
 
 On a DSP board the law is about 13-15 times cheaper than the paper's NLQG estimate (section 4);
@@ -55,9 +55,9 @@ from rtemu.errors import InputError
 (L_NA, L_NB, L_NK, L_INTEGRAL, L_CHECK_R, L_NAO, L_WARMUP, L_MAX_HOLD, L_RELEASE,
  L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN, L_B_SIGN) = range(17)
 LAYOUT_LEN = 17
-# params (float64): thresholds, Am(1), then Ac[0..N-1] and Ao[0..nao]
-P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1 = range(5)
-P_AC = 5
+# params (float64): thresholds, Am(1), |B(1)| upper bound, then Ac[0..N-1] and Ao[0..nao]
+P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1, P_BSUM_MAX = range(6)
+P_AC = 6
 # state (float64): counters and flags, the design [t0, R_1..R_nR, S_0..S_nS], then histories
 S_K, S_ACTIVE, S_CODE, S_REASON, S_GOOD, S_BAD, S_HAVE, S_SWITCHED = range(8)
 S_HEAD = 8
@@ -213,17 +213,19 @@ def _stpp_design(theta, layout, params, des, work, ops):
         pb *= nb2
     mul += n_a + nb + (n_b - 1) + (n_a - 1) + 3
     add += n_a + 2 * (nb - 1)
-    cmp += 2
+    cmp += 3
     if not det * det > params[P_RHO_MIN] * (pa * pb):  # strict: 0 > 0 rejects B = 0
         reason |= R_ILLCOND
-    # B(1) away from 0, and with the drive's known sign when one is configured (one compare)
+    # B(1) inside [b_sum_min, b_sum_max] in magnitude, with the drive's known sign when one is
+    # configured (two compares; the sign is a build option: a sign change, not a compare)
     sign = layout[L_B_SIGN]
     if sign > 0:
-        b_ok = bsum >= params[P_BSUM_MIN]
+        bmag = bsum
     elif sign < 0:
-        b_ok = bsum <= -params[P_BSUM_MIN]
+        bmag = -bsum
     else:
-        b_ok = abs(bsum) >= params[P_BSUM_MIN]
+        bmag = abs(bsum)
+    b_ok = bmag >= params[P_BSUM_MIN] and bmag <= params[P_BSUM_MAX]
     if not b_ok:
         reason |= R_BSUM
     t0 = params[P_AM1] / bsum
@@ -411,7 +413,7 @@ def ops_per_step(
     add = k_add + (s2 + s1) + s1
     mul += n_a + nb + (n_b - 1) + (n_a - 1) + 3       # norms, powers, conditioning test
     add += n_a + 2 * (nb - 1) + int(integral) * (na + n_b - 1)
-    cmp = s1 + 2 + m + 1
+    cmp = s1 + 3 + m + 1
     if check_r_stable:
         d = n_b - 1
         cmp += d
@@ -450,6 +452,30 @@ def _poly_from_poles(poles: np.ndarray) -> np.ndarray:
     for p in poles:
         c = np.convolve(c, [1.0, -p])
     return c.real.copy()
+
+
+def joint_model(inertia: float, viscous: float, volts_per_newton_metre: float,
+                period_s: float) -> np.ndarray:
+    """[a1, a2, b1, b2] of one joint seen as J qdd + c qd = u / v, sampled with a hold.
+
+    The zero-order-hold model of g / (J s (s + c/J)) (g = 1 / v, N m per volt): poles 1 and
+    exp(-c T / J), a zero near -1. For the engine's RLS prior (``theta0``) and the guard's
+    window on |B(1)| = T^2 / (J |v|) (to first order): the inertia J (kg m^2, the diagonal of M
+    at the start pose, as :func:`rtemu.control.pd.pd_gains` uses it) and the joint-referred
+    viscous friction c = B G^2 (N m s/rad) are known to a control engineer before any
+    identification.
+    """
+    for name, value in (("inertia", inertia), ("viscous", viscous), ("period_s", period_s)):
+        _check_pos(name, value)
+    v = _check_finite("volts_per_newton_metre", volts_per_newton_metre)
+    if v == 0.0:
+        raise InputError("volts_per_newton_metre: expected a non-zero number, got 0.0")
+    t, a = float(period_s), float(viscous) / float(inertia)
+    p = float(np.exp(-a * t))
+    k = 1.0 / (v * float(inertia) * a)
+    b1 = k * (t - (1.0 - p) / a)
+    b2 = k * ((1.0 - p) / a - t * p)
+    return np.array([1.0 + p, -p, b1, b2])
 
 
 @dataclass(frozen=True)
@@ -494,21 +520,40 @@ class SelfTuningPolePlacement:
         Sampling period in seconds (the scenario's ``period_ns / 1e9``).
     wn, zeta : float
         Continuous closed-loop spec s^2 + 2 zeta wn s + wn^2 (rad/s), mapped to Am by
-        z = exp(s T). Ignored when ``poles`` is given.
+        z = exp(s T). Ignored when ``poles`` is given. Default 60 rad/s, critically damped:
+        about 3 times the PD baseline's 3 Hz, wn T = 0.06 at 1 ms. With T = t0 Ao the closed
+        loop lags a ramp by 2 zeta / wn (33 ms): on the PUMA's slow trajectory 10 mrad rms with
+        the true model, vs 19-42 mrad under PD; 30 rad/s doubles that lag, 100 rad/s and more
+        saturate the drives of joints 1 and 2 on encoder quantisation.
     poles : sequence of complex, optional
         Explicit discrete poles of Am (inside the unit circle, complex ones in conjugate pairs).
     observer_pole : float, optional
-        Real pole of Ao, repeated; default: the fastest Am pole squared (twice its decay rate).
+        Real pole of Ao, repeated; default: the fastest Am pole squared (twice its decay rate,
+        0.887 at 60 rad/s and 1 ms). Faster observers raise S, which acts on the quantised
+        encoder position: with the true PUMA model 0.7 already saturates joint 1's drive a
+        third of the time and 0.2 most of it. A design that needs a fast observer to get a
+        stable R' comes from a wrong model (one pole near 1, the other near 0), not a plant.
     integral : bool
         Integral action (removes steady-state error from gravity and Coulomb friction).
     check_r_stable : bool
-        Reject designs whose R' has a root outside the unit circle.
+        Reject designs whose R' has a root outside the unit circle. The closed loop with the
+        *identified* model has the poles Am Ao whatever R' is, so an unstable R' is not a closed-
+        loop instability by itself; but it puts an unstable controller on a plant known only
+        through that model, and on the PUMA 560 at 1 ms it marks the implausible models: with
+        the true model R' is stable, and turning the check off let wrong models in (joint 3's
+        max error 64-104 mrad against PD's 48). Kept on.
     warmup : int, optional
         Samples before the first design (default 10 (na + nb)).
     u_max : float
         Output limit (V): a larger adaptive output engages the guard for that sample.
     rho_min, b_sum_min, coef_max : float
         Guard thresholds: scaled Sylvester determinant, |B(1)|, |coefficient|.
+    b_sum_max : float
+        Upper bound on |B(1)| (default: none). The static gain of a joint is known to within a
+        factor from the drive and the inertia range (B(1) ~ T^2 / (J v) for a joint seen as an
+        inertia J driven at v volts per N m); an estimate far above it is a model the RLS has
+        not yet got (at 1 ms with theta(0) = 0 it overestimates |B(1)| 30-100x), and a design
+        from it has the loop gain that many times too low.
     max_hold : int
         Rejected designs in a row bridged by the last good one before the guard engages.
     release_after : int
@@ -521,11 +566,12 @@ class SelfTuningPolePlacement:
     """
 
     def __init__(
-        self, na: int = 2, nb: int = 2, nk: int = 1, *, period_s: float, wn: float = 30.0,
+        self, na: int = 2, nb: int = 2, nk: int = 1, *, period_s: float, wn: float = 60.0,
         zeta: float = 1.0, poles: object = None, observer_pole: float | None = None,
         integral: bool = True, check_r_stable: bool = True, warmup: int | None = None,
         u_max: float = 10.0, rho_min: float = 1e-12, b_sum_min: float = 1e-9,
-        coef_max: float = 1e9, max_hold: int = 10, release_after: int = 5, b_sign: int = 0,
+        b_sum_max: float = np.inf, coef_max: float = 1e9, max_hold: int = 10,
+        release_after: int = 5, b_sign: int = 0,
     ) -> None:
         for name, value, low in (("na", na, 1), ("nb", nb, 1), ("nk", nk, 1),
                                  ("max_hold", max_hold, 0), ("release_after", release_after, 1)):
@@ -536,6 +582,9 @@ class SelfTuningPolePlacement:
         for name, value in (("u_max", u_max), ("rho_min", rho_min),
                             ("b_sum_min", b_sum_min), ("coef_max", coef_max)):
             _check_pos(name, value)
+        if not (isinstance(b_sum_max, (int, float)) and b_sum_max > b_sum_min):
+            raise InputError(f"b_sum_max: expected a number > b_sum_min={b_sum_min!r}, "
+                             f"got {b_sum_max!r}")
         if b_sign not in (-1, 0, 1) or isinstance(b_sign, bool):
             raise InputError(f"b_sign: expected -1, 0 or 1, got {b_sign!r}")
         self.na, self.nb, self.nk, self.integral = na, nb, nk, bool(integral)
@@ -569,7 +618,7 @@ class SelfTuningPolePlacement:
              release_after, n_r, n_s, off_des, off_y, off_u, off_r, off_r + nao, b_sign],
             dtype=np.int64)
         self.params = np.concatenate(
-            [[rho_min, b_sum_min, coef_max, u_max, self.am.sum()], ac, self.ao])
+            [[rho_min, b_sum_min, coef_max, u_max, self.am.sum(), b_sum_max], ac, self.ao])
         self.state = self.new_state()
         self.switches: list[tuple[int, bool]] = []
         self._ops_last = new_counter()

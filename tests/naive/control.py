@@ -167,7 +167,8 @@ class CountedStpp:
         self.warmup, self.max_hold, self.release = int(lay[6]), int(lay[7]), int(lay[8])
         self.b_sign = int(lay[16])
         p = ctl.params
-        self.rho_min, self.bsum_min, self.cmax, self.u_max, self.am1 = (float(x) for x in p[:5])
+        self.rho_min, self.bsum_min, self.cmax, self.u_max, self.am1, self.bsum_max = (
+            float(x) for x in p[:6])
         self.ac = np.convolve(ctl.am, ctl.ao)
         self.ao = ctl.ao
         self.k = 0
@@ -259,12 +260,10 @@ class CountedStpp:
             pb = pb * nb2
         if not det * det > (pa * pb) * self.rho_min:
             reasons.add("ill-conditioned")
-        if self.b_sign > 0:
-            b_ok = bsum >= self.bsum_min
-        elif self.b_sign < 0:
-            b_ok = bsum <= -self.bsum_min
-        else:
-            b_ok = abs(bsum) >= self.bsum_min
+        signed = {1: bsum, -1: -bsum, 0: abs(bsum)}[self.b_sign]
+        above = signed >= self.bsum_min  # both compares always run (constant-time check)
+        below = signed <= self.bsum_max
+        b_ok = above and below
         if not b_ok:
             reasons.add("b-sum")
         t0 = self.am1 / bsum
