@@ -210,3 +210,34 @@ def test_live_pacing_is_the_same_engine(tmp_path: Path) -> None:
     for name in ("jobs.csv", "misses.jsonl", "frames.log"):
         assert (tmp_path / "live" / name).read_bytes() == \
             (tmp_path / "emulated" / name).read_bytes()
+
+
+def test_sigterm_and_an_ignored_sigint_still_stop_cleanly(tmp_path: Path) -> None:
+    # Started as a background job would be (SIGINT ignored), then stopped with SIGTERM and
+    # SIGINT: both must end the run with valid logs and an incomplete summary.
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        out = tmp_path / sig.name
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "rtemu", "run", "--duration", "60", "--out", str(out),
+             "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+        try:
+            deadline = time.monotonic() + 120
+            while time.monotonic() < deadline:
+                jobs = out / "jobs.csv"
+                if jobs.exists() and jobs.stat().st_size > 20_000:
+                    break
+                time.sleep(0.2)
+            proc.send_signal(sig)
+            _, err = proc.communicate(timeout=60)
+        finally:
+            proc.kill()
+        assert proc.returncode == 130, err
+        summary = read_summary(out)
+        assert summary["complete"] is False and 0 < summary["cycles"] < 60_000
+        json.loads((out / "trace.json").read_text())

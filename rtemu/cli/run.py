@@ -86,6 +86,21 @@ def _static_line(scenario, summary: dict) -> str:
             f"sampling-to-voltage bound {bound}, observed {seen_text} (see `rtemu budget`)")
 
 
+def _stop_cleanly_on_signals() -> None:
+    """Make SIGINT and SIGTERM stop a run the way Ctrl-C does: logs flushed, summary incomplete.
+
+    A shell starts background jobs with SIGINT ignored, and Python then keeps ignoring it;
+    SIGTERM (``kill``, a CI time-out) would end the process without flushing anything.
+    """
+    import signal
+
+    def interrupt(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, interrupt)
+
+
 def _do_run(args: argparse.Namespace) -> int:
     import json
 
@@ -103,6 +118,7 @@ def _do_run(args: argparse.Namespace) -> int:
 
         env = RealtimeEnvironment(factor=args.live)
     progress = _Progress(not args.quiet)
+    _stop_cleanly_on_signals()
     emu = Emulation(scenario, out=out, progress=progress,
                     progress_every=max(1, 100_000_000 // scenario.period_ns), env=env)
     try:
