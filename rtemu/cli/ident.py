@@ -139,10 +139,9 @@ def _write_csv(out: Path, headers, rows, results, series) -> None:
 
 
 def _plot(out: Path, results, series) -> None:
-    import matplotlib
+    from rtemu.report.plotting import pyplot, save_figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     labels = list(series)
     kinds = list(dict.fromkeys(kind for _, kind in results))
@@ -155,9 +154,7 @@ def _plot(out: Path, results, series) -> None:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8, ncol=len(kinds))
     axes[-1, 0].set_xlabel("sample k")
-    fig.tight_layout()
-    fig.savefig(out / "loss.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "loss.png", dpi=110)
 
     fig, axes = plt.subplots(len(labels), len(kinds), figsize=(3.2 * len(kinds),
                              2.6 * len(labels)), squeeze=False, sharex=True)
@@ -177,6 +174,4 @@ def _plot(out: Path, results, series) -> None:
                 ax.legend(fontsize=6, ncol=2)
     fig.supxlabel("sample k")
     fig.supylabel("parameter estimate")
-    fig.tight_layout()
-    fig.savefig(out / "params.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "params.png", dpi=110)

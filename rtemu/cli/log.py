@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from collections import Counter
 
-from rtemu.cli._common import format_table
+from rtemu.cli._common import format_table, nonnegative_int
 from rtemu.errors import InputError
 
 
@@ -27,7 +27,7 @@ def add_subparser(subparsers) -> None:
     misses.add_argument("--cause", choices=("compute", "bus", "blocked", "lost"))
     misses.add_argument("--cycles", metavar="A:B", type=_cycles,
                         help="only cycles A <= k < B (either side may be empty)")
-    misses.add_argument("--limit", metavar="K", type=_limit, default=50,
+    misses.add_argument("--limit", metavar="K", type=nonnegative_int, default=50,
                         help="show at most K records (default 50; 0 for all)")
     parser.set_defaults(func=_do_log, command="log")
 
@@ -46,14 +46,6 @@ def _cycles(text: str) -> tuple[int | None, int | None]:
     return a, b
 
 
-def _limit(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
 
 
 def filter_misses(records: list[dict], *, node: str | None = None, task: str | None = None,

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from rtemu.cli._common import positive_float
+from rtemu.cli._common import nonnegative_int, positive_float
 
 
 def add_subparser(subparsers) -> None:
@@ -26,7 +26,8 @@ def add_subparser(subparsers) -> None:
                         help="shipped scenario name or path to a .toml file (default paper-1ms)")
     parser.add_argument("--duration", type=positive_float, metavar="S",
                         help="emulated seconds (overrides the scenario)")
-    parser.add_argument("--seed", type=_seed, metavar="N", help="seed (overrides the scenario)")
+    parser.add_argument("--seed", type=nonnegative_int, metavar="N",
+                        help="seed (overrides the scenario)")
     parser.add_argument("--out", metavar="DIR",
                         help="run directory (default runs/<scenario>-<seed>)")
     parser.add_argument("--live", type=positive_float, metavar="FACTOR", default=None,
@@ -36,14 +37,6 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(func=_do_run, command="run")
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
 
 
 class _Progress:

@@ -6,27 +6,13 @@ from pathlib import Path
 
 from rtemu.errors import InputError
 from rtemu.paper.data import LABELS, STRUCTURES, PaperData
+from rtemu.report.plotting import pyplot, save_figure
 
 #: The joint and trajectory the single-trace figures (Figs. 8-10) show, as the paper's
 #: "sample" figures do; the first recorded case is used when this one is absent.
 SAMPLE_CASE = ("slow", 2)
 
 
-def _pyplot():
-    # Imported here so that importing rtemu.paper never loads matplotlib (no side effects).
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    _pyplot().close(fig)
-    return path
 
 
 def fig_trajectory(data: PaperData, trajectory: str, path: Path, title: str) -> Path:
@@ -34,7 +20,7 @@ def fig_trajectory(data: PaperData, trajectory: str, path: Path, title: str) -> 
     if trajectory not in data.tracks:
         raise InputError(f"trajectory: expected one of {sorted(data.tracks)}, found {trajectory!r}")
     rec = data.tracks[trajectory]
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for c, j in enumerate(rec.joints):
         line, = ax.plot(rec.t_s, rec.q_ref[:, c], lw=1.0, ls="--")
@@ -44,12 +30,12 @@ def fig_trajectory(data: PaperData, trajectory: str, path: Path, title: str) -> 
     ax.set_ylabel("joint position (rad)")
     ax.grid(alpha=0.3)
     ax.legend(title="measured (solid), desired (dashed)", fontsize=8, title_fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_loss(data: PaperData, structure: str, path: Path, title: str) -> Path:
     """Cumulative loss of one structure, per joint, slow and fast side by side (Figs. 3-7)."""
-    plt = _pyplot()
+    plt = pyplot()
     trajs = sorted({tr for tr, _ in data.cases}, key=lambda t: (t != "slow", t))
     fig, axes = plt.subplots(1, len(trajs), figsize=(5 * len(trajs), 4), squeeze=False)
     for ax, tr in zip(axes[0], trajs, strict=True):
@@ -65,7 +51,7 @@ def fig_loss(data: PaperData, structure: str, path: Path, title: str) -> Path:
         ax.grid(alpha=0.3, which="both")
         ax.legend(fontsize=8)
     fig.suptitle(title)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _sample_case(data: PaperData) -> tuple[str, int]:
@@ -74,7 +60,7 @@ def _sample_case(data: PaperData) -> tuple[str, int]:
 
 def fig_marma_h(data: PaperData, path: Path, title: str) -> Path:
     """MARMA's forcing term h over time for every joint of the sample trajectory (Fig. 8)."""
-    plt = _pyplot()
+    plt = pyplot()
     tr, _ = _sample_case(data)
     fig, ax = plt.subplots(figsize=(8, 4))
     for t, j in data.cases:
@@ -86,12 +72,12 @@ def fig_marma_h(data: PaperData, path: Path, title: str) -> Path:
     ax.set_ylabel("h (rad)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def fig_convergence(data: PaperData, structure: str, path: Path, title: str) -> Path:
     """Every parameter of one structure over time for the sample case (Figs. 9 and 10)."""
-    plt = _pyplot()
+    plt = pyplot()
     tr, j = _sample_case(data)
     trace = data.trace(tr, j, structure)
     fig, ax = plt.subplots(figsize=(8, 4.5))
@@ -102,7 +88,7 @@ def fig_convergence(data: PaperData, structure: str, path: Path, title: str) -> 
     ax.set_ylabel("parameter value (a: 1, b: rad/V, c: 1, h: rad)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=max(1, len(trace.names) // 8), loc="upper right")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def paper_figures(data: PaperData, out_dir: Path) -> dict[str, Path]:

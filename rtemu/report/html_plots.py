@@ -7,28 +7,12 @@ from pathlib import Path
 import numpy as np
 
 from rtemu.report.html_data import RunData, WorstCycle, bus_load_series
-
-
-def _pyplot():
-    # Imported lazily: importing the report module must not load matplotlib.
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def _save(fig, path: Path) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    _pyplot().close(fig)
-    return path
+from rtemu.report.plotting import pyplot, save_figure
 
 
 def plot_gantt(run: RunData, wc: WorstCycle, path: Path) -> Path:
     """Timeline of the worst cycle: one row per processor and one per bus, the culprit in red."""
-    plt = _pyplot()
+    plt = pyplot()
     jobs = run.jobs
     lo, hi = wc.start_ns, wc.end_ns
     sel = (jobs.finish_ns >= lo) & (jobs.start_ns <= hi) & (jobs.finish_ns >= 0)
@@ -76,12 +60,12 @@ def plot_gantt(run: RunData, wc: WorstCycle, path: Path) -> Path:
                  f"green = bus frames, red = {red}", fontsize=9)
     ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8)
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_response(run: RunData, path: Path) -> Path:
     """Response time (release to finish) distribution of every task, with the period marked."""
-    plt = _pyplot()
+    plt = pyplot()
     jobs = run.jobs
     keys = sorted({(str(n), str(t)) for n, t in zip(jobs.node, jobs.task, strict=True)})
     resp = jobs.response_ns
@@ -100,12 +84,12 @@ def plot_response(run: RunData, path: Path) -> Path:
     ax.set_title("Response-time distribution per task (box: quartiles, whiskers: min/max)")
     ax.legend(fontsize=8)
     ax.grid(axis="x", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_bus_load(run: RunData, path: Path) -> Path:
     """Bus busy fraction per sampling period over the run."""
-    plt = _pyplot()
+    plt = pyplot()
     t, load = bus_load_series(run)
     fig, ax = plt.subplots(figsize=(10, 3.2))
     if t.size:
@@ -117,12 +101,12 @@ def plot_bus_load(run: RunData, path: Path) -> Path:
     ax.set_title(f"Bus load per {run.period_ns / 1e6:g} ms period")
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_joints(run: RunData, path: Path) -> Path:
     """RMS tracking error and final identification loss per joint (from summary.json)."""
-    plt = _pyplot()
+    plt = pyplot()
     joints = run.summary.get("joints", {})
     names = sorted(joints, key=lambda j: (not str(j).isdigit(), int(j) if str(j).isdigit() else 0,
                                           str(j)))
@@ -146,4 +130,4 @@ def plot_joints(run: RunData, path: Path) -> Path:
     a2.set_title("Identification loss per joint")
     for ax in (a1, a2):
         ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)
