@@ -93,3 +93,33 @@ def test_dbc_missing_or_malformed(tmp_path):
     bad.write_text("BO_ 16 SYNC: 1 HOST\n SG_ cycle : 0|8@1+ (1,0) [0|255 \"\" X\n")
     with pytest.raises(DbcError, match="not a valid DBC"):
         FrameCodec(bad)
+
+
+@settings(max_examples=400, deadline=None)
+@given(messages)
+def test_unrolled_encode_same_bytes_as_signal_table(case):
+    message, values = case
+    plan = CODEC._plan(message.name)
+    got = plan.enc_fn(values)
+    expected = FrameCodec._fast_encode(plan, values)
+    assert got == expected
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.sampled_from(DB.messages), st.binary(min_size=8, max_size=8))
+def test_unrolled_decode_same_values_and_order_as_signal_table(message, payload):
+    plan = CODEC._plan(message.name)
+    got = plan.dec_fn(bytearray(payload))
+    expected = FrameCodec._table_decode(plan, payload)
+    assert list(got.items()) == list(expected.items())  # exact floats, same key order
+    assert [type(v) for v in got.values()] == [type(v) for v in expected.values()]
+
+
+@pytest.mark.parametrize("signals, match", [
+    ({"dac": 1.0}, "needs signal 'cycle'"),
+    ({"dac": 99.0, "cycle": 1}, "must be in"),
+    ({"dac": float("nan"), "cycle": 1}, "must be in"),
+])
+def test_unrolled_encode_leaves_errors_to_the_table(signals, match):
+    with pytest.raises(InputError, match=match):
+        CODEC.encode("VOLT_J1", signals)

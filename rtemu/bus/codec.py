@@ -52,7 +52,8 @@ _IDENTITY, _LINEAR, _METHOD, _FLOAT = 0, 1, 2, 3
 class _Plan:
     """Everything the fast path needs for one message, taken from its cantools object."""
 
-    __slots__ = ("dec", "enc", "ext", "fd", "frame_id", "length", "message")
+    __slots__ = ("dec", "dec_fn", "dlc", "enc", "enc_fn", "ext", "fd", "frame_id", "length",
+                 "message")
 
     def __init__(self, message: Any) -> None:
         self.message = message
@@ -60,6 +61,8 @@ class _Plan:
         self.ext = message.is_extended_frame
         self.fd = message.is_fd
         self.length = message.length
+        self.dlc = can.util.len2dlc(self.length) if self.fd else self.length
+        self.enc_fn = self.dec_fn = None
         self.enc: tuple | None = None  # None: not supported here, cantools handles the message
         self.dec: tuple | None = None
         enc, dec = [], []
@@ -88,6 +91,51 @@ class _Plan:
             dec.append((s.name, s.start, mask, sign, _IDENTITY if identity else _LINEAR,
                         conv.scale, conv.offset, None))
         self.enc, self.dec = tuple(enc), tuple(dec)
+        self.enc_fn, self.dec_fn = _compile(self)
+
+
+def _compile(plan: _Plan) -> tuple[Any, Any]:
+    # The fast path unrolled into one function per message and direction (the loop over the
+    # signal table, its mode tests and tuple unpacking cost more than the arithmetic). Same
+    # operations in the same order as FrameCodec._fast_encode and the decode loop, so the bits
+    # and the floats are identical; constants travel in the namespace, never as repr().
+    ns: dict[str, Any] = {"struct": struct}
+    enc = ["def enc(signals):", "    try:"]
+    enc += [f"        v{i} = signals[{e[0]!r}]" for i, e in enumerate(plan.enc)]
+    enc += ["    except KeyError:", "        return None"]
+    checks = []
+    terms = []
+    for i, (_, start, mask, lo, hi, mode, a, b) in enumerate(plan.enc):
+        ns[f"lo{i}"], ns[f"hi{i}"], ns[f"a{i}"], ns[f"b{i}"] = lo, hi, a, b
+        checks.append(f"lo{i} <= v{i} <= hi{i}")
+        if mode == _LINEAR:
+            raw = f"round((v{i} - a{i}) / b{i})"
+        elif mode == _IDENTITY:
+            raw = f"round(v{i})"
+        elif mode == _METHOD:
+            raw = f"a{i}(v{i})"
+        else:
+            raw = f"int.from_bytes(struct.pack(a{i}, v{i}), 'little')"
+        terms.append(f"(({raw}) & {mask}) << {start}")
+    if checks:
+        enc += [f"    if not ({' and '.join(checks)}):", "        return None"]
+    enc += [f"    return ({' | '.join(terms) or '0'}).to_bytes({plan.length}, 'little')"]
+    dec = ["def dec(data):", f"    word = int.from_bytes(data[:{plan.length}], 'little')"]
+    out = []
+    for i, (sname, start, mask, sign, mode, scale, offset, fmt) in enumerate(plan.dec):
+        ns[f"s{i}"], ns[f"o{i}"], ns[f"f{i}"] = scale, offset, fmt
+        dec.append(f"    r{i} = (word >> {start}) & {mask}")
+        if mode == _FLOAT:
+            width = 4 if fmt == "<f" else 8
+            value = f"struct.unpack(f{i}, r{i}.to_bytes({width}, 'little'))[0] * s{i} + o{i}"
+        else:
+            if sign:
+                dec += [f"    if r{i} & {sign}:", f"        r{i} -= {sign << 1}"]
+            value = f"r{i}" if mode == _IDENTITY else f"r{i} * s{i} + o{i}"
+        out.append(f"{sname!r}: {value}")
+    dec.append(f"    return {{{', '.join(out)}}}")
+    exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # source generated just above
+    return ns["enc"], ns["dec"]
 
 
 class FrameCodec:
@@ -136,7 +184,11 @@ class FrameCodec:
         data = None
         if self.fast and plan.enc is not None:
             try:
-                data = self._fast_encode(plan, signals)
+                # the unrolled path; None (a missing or out-of-range signal) leaves the error
+                # messages to the table-driven one
+                data = plan.enc_fn(signals)
+                if data is None:
+                    data = self._fast_encode(plan, signals)
             except TypeError:  # a choice name ("operational") or another non-number: cantools
                 data = None
         if data is None:
@@ -151,7 +203,7 @@ class FrameCodec:
         msg.is_remote_frame = False
         msg.is_error_frame = False
         msg.channel = None
-        msg.dlc = can.util.len2dlc(plan.length) if plan.fd else plan.length
+        msg.dlc = plan.dlc
         msg.data = bytearray(data)
         msg.is_fd = plan.fd
         msg.is_rx = False
@@ -182,6 +234,23 @@ class FrameCodec:
             word |= (raw & mask) << start
         return word.to_bytes(plan.length, "little")
 
+    @staticmethod
+    def _table_decode(plan: _Plan, data: bytes) -> dict[str, float]:
+        # the fast path's definition, signal table by signal table (the unrolled plan.dec_fn
+        # computes the same; the tests compare the two)
+        word = int.from_bytes(data[: plan.length], "little")
+        out = {}
+        for sname, start, mask, sign, mode, scale, offset, fmt in plan.dec:
+            raw = (word >> start) & mask
+            if mode == _FLOAT:
+                width = 4 if fmt == "<f" else 8
+                out[sname] = struct.unpack(fmt, raw.to_bytes(width, "little"))[0] * scale + offset
+                continue
+            if raw & sign:
+                raw -= sign << 1
+            out[sname] = raw if mode == _IDENTITY else raw * scale + offset
+        return out
+
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
         """Return the message name and its physical signal values (choices not applied).
 
@@ -196,19 +265,7 @@ class FrameCodec:
             raise DbcError(f"msg: identifier 0x{msg.arbitration_id:0{width}X} is not in the "
                            f"frame database")
         if self.fast and plan.dec is not None and len(msg.data) >= plan.length:
-            word = int.from_bytes(msg.data[: plan.length], "little")
-            out = {}
-            for sname, start, mask, sign, mode, scale, offset, fmt in plan.dec:
-                raw = (word >> start) & mask
-                if mode == _FLOAT:
-                    width = 4 if fmt == "<f" else 8
-                    out[sname] = struct.unpack(fmt, raw.to_bytes(width, "little"))[0] \
-                        * scale + offset
-                    continue
-                if raw & sign:
-                    raw -= sign << 1
-                out[sname] = raw if mode == _IDENTITY else raw * scale + offset
-            return plan.message.name, out
+            return plan.message.name, plan.dec_fn(msg.data)
         try:
             values = plan.message.decode(bytes(msg.data), decode_choices=False, scaling=True)
         except Exception as exc:

@@ -175,6 +175,7 @@ class BackplaneTiming:
         self.frame_overhead_ns = frame_overhead_ns
         self.byte_ns = word16_ns if byte_ns is None else byte_ns
         self.header_words = header_words
+        self._cache: dict[tuple, int] = {}
 
     @classmethod
     def from_firmware_model(cls, name: str = "pc-at") -> BackplaneTiming:
@@ -190,6 +191,18 @@ class BackplaneTiming:
 
     def frame_ns(self, msg: can.Message) -> int:
         """Overhead + header words + payload words (+ one byte transfer for an odd length)."""
+        # the time depends only on the identifier format and the length: remembered once the
+        # payload passed payload_length's checks for that format (identifier checked each time)
+        ext = msg.is_extended_id
+        key = (ext, msg.is_remote_frame, msg.is_fd, len(msg.data))
+        hit = self._cache.get(key)
+        if hit is not None and 0 <= msg.arbitration_id <= (0x1FFFFFFF if ext else 0x7FF):
+            return hit
+        ns = self._frame_ns(msg)
+        self._cache[key] = ns
+        return ns
+
+    def _frame_ns(self, msg: can.Message) -> int:
         n = payload_length(msg)
         words = self.header_words + (1 if msg.is_extended_id else 0) + n // 2
         odd = min(self.byte_ns, self.word16_ns) if n % 2 else 0

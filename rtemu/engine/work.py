@@ -191,7 +191,9 @@ class JointWork:
         else:
             _joint_jobs_pd(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
                            self.hist, self.ops)
-        self.updates[lo:hi] += 1
+        updates = self.updates
+        for i in range(lo, hi):  # numpy's slice += costs more than the kernel for 1-2 rows
+            updates[i] += 1
 
 
 def _pad(rows: list[np.ndarray]) -> np.ndarray:
