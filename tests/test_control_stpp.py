@@ -14,6 +14,7 @@ from naive.control import (
     closed_loop,
     model_response,
     plant_polys,
+    ramp_feedforward,
     simulate_plant,
     sylvester_design,
 )
@@ -57,7 +58,15 @@ def make(na=2, nb=2, nk=1, integral=True, check_r=True, **kw):
 def reference(ctl, theta):
     ac = np.convolve(ctl.am, ctl.ao)
     return sylvester_design(theta[:ctl.na], theta[ctl.na:ctl.na + ctl.nb], ctl.nk, ac, ctl.ao,
-                            ctl.am.sum(), ctl.integral)
+                            ctl.am.sum(), ctl.integral,
+                            am=ctl.am if ctl.ramp_tracking else None)
+
+
+def t1_poly(ctl, b):
+    """The reference filter after Ao cancels: t0, or [t0, t1] with ramp tracking."""
+    if ctl.ramp_tracking:
+        return ramp_feedforward(ctl.am, b, ctl.nk)
+    return ctl.am.sum() / np.sum(b)
 
 
 @pytest.mark.parametrize(("na", "nb", "nk", "integral", "check_r"), STRUCTURES)
@@ -118,10 +127,26 @@ def test_step_response_follows_the_reference_model(integral):
     ctl = make(integral=integral, warmup=0, release_after=1, u_max=1e6)
     r = np.r_[0.0, np.ones(799)] * 0.1
     got, _ = run_loop(ctl, THETA, r)
-    expected = model_response(ctl.am, ctl.am.sum() / (B1 + B2), [B1, B2], 1, r)
+    expected = model_response(ctl.am, t1_poly(ctl, [B1, B2]), [B1, B2], 1, r)
     assert_allclose(got, expected, rtol=0, atol=1e-9)
     assert abs(got[-1] - 0.1) < 1e-6  # unit static gain
     assert ctl.switches == [(0, True)]
+
+
+@pytest.mark.parametrize("wn", [30.0, 60.0])
+def test_ramp_tracking_removes_the_reference_models_lag(wn):
+    # a ramp from rest; the reference model's lag, 2 zeta / wn seconds, is what T = t0 Ao leaves
+    r = 0.5 * T_S * np.arange(3000)  # 0.5 rad/s
+    kw = {"warmup": 0, "release_after": 1, "u_max": 1e6, "wn": wn, "zeta": 1.0}
+    got_ramp, _ = run_loop(make(**kw), THETA, r)
+    lagging = make(**kw, ramp_tracking=False)
+    got_lag, _ = run_loop(lagging, THETA, r)
+    assert abs(r[-1] - got_ramp[-1]) < 1e-9
+    # y = H r with H = t0 B / Am lags a ramp by H'(1) samples (derivative in q^-1)
+    am = np.polynomial.Polynomial(lagging.am)
+    lag = (B1 + 2 * B2) / (B1 + B2) - am.deriv()(1.0) / am(1.0)
+    assert (r[-1] - got_lag[-1]) == pytest.approx(0.5 * lag * T_S, rel=1e-6)
+    assert lag * T_S == pytest.approx(2.0 / wn, rel=0.05)  # 2 zeta / wn, continuous
 
 
 def test_integral_action_removes_load_offset():
@@ -138,7 +163,9 @@ def test_adaptive_loop_with_rls_converges_and_tracks():
     # B(1), unstable R') must keep the baseline in charge until the estimate is usable.
     ident = pytest.importorskip("rtemu.ident")
     rls = ident.Rls(ident.make_structure("marma", na=2, nb=2, nk=1), forgetting=0.995, p0=1e3)
-    ctl = make(warmup=200, wn=20.0, zeta=1.0, b_sign=1)  # this plant's drive gain is > 0
+    # ramp tracking off: on a square-wave setpoint its t0 (~ 2 / (wn T) x Am(1)/B(1)) saturates
+    ctl = make(warmup=200, wn=20.0, zeta=1.0, b_sign=1,  # this plant's drive gain is > 0
+               ramp_tracking=False)
     rng = np.random.default_rng(7)
     n, half = 9000, 750
     r = 0.2 * np.sign(np.sin(np.pi * np.arange(n) / half))
@@ -165,7 +192,7 @@ def test_adaptive_loop_with_rls_converges_and_tracks():
     assert np.all(offset[ends > switch + half] < 5e-4)  # integral action removes it
     # the steps follow the designed model t0 B / Am: within 5 % of the 0.4 rad step on the
     # first full step after the switch (the estimate still converging), then within 0.5 %
-    expected = model_response(ctl.am, ctl.am.sum() / (B1 + B2), [B1, B2], 1, r)
+    expected = model_response(ctl.am, t1_poly(ctl, [B1, B2]), [B1, B2], 1, r)
     first = (switch // half + 2) * half
     assert np.abs(ys[first:] - expected[first:]).max() < 0.02
     assert np.abs(ys[first + half:] - expected[first + half:]).max() < 2e-3
@@ -244,11 +271,13 @@ def test_saturation_falls_back_and_is_logged():
     assert ctl.switches == [(0, True), (1, False)]
 
 
+@pytest.mark.parametrize("ramp", [True, False])
 @pytest.mark.parametrize(("na", "nb", "nk", "integral", "check_r"), STRUCTURES)
-def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r):
-    # fast poles, like the random plants' own: most designs are accepted
+def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r, ramp):
+    # fast poles, like the random plants' own: most designs are accepted; ramp tracking's
+    # larger t0 gets a larger output limit, so that unsaturated (held) samples still occur
     ctl = make(na, nb, nk, integral, check_r, poles=[0.5 + 0.2j, 0.5 - 0.2j], warmup=3,
-               max_hold=2, release_after=2, u_max=1.0)
+               max_hold=2, release_after=2, u_max=5.0 if ramp else 1.0, ramp_tracking=ramp)
     ref = CountedStpp(ctl)
     seen = set()
     for k in range(80):
@@ -270,8 +299,10 @@ def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r):
 
 def test_ops_default_structure_figures():
     # na = nb = 2, nk = 1, integral, Am of degree 2: the numbers quoted in the module docstring
-    assert ops_per_step(branch="adaptive").as_tuple() == (58, 44, 5, 0, 16)
-    assert ops_per_step(branch="design").as_tuple() == (50, 37, 5, 0, 15)
+    assert ops_per_step(branch="adaptive").as_tuple() == (65, 50, 5, 0, 17)
+    assert ops_per_step(branch="design").as_tuple() == (54, 40, 5, 0, 16)
+    assert ops_per_step(branch="adaptive", ramp_tracking=False).as_tuple() == (58, 44, 5, 0, 16)
+    assert ops_per_step(branch="design", ramp_tracking=False).as_tuple() == (50, 37, 5, 0, 15)
     assert ops_per_step(branch="warmup").total == 0
 
 

@@ -6,7 +6,8 @@ the applied input into the RLS history. Two honest properties, measured over 2 s
 
 * with the RLS started from the joint's physical model (``joint_model``: inertia at the start
   pose, joint-referred viscous friction, drive gain) and a covariance on the scale of the
-  parameters, the adaptive law is in charge all the time and tracks better than PD;
+  parameters, the adaptive law is in charge all the time and tracks better than PD: ten times
+  better with ramp tracking (the default), and by the reference model's lag without it;
 * started from theta(0) = 0, the paper's set-up, the 1 ms estimate of |B(1)| is 30-100 times
   too large for seconds, and the guard's window on |B(1)| keeps PD in charge: tracking is PD's.
 """
@@ -25,7 +26,7 @@ SKIP = 500  # samples of warm-up excluded from the figures
 WINDOW = 4.0  # |B(1)| accepted within a factor 4 of the physical value (pose, payload)
 
 
-def closed_loop(law: str, *, prior: bool = False, kind: str = "marma"):
+def closed_loop(law: str, *, prior: bool = False, kind: str = "marma", ramp: bool = True):
     """Tracking errors (rad) and the adaptive-law flags, per sample and joint."""
     from rtemu.control.pd import PdController, pd_gains
     from rtemu.ident import Rls, make_structure
@@ -57,7 +58,7 @@ def closed_loop(law: str, *, prior: bool = False, kind: str = "marma"):
         b1 = abs(model[2] + model[3])
         ctl.append(SelfTuningPolePlacement(
             2, 2, 1, period_s=1e-3, u_max=u_max, b_sign=int(np.sign(vpn[c])),
-            b_sum_min=b1 / WINDOW, b_sum_max=b1 * WINDOW))
+            b_sum_min=b1 / WINDOW, b_sum_max=b1 * WINDOW, ramp_tracking=ramp))
     ops = np.zeros(8, dtype=np.int64)
     err = np.empty((len(ref), len(JOINTS)))
     active = np.zeros_like(err, dtype=bool)
@@ -109,13 +110,22 @@ def test_joint_model_matches_a_fine_simulation_of_the_joint():
     assert_allclose(ys[2], got[0] * ys[1] + got[1] * ys[0], rtol=1e-3)
 
 
-def test_with_a_physical_prior_the_law_is_in_charge_and_beats_pd(pd_errors):
-    err, active = closed_loop("stpp", prior=True)
+@pytest.mark.parametrize("kind", ["marma", "varmax"])
+def test_with_a_physical_prior_the_law_is_in_charge_and_beats_pd(pd_errors, kind):
+    err, active = closed_loop("stpp", prior=True, kind=kind)
+    assert active.mean(axis=0).min() > 0.95
+    got, baseline = rms(err), rms(pd_errors)
+    assert np.all(got < 0.1 * baseline), (got, baseline)
+    assert np.all(np.abs(err).max(axis=0) < 0.1 * np.abs(pd_errors).max(axis=0))
+
+
+def test_without_ramp_tracking_the_reference_models_lag_sets_the_error(pd_errors):
+    err, active = closed_loop("stpp", prior=True, ramp=False)
     assert active.mean(axis=0).min() > 0.95
     got, baseline = rms(err), rms(pd_errors)
     assert np.all(got < baseline), (got, baseline)
-    # the reference-model lag (T = t0 Ao, no velocity feed-forward) sets the error: it is the
-    # same on every joint, 2 zeta / wn times the trajectory's speed
+    # T = t0 Ao, no velocity feed-forward: the error is the same on every joint, the lag
+    # 2 zeta / wn times the trajectory's speed (the joints move alike, scaled to their ranges)
     assert np.ptp(got) < 0.1 * got.mean()
 
 

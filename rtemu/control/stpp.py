@@ -3,7 +3,9 @@
 Each sample the linear part of the identified model, A = 1 - a1 q^-1 - ... and
 B = q^-nk (b1 + b2 q^-1 + ...), is turned into a controller R u = T r - S y by solving the
 Diophantine equation A' R' + B S = Am Ao (A' = A (1 - q^-1) and R = (1 - q^-1) R' with integral
-action, else A' = A, R = R'), with T = t0 Ao and t0 = Am(1) / B(1) (unit static gain).
+action, else A' = A, R = R'), with T = t0 Ao and t0 = Am(1) / B(1) (unit static gain), or
+with ramp tracking T = Ao (t0 + t1 q^-1), t0 + t1 = Am(1) / B(1), chosen so that the closed loop
+B (t0 + t1 q^-1) / Am follows a ramp without lag (zero velocity error).
 
 Degrees (minimal solution): deg S = deg A' - 1, deg R' = nk + nb - 2, deg Am Ao = deg A' + nk +
 nb - 2. Am comes from a continuous spec (s^2 + 2 zeta wn s + wn^2 mapped by z = exp(s T)) or
@@ -27,18 +29,19 @@ in a row. Past u are the *applied* inputs (bumpless).
 
 Cost for the record (na = nb = 2, nk = 1, integral action, deg Am = 2; per joint and sample;
 ``ops_per_step()`` costed with ``firmware_model.load_processor(p).cost_ns``, profiles as of
-2026-12-14). Adaptive branch 58 mul, 44 add, 5 div, 16 cmp (design-only branch 50/37/5/15):
+2026-12-14; ramp tracking on). Adaptive branch 65 mul, 50 add, 5 div, 17 cmp (design-only
+branch 54/40/5/16; without ramp tracking 58/44/5/16 and 50/37/5/15):
 
 =================  ==========  ================  =====================  =================
 profile            own job     inside RLS job    VARMAX RLS + law, one  vs 0.6 ms NLQG
 =================  ==========  ================  =====================  =================
-upd77230           41.1 us     39.8 us           171 us                 0.066 x
-upd77230-table1    46.9 us     46.8 us           217 us                 0.078 x
-i386-387           630 us      627 us            3910 us                1.05 x
+upd77230           44.0 us     42.6 us           174 us                 0.071 x
+upd77230-table1    50.7 us     50.7 us           221 us                 0.084 x
+i386-387           701 us      699 us            3981 us                1.17 x
 =================  ==========  ================  =====================  =================
 
-On a DSP board the law is about 13-15 times cheaper than the paper's NLQG estimate (section 4);
-on the 80386/80387 host it alone takes about as long as that estimate and two thirds of 1 ms.
+On a DSP board the law is about 12-14 times cheaper than the paper's NLQG estimate (section 4);
+on the 80386/80387 host it alone takes longer than that estimate and 70 % of 1 ms.
 """
 
 from __future__ import annotations
@@ -51,14 +54,16 @@ from firmware_model.ops import OP_ADD, OP_CMP, OP_DIV, OP_MUL, OpCount, new_coun
 from rtemu._numba import njit
 from rtemu.errors import InputError
 
-# layout (int64): orders, options and offsets into ``state``
+# layout (int64): orders, options and offsets into ``state``; L_NRH = nao + ramp (r history)
 (L_NA, L_NB, L_NK, L_INTEGRAL, L_CHECK_R, L_NAO, L_WARMUP, L_MAX_HOLD, L_RELEASE,
- L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN, L_B_SIGN) = range(17)
-LAYOUT_LEN = 17
-# params (float64): thresholds, Am(1), |B(1)| upper bound, then Ac[0..N-1] and Ao[0..nao]
-P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1, P_BSUM_MAX = range(6)
-P_AC = 6
-# state (float64): counters and flags, the design [t0, R_1..R_nR, S_0..S_nS], then histories
+ L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN, L_B_SIGN, L_RAMP,
+ L_NRH) = range(19)
+LAYOUT_LEN = 19
+# params (float64): thresholds, Am(1), |B(1)| upper bound, Am'(1) = sum i Am_i, 1 / Am(1),
+# then Ac[0..N-1] and Ao[0..nao]
+P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1, P_BSUM_MAX, P_AMD, P_IAM1 = range(8)
+P_AC = 8
+# state (float64): counters and flags, the design [t0, R_1..R_nR, S_0..S_nS, t1], histories
 S_K, S_ACTIVE, S_CODE, S_REASON, S_GOOD, S_BAD, S_HAVE, S_SWITCHED = range(8)
 S_HEAD = 8
 
@@ -230,7 +235,25 @@ def _stpp_design(theta, layout, params, des, work, ops):
         reason |= R_BSUM
     t0 = params[P_AM1] / bsum
     div += 1
-    # bound on every solved coefficient and t0 (also catches inf and NaN)
+    t1 = 0.0
+    if layout[L_RAMP]:
+        # T = Ao (t0 + t1 q^-1): y = B (t0 + t1 q^-1) / Am r has unit gain and zero ramp error,
+        # i.e. N(1) = Am(1) and N'(1) = Am'(1) for N = B (t0 + t1 q^-1); with g = Am(1) / B(1),
+        # t1 = (Am'(1) - B'(1) g) g / Am(1) and t0 = g - t1
+        bd = 0.0
+        for j in range(nb):
+            w = nk + j  # d/dx of x^(nk+j) at x = 1
+            if w == 1:
+                bd += bc[nk + j]
+            else:
+                bd += w * bc[nk + j]
+                mul += 1
+        add += nb - 1
+        t1 = (params[P_AMD] - bd * t0) * t0 * params[P_IAM1]
+        t0 = t0 - t1
+        mul += 3
+        add += 2
+    # bound on every solved coefficient, t0 and t1 (also catches inf and NaN)
     cmax = params[P_COEF_MAX]
     for i in range(m):
         if not abs(x[i]) <= cmax:
@@ -238,6 +261,10 @@ def _stpp_design(theta, layout, params, des, work, ops):
     if not abs(t0) <= cmax:
         reason |= R_BOUND
     cmp += m + 1
+    if layout[L_RAMP]:
+        if not abs(t1) <= cmax:
+            reason |= R_BOUND
+        cmp += 1
     if layout[L_CHECK_R]:  # Schur-Cohn: roots of R' inside the unit circle
         c[:] = rp
         for j in range(n_b - 1, 0, -1):
@@ -263,6 +290,7 @@ def _stpp_design(theta, layout, params, des, work, ops):
             des[i] = rp[i]
     for i in range(n_a):
         des[1 + n_r + i] = x[nb - 1 + i]
+    des[1 + n_r + n_a] = t1
     ops[OP_MUL] += mul
     ops[OP_ADD] += add
     ops[OP_DIV] += div
@@ -272,7 +300,7 @@ def _stpp_design(theta, layout, params, des, work, ops):
 
 @njit
 def _stpp_law(layout, params, state, y_k, r_k, ops):
-    """u(k) = t0 Ao r - S y - (R - 1) u from the stored design and histories."""
+    """u(k) = (t0 + t1 q^-1) Ao r - S y - (R - 1) u from the stored design and histories."""
     n = layout[L_NA] + layout[L_INTEGRAL] + layout[L_NK] + layout[L_NB] - 1
     nao, n_r, n_s = layout[L_NAO], layout[L_NR], layout[L_NS]
     od, oy, ou, orr = layout[L_OFF_DES], layout[L_OFF_Y], layout[L_OFF_U], layout[L_OFF_R]
@@ -280,6 +308,13 @@ def _stpp_law(layout, params, state, y_k, r_k, ops):
     for i in range(1, nao + 1):
         v += params[P_AC + n + i] * state[orr + i - 1]
     u = state[od] * v
+    if layout[L_RAMP]:  # (Ao r)(k-1) from the r history, which is one longer
+        w = state[orr]
+        for i in range(1, nao + 1):
+            w += params[P_AC + n + i] * state[orr + i]
+        u += state[od + 1 + n_r + n_s + 1] * w
+        ops[OP_MUL] += nao + 1
+        ops[OP_ADD] += nao + 1
     u -= state[od + 1 + n_r] * y_k
     for i in range(1, n_s + 1):
         u -= state[od + 1 + n_r + i] * state[oy + i - 1]
@@ -355,7 +390,7 @@ def _stpp_step(theta, layout, params, state, y_k, r_k, u_fallback, ops):
         state[S_BAD] = bad
     _push(state, layout[L_OFF_Y], layout[L_NS], y_k)
     _push(state, layout[L_OFF_U], layout[L_NR], u)
-    _push(state, layout[L_OFF_R], layout[L_NAO], r_k)
+    _push(state, layout[L_OFF_R], layout[L_NRH], r_k)
     state[S_ACTIVE] = 1.0 if active else 0.0
     state[S_SWITCHED] = 1.0 if active != was_active else 0.0
     state[S_CODE] = code
@@ -374,7 +409,7 @@ def _dims(na: int, nb: int, nk: int, integral: bool) -> tuple[int, int, int, int
 
 def ops_per_step(
     na: int = 2, nb: int = 2, nk: int = 1, *, integral: bool = True, am_degree: int = 2,
-    check_r_stable: bool = True, branch: str = "adaptive",
+    check_r_stable: bool = True, ramp_tracking: bool = True, branch: str = "adaptive",
 ) -> OpCount:
     """Closed-form operations of one :func:`_stpp_step`, per branch.
 
@@ -389,6 +424,8 @@ def ops_per_step(
         degree ``deg(Am Ao) - am_degree``.
     check_r_stable : bool
         Whether the Schur-Cohn test on R' runs.
+    ramp_tracking : bool
+        T = Ao (t0 + t1 q^-1) with zero ramp error (else T = t0 Ao).
     branch : str
         ``"warmup"`` (no design), ``"design"`` (design and checks, fallback output: codes
         rejected and pending) or ``"adaptive"`` (design, checks, control law and saturation
@@ -420,12 +457,19 @@ def ops_per_step(
         mul += sum(2 * j for j in range(2, d + 1))
         add += sum(range(2, d + 1))
     div = m + 1
+    nao = n - 1 - am_degree
+    if ramp_tracking:
+        mul += sum(1 for j in range(nb) if nk + j != 1) + 3
+        add += nb + 1
+        cmp += 1
     if branch == "adaptive":
-        nao = n - 1 - am_degree
         n_r, n_s = n_b - 1 + int(integral), n_a - 1
         mul += nao + n_s + n_r + 2
         add += nao + n_s + n_r + 1
         cmp += 1
+        if ramp_tracking:
+            mul += nao + 1
+            add += nao + 1
     return OpCount(mul=mul, add=add, div=div, cmp=cmp)
 
 
@@ -485,7 +529,7 @@ class Design:
     Attributes
     ----------
     R, S, T : numpy.ndarray
-        Controller polynomials; ``R[0] == 1``, ``T = t0 Ao``.
+        Controller polynomials; ``R[0] == 1``, ``T = t0 Ao`` or ``Ao (t0 + t1 q^-1)``.
     reasons : tuple of str
         Why the guard would reject it (names from ``REASONS``); empty when accepted.
     ops : OpCount
@@ -521,10 +565,9 @@ class SelfTuningPolePlacement:
     wn, zeta : float
         Continuous closed-loop spec s^2 + 2 zeta wn s + wn^2 (rad/s), mapped to Am by
         z = exp(s T). Ignored when ``poles`` is given. Default 60 rad/s, critically damped:
-        about 3 times the PD baseline's 3 Hz, wn T = 0.06 at 1 ms. With T = t0 Ao the closed
-        loop lags a ramp by 2 zeta / wn (33 ms): on the PUMA's slow trajectory 10 mrad rms with
-        the true model, vs 19-42 mrad under PD; 30 rad/s doubles that lag, 100 rad/s and more
-        saturate the drives of joints 1 and 2 on encoder quantisation.
+        about 3 times the PD baseline's 3 Hz, wn T = 0.06 at 1 ms; 100 rad/s and more saturate
+        the drives of joints 1 and 2 on encoder quantisation (S grows as wn^3). Without ramp
+        tracking the loop lags a ramp by 2 zeta / wn (33 ms at 60 rad/s).
     poles : sequence of complex, optional
         Explicit discrete poles of Am (inside the unit circle, complex ones in conjugate pairs).
     observer_pole : float, optional
@@ -534,7 +577,15 @@ class SelfTuningPolePlacement:
         third of the time and 0.2 most of it. A design that needs a fast observer to get a
         stable R' comes from a wrong model (one pole near 1, the other near 0), not a plant.
     integral : bool
-        Integral action (removes steady-state error from gravity and Coulomb friction).
+        Integral action (removes steady-state error from gravity and Coulomb friction). With the
+        joint's own integrator the loop then rejects a constant load without offset.
+    ramp_tracking : bool
+        T = Ao (t0 + t1 q^-1) with zero ramp error instead of T = t0 Ao (the closed loop's
+        B / Am lag, 2 zeta / wn, is what the PD baseline's velocity feed-forward avoids). For
+        smooth setpoints (the trajectories' quintic segments): t0 is then about 2 / (wn T) times
+        Am(1) / B(1) (33 at 60 rad/s and 1 ms), so a setpoint step kicks that much harder. Costs
+        nb + 3 mul (fewer where the delay weight is 1), nb + 1 add and 1 cmp in the design and
+        nao + 1 mul and add in the law.
     check_r_stable : bool
         Reject designs whose R' has a root outside the unit circle. The closed loop with the
         *identified* model has the poles Am Ao whatever R' is, so an unstable R' is not a closed-
@@ -568,7 +619,8 @@ class SelfTuningPolePlacement:
     def __init__(
         self, na: int = 2, nb: int = 2, nk: int = 1, *, period_s: float, wn: float = 60.0,
         zeta: float = 1.0, poles: object = None, observer_pole: float | None = None,
-        integral: bool = True, check_r_stable: bool = True, warmup: int | None = None,
+        integral: bool = True, check_r_stable: bool = True, ramp_tracking: bool = True,
+        warmup: int | None = None,
         u_max: float = 10.0, rho_min: float = 1e-12, b_sum_min: float = 1e-9,
         b_sum_max: float = np.inf, coef_max: float = 1e9, max_hold: int = 10,
         release_after: int = 5, b_sign: int = 0,
@@ -609,16 +661,20 @@ class SelfTuningPolePlacement:
         ac = np.convolve(self.am, self.ao)
         self.am_degree = len(pm)
         self.check_r_stable = bool(check_r_stable)
+        self.ramp_tracking = bool(ramp_tracking)
         n_r, n_s = n_b - 1 + int(self.integral), n_a - 1
+        n_rh = nao + int(self.ramp_tracking)
         off_des = S_HEAD
-        off_y = off_des + 1 + n_r + n_a
+        off_y = off_des + 1 + n_r + n_a + 1
         off_u, off_r = off_y + n_s, off_y + n_s + n_r
         self.layout = np.array(
             [na, nb, nk, int(self.integral), int(self.check_r_stable), nao, warmup, max_hold,
-             release_after, n_r, n_s, off_des, off_y, off_u, off_r, off_r + nao, b_sign],
-            dtype=np.int64)
+             release_after, n_r, n_s, off_des, off_y, off_u, off_r, off_r + n_rh, b_sign,
+             int(self.ramp_tracking), n_rh], dtype=np.int64)
+        am1 = self.am.sum()
+        amd = float(np.dot(np.arange(len(self.am)), self.am))
         self.params = np.concatenate(
-            [[rho_min, b_sum_min, coef_max, u_max, self.am.sum(), b_sum_max], ac, self.ao])
+            [[rho_min, b_sum_min, coef_max, u_max, am1, b_sum_max, amd, 1.0 / am1], ac, self.ao])
         self.state = self.new_state()
         self.switches: list[tuple[int, bool]] = []
         self._ops_last = new_counter()
@@ -657,14 +713,16 @@ class SelfTuningPolePlacement:
         work = np.empty(_work_len(self.layout))
         bits = _stpp_design(self._theta(theta), self.layout, self.params, des, work, ops)
         n_r = self.layout[L_NR]
-        return Design(R=np.r_[1.0, des[1:1 + n_r]], S=des[1 + n_r:].copy(), T=des[0] * self.ao,
+        return Design(R=np.r_[1.0, des[1:1 + n_r]], S=des[1 + n_r:-1].copy(),
+                      T=np.convolve(self.ao, [des[0], des[-1]]) if self.ramp_tracking
+                      else des[0] * self.ao,
                       reasons=_reason_names(bits), ops=OpCount.from_array(ops))
 
     def ops_per_step(self, branch: str = "adaptive") -> OpCount:
         """Closed-form operations of one step on ``branch`` (see :func:`ops_per_step`)."""
         return ops_per_step(self.na, self.nb, self.nk, integral=self.integral,
                             am_degree=self.am_degree, check_r_stable=self.check_r_stable,
-                            branch=branch)
+                            ramp_tracking=self.ramp_tracking, branch=branch)
 
     @property
     def active(self) -> bool:

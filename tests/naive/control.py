@@ -19,8 +19,21 @@ def plant_polys(a, b, nk):
     return np.r_[1.0, -np.asarray(a, float)], np.r_[np.zeros(nk), np.asarray(b, float)]
 
 
-def sylvester_design(a, b, nk, ac, ao, am1, integral):
-    """R, S, T with A R + B S = Ac, R = (1 - q^-1) R' if integral, T = Am(1)/B(1) Ao."""
+def ramp_feedforward(am, b, nk):
+    """[t0, t1] with B (t0 + t1 q^-1) / Am of unit gain and zero slope at q = 1 (no ramp lag).
+
+    Two linear conditions on N = B (t0 + t1 q^-1), by numpy polynomial derivatives in x = q^-1:
+    N(1) = Am(1) and N'(1) = Am'(1).
+    """
+    B = np.polynomial.Polynomial(np.r_[np.zeros(nk), np.asarray(b, float)])
+    Am = np.polynomial.Polynomial(np.asarray(am, float))
+    b1, bd = B(1.0), B.deriv()(1.0)
+    return np.linalg.solve([[b1, b1], [bd, bd + b1]], [Am(1.0), Am.deriv()(1.0)])
+
+
+def sylvester_design(a, b, nk, ac, ao, am1, integral, am=None):
+    """R, S, T with A R + B S = Ac, R = (1 - q^-1) R' if integral, T = Am(1)/B(1) Ao, or with
+    ``am`` given (ramp tracking) T = Ao (t0 + t1 q^-1) from :func:`ramp_feedforward`."""
     A, B = plant_polys(a, b, nk)
     Ap = np.convolve(A, [1.0, -1.0]) if integral else A
     n_a, n_b = len(Ap) - 1, len(B) - 1
@@ -36,6 +49,8 @@ def sylvester_design(a, b, nk, ac, ao, am1, integral):
     Rp, S = x[:n_b], x[n_b:]
     R = np.convolve(Rp, [1.0, -1.0]) if integral else Rp
     T = am1 / np.sum(b) * np.asarray(ao, float)
+    if am is not None:
+        T = np.convolve(np.asarray(ao, float), ramp_feedforward(am, b, nk))
     return R, S, T, M
 
 
@@ -56,11 +71,14 @@ def simulate_plant(a, b, nk, y_hist, u_hist, d=0.0):
 
 
 def model_response(am, t0, b, nk, r):
-    """y = t0 q^-nk B' / Am r from rest: the response the design promises."""
+    """y = q^-nk B' T1 / Am r from rest, T1 = t0 (a number) or t0[0] + t0[1] q^-1: the
+    response the design promises."""
+    t = np.atleast_1d(np.asarray(t0, float))
+    n = np.convolve(np.asarray(b, float), t)  # numerator after the delay
     y = np.zeros(len(r))
     for k in range(len(r)):
         acc = -sum(am[i] * y[k - i] for i in range(1, len(am)) if k - i >= 0)
-        acc += t0 * sum(bj * r[k - nk - j] for j, bj in enumerate(b) if k - nk - j >= 0)
+        acc += sum(nj * r[k - nk - j] for j, nj in enumerate(n) if k - nk - j >= 0)
         y[k] = acc
     return y
 
@@ -163,6 +181,9 @@ class CountedStpp:
     def __init__(self, ctl):
         self.na, self.nb, self.nk = ctl.na, ctl.nb, ctl.nk
         self.integral, self.check_r = ctl.integral, ctl.check_r_stable
+        self.ramp = ctl.ramp_tracking
+        # Am'(1) = sum i Am_i (derivative in q^-1 at 1) for the ramp condition
+        self.amd = float(sum(i * a for i, a in enumerate(ctl.am)))
         lay = ctl.layout
         self.warmup, self.max_hold, self.release = int(lay[6]), int(lay[7]), int(lay[8])
         self.b_sign = int(lay[16])
@@ -174,12 +195,12 @@ class CountedStpp:
         self.k = 0
         self.active = False
         self.good = self.bad = 0
-        self.design = None  # (t0, R, S) of the last accepted design
+        self.design = None  # (t0, t1, R, S) of the last accepted design
         # newest first, unbounded, zero before the first sample (as the kernel's state)
         self.yh, self.uh, self.rh = [0.0] * 32, [0.0] * 32, [0.0] * 32
 
     def solve(self, theta, c):
-        """Return (t0, R, S, reasons) for theta with every operation counted into ``c``."""
+        """Return (t0, t1, R, S, reasons) for theta with every operation counted into ``c``."""
         na, nb, nk = self.na, self.nb, self.nk
         th = [Counted(t, c) for t in theta]
         A = [1.0] + [-t for t in th[:na]]
@@ -267,8 +288,21 @@ class CountedStpp:
         if not b_ok:
             reasons.add("b-sum")
         t0 = self.am1 / bsum
+        t1 = 0.0
+        coefs = [*x, t0]
+        if self.ramp:
+            # N = B (t0 + t1 q^-1) with N(1) = Am(1), N'(1) = Am'(1): g = t0 + t1 = Am(1)/B(1),
+            # B'(1) (t0 + t1) + B(1) t1 = Am'(1)
+            bd = None
+            for j, bj in enumerate(bs):
+                term = bj if nk + j == 1 else bj * float(nk + j)
+                bd = term if bd is None else bd + term
+            g = t0
+            t1 = (self.amd - bd * g) * g * (1.0 / self.am1)
+            t0 = g - t1
+            coefs = [*x, t0, t1]
         bounded = True
-        for coef in [*x, t0]:
+        for coef in coefs:
             bounded = (abs(coef) <= self.cmax) and bounded
         if not bounded:
             reasons.add("coefficient-bound")
@@ -283,15 +317,20 @@ class CountedStpp:
             R = [1.0] + [Rp[i] - Rp[i - 1] for i in range(1, n_b)] + [-Rp[n_b - 1]]
         else:
             R = Rp
-        return t0, R, S, reasons
+        return t0, t1, R, S, reasons
 
     def law(self, y, r, c):
-        t0, R, S = self.design
+        t0, t1, R, S = self.design
         yv, uv, rv = [y, *self.yh], [0.0, *self.uh], [r, *self.rh]
         v = Counted(r, c)
         for i in range(1, len(self.ao)):
             v = v + float(self.ao[i]) * Counted(rv[i], c)
         u = Counted(t0, c) * v
+        if self.ramp:  # + t1 (Ao r)(k-1)
+            w = Counted(rv[1], c)
+            for i in range(1, len(self.ao)):
+                w = w + float(self.ao[i]) * Counted(rv[i + 1], c)
+            u = u + Counted(t1, c) * w
         for i in range(len(S)):
             u = u - Counted(S[i], c) * yv[i]
         for i in range(1, len(R)):
@@ -308,12 +347,12 @@ class CountedStpp:
         if self.k < self.warmup:
             code, self.active = "warmup", False
         else:
-            t0, R, S, reasons = self.solve(theta, c)
+            t0, t1, R, S, reasons = self.solve(theta, c)
             if reasons:
                 self.good, self.bad = 0, self.bad + 1
             else:
                 # stored as plain numbers: a later step counts into its own counter
-                self.design = (val(t0), [val(x) for x in R], [val(x) for x in S])
+                self.design = (val(t0), val(t1), [val(x) for x in R], [val(x) for x in S])
                 self.good, self.bad = self.good + 1, 0
             use = False
             if self.active and not reasons:
