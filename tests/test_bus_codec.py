@@ -123,3 +123,15 @@ def test_unrolled_decode_same_values_and_order_as_signal_table(message, payload)
 def test_unrolled_encode_leaves_errors_to_the_table(signals, match):
     with pytest.raises(InputError, match=match):
         CODEC.encode("VOLT_J1", signals)
+
+
+def test_fast_decoder_and_short_payload():
+    fn = CODEC.fast_decoder("VOLT_J1")
+    msg = CODEC.encode("VOLT_J1", {"dac": 1.5, "cycle": 7})
+    assert fn(msg.data) == CODEC.decode(msg)[1]
+    assert fn(msg.data[:1]) is None  # too short: decode() takes cantools' path and says why
+    short = can.Message(arbitration_id=msg.arbitration_id, is_extended_id=False,
+                        data=msg.data[:1])
+    with pytest.raises(DbcError):
+        CODEC.decode(short)
+    assert SLOW.fast_decoder("VOLT_J1") is None

@@ -120,7 +120,8 @@ def _compile(plan: _Plan) -> tuple[Any, Any]:
     if checks:
         enc += [f"    if not ({' and '.join(checks)}):", "        return None"]
     enc += [f"    return ({' | '.join(terms) or '0'}).to_bytes({plan.length}, 'little')"]
-    dec = ["def dec(data):", f"    word = int.from_bytes(data[:{plan.length}], 'little')"]
+    dec = ["def dec(data):", f"    if len(data) < {plan.length}:", "        return None",
+           f"    word = int.from_bytes(data[:{plan.length}], 'little')"]
     out = []
     for i, (sname, start, mask, sign, mode, scale, offset, fmt) in enumerate(plan.dec):
         ns[f"s{i}"], ns[f"o{i}"], ns[f"f{i}"] = scale, offset, fmt
@@ -251,6 +252,13 @@ class FrameCodec:
             out[sname] = raw if mode == _IDENTITY else raw * scale + offset
         return out
 
+    def fast_decoder(self, name: str) -> Any:
+        """``fn(data) -> signals``, the fast path of :meth:`decode` for message ``name``, or None
+        when the message has none. ``fn`` returns None for a payload shorter than the message
+        (then :meth:`decode` says why)."""
+        plan = self._plan(name)
+        return plan.dec_fn if self.fast else None
+
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
         """Return the message name and its physical signal values (choices not applied).
 
@@ -264,8 +272,10 @@ class FrameCodec:
             width = 8 if msg.is_extended_id else 3
             raise DbcError(f"msg: identifier 0x{msg.arbitration_id:0{width}X} is not in the "
                            f"frame database")
-        if self.fast and plan.dec is not None and len(msg.data) >= plan.length:
-            return plan.message.name, plan.dec_fn(msg.data)
+        if self.fast and plan.dec_fn is not None:
+            values = plan.dec_fn(msg.data)  # None: payload shorter than the message
+            if values is not None:
+                return plan.message.name, values
         try:
             values = plan.message.decode(bytes(msg.data), decode_choices=False, scaling=True)
         except Exception as exc:

@@ -108,6 +108,13 @@ class Codec:
         self.volt_id = {j: self.fc.message(f"VOLT_J{j}").frame_id for j in self.joints}
         self.joint_of_volt_id = {v: j for j, v in self.volt_id.items()}
         self.sp_joint = {f"SP_J{j}": j for j in self.joints}
+        # per standard identifier: (name, kind, fast decoder or None); built once, used for
+        # every received frame
+        self._dec = {m.frame_id: (m.name, self.kind.get(m.name), self.fc.fast_decoder(m.name))
+                     for m in self.fc.db.messages if not m.is_extended_frame}
+        # per joint: (name, counter modulus) of its setpoint and voltage frames
+        self._sp = {j: (f"SP_J{j}", self.modulus[f"SP_J{j}"]) for j in self.joints}
+        self._volt = {j: (f"VOLT_J{j}", self.modulus[f"VOLT_J{j}"]) for j in self.joints}
 
     def frame_id(self, name: str) -> int:
         """Identifier of message ``name``."""
@@ -130,14 +137,17 @@ class Codec:
 
     def setpoint_msg(self, cycle: int, joint: int, q_ref: float, ff: float) -> can.Message:
         """Setpoint of ``joint`` for cycle ``cycle``: reference position and feed-forward."""
-        name = f"SP_J{joint}"
-        return self.fc.encode(name, {"q_ref": q_ref, "ff": ff,
-                                     "cycle": cycle % self.modulus[name]})
+        name, modulus = self._sp[joint] if joint in self._sp else (f"SP_J{joint}", None)
+        if modulus is None:
+            modulus = self.modulus[name]
+        return self.fc.encode(name, {"q_ref": q_ref, "ff": ff, "cycle": cycle % modulus})
 
     def voltage_msg(self, cycle: int, joint: int, volts: float) -> can.Message:
         """Voltage command of ``joint`` for cycle k."""
-        name = f"VOLT_J{joint}"
-        return self.fc.encode(name, {"dac": volts, "cycle": cycle % self.modulus[name]})
+        name, modulus = self._volt[joint] if joint in self._volt else (f"VOLT_J{joint}", None)
+        if modulus is None:
+            modulus = self.modulus[name]
+        return self.fc.encode(name, {"dac": volts, "cycle": cycle % modulus})
 
     def status_msg(self, board: int, cycle: int, *, overrun=(0, 0), guard=(0, 0),
                    misses: int = 0, loss=(0.0, 0.0)) -> can.Message:
@@ -156,5 +166,10 @@ class Codec:
 
     def decode(self, msg: can.Message) -> tuple[str, str | None, dict]:
         """``(name, kind, signals)``; kind is encoder, setpoint, voltage, sync or None."""
+        entry = None if msg.is_extended_id else self._dec.get(msg.arbitration_id)
+        if entry is not None and entry[2] is not None:
+            values = entry[2](msg.data)
+            if values is not None:
+                return entry[0], entry[1], values
         name, values = self.fc.decode(msg)
         return name, self.kind.get(name), values

@@ -168,6 +168,7 @@ class Emulation:
             for flt in node.bus.filters or []:
                 self.route.setdefault(flt["can_id"], []).append(node)
         self.owner = {j: n.name for n in self.controllers for j in n.joints}
+        self._expects = [(j, self.owner[j], f"j{j}") for j in s.plant.active_joints]
 
     # --- the loop ---------------------------------------------------------------------
 
@@ -177,8 +178,9 @@ class Emulation:
         k = t // self.period
         self._advance_bus(t)
         self.monitor.sweep(t, self._backlogged)
-        for j in self.scenario.plant.active_joints:
-            self.monitor.expect(k, j, self.owner[j], f"j{j}", t, t + self.deadline)
+        expect, deadline = self.monitor.expect, t + self.deadline
+        for j, owner, task in self._expects:
+            expect(k, j, owner, task, t, deadline)
         self.plant.sample(k, t)
         q = self.sim.state().q
         err = np.abs(self.ref_q[k] - q)
@@ -203,7 +205,7 @@ class Emulation:
                 node.poll()
 
     def _bus_event(self) -> None:
-        t = self.env.now
+        t = self.env._now
         self._bus_times.discard(t)
         self._advance_bus(t)
         self._kick()
