@@ -263,7 +263,7 @@ def test_guard_engages_holds_releases_and_logs():
 
 
 def test_saturation_falls_back_and_is_logged():
-    ctl = make(warmup=0, release_after=1, u_max=5.0)
+    ctl = make(warmup=0, release_after=1, u_max=5.0, clamp_output=False)
     got = ctl.step(THETA, 0.0, 0.0, 1.5)  # zero error: adaptive output 0
     assert (got, ctl.code, ctl.active) == (0.0, "adaptive", True)
     got = ctl.step(THETA, 0.0, 1.0, 1.5)  # a 1 rad setpoint jump asks for far more than 5 V
@@ -271,13 +271,24 @@ def test_saturation_falls_back_and_is_logged():
     assert ctl.switches == [(0, True), (1, False)]
 
 
-@pytest.mark.parametrize("ramp", [True, False])
+def test_clamped_output_keeps_the_law_in_charge_and_the_history_holds_the_limit():
+    ctl = make(warmup=0, release_after=1, u_max=5.0)  # clamp_output is the default
+    ctl.step(THETA, 0.0, 0.0, 1.5)
+    got = ctl.step(THETA, 0.0, -1.0, 1.5)  # asks for far below -5 V
+    assert (got, ctl.code, ctl.active, ctl.reasons) == (-5.0, "clamped", True, ())
+    assert ctl.switches == [(0, True)]
+    # the R history holds the applied -5 V, not the demand (anti-windup)
+    assert ctl.state[ctl.layout[stpp.L_OFF_U]] == -5.0
+
+
+@pytest.mark.parametrize(("ramp", "clamp"), [(True, True), (True, False), (False, False)])
 @pytest.mark.parametrize(("na", "nb", "nk", "integral", "check_r"), STRUCTURES)
-def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r, ramp):
+def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r, ramp, clamp):
     # fast poles, like the random plants' own: most designs are accepted; ramp tracking's
     # larger t0 gets a larger output limit, so that unsaturated (held) samples still occur
     ctl = make(na, nb, nk, integral, check_r, poles=[0.5 + 0.2j, 0.5 - 0.2j], warmup=3,
-               max_hold=2, release_after=2, u_max=5.0 if ramp else 1.0, ramp_tracking=ramp)
+               max_hold=2, release_after=2, u_max=5.0 if ramp else 1.0, ramp_tracking=ramp,
+               clamp_output=clamp)
     ref = CountedStpp(ctl)
     seen = set()
     for k in range(80):
@@ -294,7 +305,8 @@ def test_op_counts_exact_on_every_branch(rng, na, nb, nk, integral, check_r, ram
         assert ctl.ops_last.as_tuple() == counter.as_tuple()
         assert ctl.ops_last == ctl.ops_per_step(CODE_BRANCH[code])
         seen.add(code)
-    assert seen >= {"warmup", "pending", "adaptive", "held", "rejected", "saturated"}
+    assert seen >= {"warmup", "pending", "adaptive", "held", "rejected",
+                    "clamped" if clamp else "saturated"}
 
 
 def test_ops_default_structure_figures():

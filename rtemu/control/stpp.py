@@ -22,10 +22,11 @@ Guard: the baseline output ``u_fallback`` (computed by the caller, e.g. the PD l
 the estimate is not usable: fewer than ``warmup`` samples; an ill-conditioned Sylvester matrix
 (det^2 <= rho_min * ||A'||^(2 deg R'+2) ||B||^(2 deg A'), the Hadamard bound, so rho is scale
 free and 0 at an exact pole-zero cancellation); |B(1)| outside [b_sum_min, b_sum_max] or of the
-wrong sign (``b_sign``); a non-finite or huge coefficient; unstable R' (Schur-Cohn); or an
-adaptive output beyond u_max. A rejected design may be bridged by the last good one for
-``max_hold`` samples; once engaged, the guard releases after ``release_after`` accepted designs
-in a row. Past u are the *applied* inputs (bumpless).
+wrong sign (``b_sign``); a non-finite or huge coefficient; unstable R' (Schur-Cohn); or, with
+``clamp_output=False``, an adaptive output beyond u_max (by default it is clamped). A rejected
+design may be bridged by the last good one for ``max_hold`` samples; once engaged, the guard
+releases after ``release_after`` accepted designs in a row. Past u are the *applied* inputs
+(bumpless).
 
 Cost for the record (na = nb = 2, nk = 1, integral action, deg Am = 2; per joint and sample;
 ``ops_per_step()`` costed with ``firmware_model.load_processor(p).cost_ns``, profiles as of
@@ -46,6 +47,7 @@ on the 80386/80387 host it alone takes longer than that estimate and 70 % of 1 m
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,8 +59,8 @@ from rtemu.errors import InputError
 # layout (int64): orders, options and offsets into ``state``; L_NRH = nao + ramp (r history)
 (L_NA, L_NB, L_NK, L_INTEGRAL, L_CHECK_R, L_NAO, L_WARMUP, L_MAX_HOLD, L_RELEASE,
  L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN, L_B_SIGN, L_RAMP,
- L_NRH) = range(19)
-LAYOUT_LEN = 19
+ L_NRH, L_CLAMP) = range(20)
+LAYOUT_LEN = 20
 # params (float64): thresholds, Am(1), |B(1)| upper bound, Am'(1) = sum i Am_i, 1 / Am(1),
 # then Ac[0..N-1] and Ao[0..nao]
 P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1, P_BSUM_MAX, P_AMD, P_IAM1 = range(8)
@@ -68,8 +70,9 @@ S_K, S_ACTIVE, S_CODE, S_REASON, S_GOOD, S_BAD, S_HAVE, S_SWITCHED = range(8)
 S_HEAD = 8
 
 #: Return codes in ``state[S_CODE]``: what the sample did.
-CODE_WARMUP, CODE_ADAPTIVE, CODE_HELD, CODE_REJECTED, CODE_PENDING, CODE_SATURATED = range(6)
-CODES = ("warmup", "adaptive", "held", "rejected", "pending", "saturated")
+(CODE_WARMUP, CODE_ADAPTIVE, CODE_HELD, CODE_REJECTED, CODE_PENDING, CODE_SATURATED,
+ CODE_CLAMPED) = range(7)
+CODES = ("warmup", "adaptive", "held", "rejected", "pending", "saturated", "clamped")
 #: Reason bits in ``state[S_REASON]``: why a design was rejected or the output not used.
 R_WARMUP, R_ILLCOND, R_BSUM, R_BOUND, R_UNSTABLE, R_SATURATED = 1, 2, 4, 8, 16, 32
 REASONS = ("warmup", "ill-conditioned", "b-sum", "coefficient-bound", "unstable-R",
@@ -383,6 +386,11 @@ def _stpp_step(theta, layout, params, state, y_k, r_k, u_fallback, ops):
             if abs(v) <= params[P_U_MAX]:
                 u = v
                 active = True
+            elif layout[L_CLAMP]:
+                # the drive saturates anyway; the clamped u enters the R history, which is the
+                # RST form's anti-windup (the observer Ao sees the input actually applied)
+                u = math.copysign(params[P_U_MAX], v)  # a sign transfer, not a compare
+                active, code = True, CODE_CLAMPED
             else:
                 active, code, good = False, CODE_SATURATED, 0
                 reason |= R_SATURATED
@@ -476,7 +484,8 @@ def ops_per_step(
 #: Op-count branches of :func:`ops_per_step` and the codes that take each.
 BRANCHES = ("warmup", "design", "adaptive")
 CODE_BRANCH = {"warmup": "warmup", "rejected": "design", "pending": "design",
-               "adaptive": "adaptive", "held": "adaptive", "saturated": "adaptive"}
+               "adaptive": "adaptive", "held": "adaptive", "saturated": "adaptive",
+               "clamped": "adaptive"}
 
 
 def discrete_poles(period_s: float, wn: float, zeta: float) -> np.ndarray:
@@ -596,7 +605,14 @@ class SelfTuningPolePlacement:
     warmup : int, optional
         Samples before the first design (default 10 (na + nb)).
     u_max : float
-        Output limit (V): a larger adaptive output engages the guard for that sample.
+        Output limit (V), the drive's range.
+    clamp_output : bool
+        An adaptive output beyond ``u_max`` is clamped to it and the law stays in charge (code
+        ``clamped``; the applied, clamped u enters the R history: the RST form's anti-windup).
+        If False, such an output engages the guard for that sample (code ``saturated``) and the
+        baseline output is used; the law then needs ``release_after`` accepted designs to come
+        back. On the PUMA the second mode hands a joint to PD exactly when the drive is at its
+        limit (joint 2 with a 2.5 kg payload on the fast trajectory).
     rho_min, b_sum_min, coef_max : float
         Guard thresholds: scaled Sylvester determinant, |B(1)|, |coefficient|.
     b_sum_max : float
@@ -621,7 +637,8 @@ class SelfTuningPolePlacement:
         zeta: float = 1.0, poles: object = None, observer_pole: float | None = None,
         integral: bool = True, check_r_stable: bool = True, ramp_tracking: bool = True,
         warmup: int | None = None,
-        u_max: float = 10.0, rho_min: float = 1e-12, b_sum_min: float = 1e-9,
+        u_max: float = 10.0, clamp_output: bool = True, rho_min: float = 1e-12,
+        b_sum_min: float = 1e-9,
         b_sum_max: float = np.inf, coef_max: float = 1e9, max_hold: int = 10,
         release_after: int = 5, b_sign: int = 0,
     ) -> None:
@@ -662,6 +679,7 @@ class SelfTuningPolePlacement:
         self.am_degree = len(pm)
         self.check_r_stable = bool(check_r_stable)
         self.ramp_tracking = bool(ramp_tracking)
+        self.clamp_output = bool(clamp_output)
         n_r, n_s = n_b - 1 + int(self.integral), n_a - 1
         n_rh = nao + int(self.ramp_tracking)
         off_des = S_HEAD
@@ -670,7 +688,7 @@ class SelfTuningPolePlacement:
         self.layout = np.array(
             [na, nb, nk, int(self.integral), int(self.check_r_stable), nao, warmup, max_hold,
              release_after, n_r, n_s, off_des, off_y, off_u, off_r, off_r + n_rh, b_sign,
-             int(self.ramp_tracking), n_rh], dtype=np.int64)
+             int(self.ramp_tracking), n_rh, int(self.clamp_output)], dtype=np.int64)
         am1 = self.am.sum()
         amd = float(np.dot(np.arange(len(self.am)), self.am))
         self.params = np.concatenate(

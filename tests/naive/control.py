@@ -182,6 +182,7 @@ class CountedStpp:
         self.na, self.nb, self.nk = ctl.na, ctl.nb, ctl.nk
         self.integral, self.check_r = ctl.integral, ctl.check_r_stable
         self.ramp = ctl.ramp_tracking
+        self.clamp = ctl.clamp_output
         # Am'(1) = sum i Am_i (derivative in q^-1 at 1) for the ramp condition
         self.amd = float(sum(i * a for i, a in enumerate(ctl.am)))
         lay = ctl.layout
@@ -370,6 +371,9 @@ class CountedStpp:
                 v = self.law(y, r, c)
                 if abs(v) <= self.u_max:
                     u, self.active = val(v), True
+                elif self.clamp:  # at the limit, with v's sign; the law stays in charge
+                    u = self.u_max if val(v) > 0 else -self.u_max
+                    self.active, code = True, "clamped"
                 else:
                     self.active, code, self.good = False, "saturated", 0
         self.k += 1
