@@ -257,3 +257,18 @@ def test_receivers_follow_filter_attach_and_own_changes_after_traffic(medium):
     rx.set_filters(None)
     deliver(0x10)
     assert rx.recv(0).arbitration_id == 0x10 and tx.recv(0) is not None
+
+
+def test_every_receiver_gets_its_own_message(medium):
+    tx = medium.bus("tx", receive_own_messages=True)
+    rxs = [medium.bus(f"rx{i}") for i in range(3)]
+    seen = []
+    medium.add_listener(seen.append)
+    tx.send(can.Message(arbitration_id=0x10, is_extended_id=False, data=b"\x01\x02"))
+    medium.advance(1_000_000)
+    got = [b.recv(0) for b in (tx, *rxs)]
+    assert len({id(m) for m in got}) == 4 and len({id(m.data) for m in got}) == 4
+    assert [m.is_rx for m in got] == [False, True, True, True]
+    assert all(m.equals(seen[0].msg, timestamp_delta=0) for m in got[1:])
+    got[1].data[0] = 0xFF  # one receiver's change reaches no other receiver
+    assert [bytes(m.data) for m in got[2:]] == [b"\x01\x02", b"\x01\x02"]

@@ -38,7 +38,8 @@ class Delivery:
     Attributes
     ----------
     msg : can.Message
-        The frame as received (``timestamp`` = ``end_ns / 1e9``).
+        The frame as received (``timestamp`` = ``end_ns / 1e9``); the very object one of the
+        receivers got (the others got copies): read it, do not change it.
     sender : str
         Node name of the transmitter.
     queued_ns, start_ns, end_ns : int
@@ -225,7 +226,12 @@ class Medium:
             if bus._filter_list is not None and not bus._accepts(msg):
                 continue
             out.append((bus, bus is not sender))
-        route = self._routes[(msg.arbitration_id, msg.is_extended_id, sender)] = tuple(out)
+        # the last receiver that is not the sender takes the medium's own snapshot (it is
+        # exactly the copy it would get); the others get copies
+        taker = next((i for i in range(len(out) - 1, -1, -1) if out[i][1]), None)
+        route = (tuple(out[:taker] + out[taker + 1:]) if taker is not None else tuple(out),
+                 out[taker][0] if taker is not None else None)
+        self._routes[(msg.arbitration_id, msg.is_extended_id, sender)] = route
         return route
 
     def add_listener(self, fn: Callable[[Delivery], None]) -> None:
@@ -340,7 +346,8 @@ class Medium:
             route = self._routes.get((ident, ext, sender))
             if route is None:
                 route = self._receivers(msg, sender)
-            for bus, is_rx in route:
+            copies, taker = route
+            for bus, is_rx in copies:
                 out = _new_message(can.Message)
                 out.arbitration_id = ident
                 out.is_extended_id = ext
@@ -357,6 +364,10 @@ class Medium:
                 bus._queue.append(out)
                 if bus._waiting:
                     bus._wake()
+            if taker is not None:
+                taker._queue.append(msg)
+                if taker._waiting:
+                    taker._wake()
         self._stats.frame(msg.arbitration_id, queued, start, end, dropped)
         if self._listeners:
             record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)

@@ -120,8 +120,8 @@ class Processor:
         self.queue: deque[Job] = deque()
         self.busy = False
         self.stats: dict[str, TaskStats] = {}
-        #: Busy nanoseconds per sampling window [k T, (k + 1) T).
-        self.busy_ns = np.zeros(max(int(n_cycles), 1) + 1, dtype=np.int64)
+        # busy ns per sampling window, as a list: a numpy scalar += costs ~5x a list's
+        self._busy = [0] * (max(int(n_cycles), 1) + 1)
         self._on_job = on_job
         self._after_job = after_job
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
@@ -186,14 +186,20 @@ class Processor:
             self._after_job()
         self._start_next()
 
+    @property
+    def busy_ns(self) -> np.ndarray:
+        """Busy nanoseconds per sampling window [k T, (k + 1) T) (int64, a copy)."""
+        return np.array(self._busy, dtype=np.int64)
+
     def _account_busy(self, start: int, finish: int) -> None:
         period = self.period_ns
-        last = len(self.busy_ns) - 1
+        busy = self._busy
+        last = len(busy) - 1
         k = start // period
         while start < finish and k <= last:
             edge = (k + 1) * period
             end = finish if finish < edge else edge
-            self.busy_ns[k] += end - start
+            busy[k] += end - start
             start = end
             k += 1
 

@@ -50,7 +50,7 @@ class Emulation:
                  progress: Callable[[int, int], None] | None = None, progress_every: int = 100,
                  env: Environment | None = None) -> None:
         from rtemu.bus.medium import Medium
-        from rtemu.engine.work import _host_setpoints
+        from rtemu.engine.work import _host_setpoints, _track_error
         from rtemu.plant import PlantSim
         from rtemu.report.rundir import RunDirectory
 
@@ -103,6 +103,7 @@ class Emulation:
         active = s.plant.active_joints
         self.err_sq = np.zeros(6)
         self.err_max = np.zeros(6)
+        self._track_error = _track_error
         self.worst_chain = dict.fromkeys(active)
         self.cycles_done = 0
         self.worst_lateness: int | None = None
@@ -182,10 +183,7 @@ class Emulation:
         for j, owner, task in self._expects:
             expect(k, j, owner, task, t, deadline)
         self.plant.sample(k, t)
-        q = self.sim.state().q
-        err = np.abs(self.ref_q[k] - q)
-        self.err_sq += err * err
-        np.maximum(self.err_max, err, out=self.err_max)
+        self._track_error(self.ref_q, k, self.sim.state().q, self.err_sq, self.err_max)
         self.host.release(k, t)
         self.cycles_done = k + 1
         if k + 1 < self.n_cycles:

@@ -214,5 +214,18 @@ def _host_setpoints(k, ref_q, cols, out_q, ops):
     ops[OP_MUL] += cols.shape[0]
 
 
+@njit
+def _track_error(ref_q, k, q, err_sq, err_max):
+    """The engine's tracking-error instrumentation at sampling instant ``k``: per joint
+    ``|ref_q[k] - q|`` into the running sum of squares and the running maximum (numpy's
+    ``maximum``: a NaN sticks). One compiled call instead of five small numpy ones."""
+    for i in range(q.shape[0]):
+        e = abs(ref_q[k, i] - q[i])
+        err_sq[i] += e * e
+        m = err_max[i]
+        if m == m and (e > m or e != e):
+            err_max[i] = e
+
+
 #: Operations of the host job per joint (setpoint scaling), see :func:`_host_setpoints`.
 HOST_OPS_PER_JOINT = OpCount(mul=1)
