@@ -227,10 +227,9 @@ class Emulation:
                 if node not in dirty:
                     dirty.append(node)
         if self.rundir is not None:
-            self.rundir.trace.span(
-                "bus", self.codec.names_by_id.get(ident, "?"), d.start_ns, d.end_ns,
-                f'{{"sender":"{d.sender}","queued_ns":{d.queued_ns},"attempts":{d.attempts},'
-                f'"dropped":{"true" if d.dropped else "false"}}}')
+            self.rundir.trace.frame_span(
+                self.codec.names_by_id.get(ident, "?"), d.sender, d.start_ns, d.end_ns,
+                d.queued_ns, d.attempts, d.dropped)
 
     def _on_voltage(self, t_ns: int, joint: int, cycle: int, volts: float, applied: bool) -> None:
         # The voltage frame as the plant received it (the plant decoded its cycle): check it
@@ -247,10 +246,8 @@ class Emulation:
         if self.rundir is not None:
             self.rundir.job(node, job.task, job.cycle, job.joint, job.release_ns, job.start_ns,
                             job.finish_ns, job.ops, job.cost_ns)
-            self.rundir.trace.span(
-                node, job.task, job.start_ns, job.finish_ns,
-                f'{{"cycle":{job.cycle},"release_ns":{job.release_ns},'
-                f'"mul":{job.ops[0]},"add":{job.ops[1]},"div":{job.ops[2]}}}')
+            self.rundir.trace.job_span(node, job.task, job.start_ns, job.finish_ns, job.cycle,
+                                       job.release_ns, job.ops)
 
     def _on_miss(self, miss: Miss) -> None:
         if miss.lateness_ns is not None and (self.worst_lateness is None

@@ -44,6 +44,9 @@ class TraceWriter:
         self._f.write("[\n")
         self._first = True
         self._heads: dict[tuple[str, str], str] = {}
+        # durations repeat (a frame type's time, a job's cost): each is formatted once
+        self._durs: dict[int, str] = {}
+        self._senders: dict[str, str] = {}
         self.tid = {name: i + 1 for i, name in enumerate(tracks)}
         self._meta("process_name", 0, {"name": "rtemu"})
         for name, tid in self.tid.items():
@@ -69,6 +72,39 @@ class TraceWriter:
                 f',\n{{"name":{json.dumps(name)},"ph":"X","pid":1,"tid":{self.tid[track]},"ts":')
         self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{(end_ns - start_ns) / 1000:.3f},'
                       f'"args":{args_json}}}')
+
+    def _head(self, track: str, name: str) -> str:
+        head = self._heads[(track, name)] = (
+            f',\n{{"name":{json.dumps(name)},"ph":"X","pid":1,"tid":{self.tid[track]},"ts":')
+        return head
+
+    def _dur(self, dur_ns: int) -> str:
+        text = self._durs[dur_ns] = f"{dur_ns / 1000:.3f}"
+        return text
+
+    def frame_span(self, name: str, sender: str, start_ns: int, end_ns: int, queued_ns: int,
+                   attempts: int, dropped: bool) -> None:
+        """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
+        ``queued_ns``, ``attempts`` and ``dropped``, in one formatting step."""
+        head = self._heads.get(("bus", name)) or self._head("bus", name)
+        dur = end_ns - start_ns
+        dur_text = self._durs.get(dur) or self._dur(dur)
+        pre = self._senders.get(sender)
+        if pre is None:
+            pre = self._senders[sender] = f'"args":{{"sender":"{sender}","queued_ns":'
+        self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{dur_text},{pre}{queued_ns},'
+                      f'"attempts":{attempts},"dropped":{"true" if dropped else "false"}}}}}')
+
+    def job_span(self, track: str, task: str, start_ns: int, end_ns: int, cycle: int,
+                 release_ns: int, ops: tuple[int, ...]) -> None:
+        """A job on its processor's track: what :meth:`span` writes with the args ``cycle``,
+        ``release_ns`` and the ``mul``, ``add``, ``div`` counts, in one formatting step."""
+        head = self._heads.get((track, task)) or self._head(track, task)
+        dur = end_ns - start_ns
+        dur_text = self._durs.get(dur) or self._dur(dur)
+        self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{dur_text},"args":{{"cycle":{cycle},'
+                      f'"release_ns":{release_ns},"mul":{ops[0]},"add":{ops[1]},'
+                      f'"div":{ops[2]}}}}}')
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
         """An instant event (a deadline miss) on ``track``."""
