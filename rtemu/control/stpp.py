@@ -630,6 +630,20 @@ class SelfTuningPolePlacement:
         sign check. An early RLS estimate with the wrong sign can give a well-posed design that
         drives the joint away. In rtemu's PUMA 560 joints 1 and 3 have negative gear ratios
         (+8 V turns them backwards), so the sign is per joint: sign(G Km Ka).
+
+    Notes
+    -----
+    Measured on the emulated PUMA 560 (joints 1-3, 1 ms, 4-6 s of the slow and fast
+    trajectories): the law is only as good as the model. Started from theta(0) = 0 the 1 ms RLS
+    (VARMAX or MARMA, mu = 0.95) has |B(1)| 30-100 times too large for the whole run, and the
+    guard (window on |B(1)|, b_sign, stable R') keeps PD in charge; started from
+    :func:`joint_model` with p0 ~ 1e-6 the law is in charge throughout and tracks to 0.1-0.5
+    mrad rms (PD: 20-37). Known limit: with 3 counts rms of encoder noise joints 1 and 2 track
+    far worse than PD (up to 100-200 mrad rms on the fast trajectory with a 2.5 kg payload,
+    even with the true model); the guard does not see it, because the designs are good and
+    only the noise through S (about 9 V rms at 60 rad/s on joint 1) saturates the drive. A
+    slower observer (0.98) lowers that gain five-fold and fixes the slow trajectory, not the
+    fast one with a payload.
     """
 
     def __init__(
