@@ -229,8 +229,14 @@ class ControllerNode:
             self._batch.discard(i)
             return self.work.ops[i]
         work = self.work
+        queue = self.processor.queue
+        if not queue or queue[0].work != self._work:
+            # alone (the usual case on a board that keeps up): no batch to look for
+            work.counts[i], work.r[i], work.u_ff[i] = job.data
+            work.run(i, i + 1)
+            return work.ops[i]
         jobs = [job]
-        for queued in self.processor.queue:
+        for queued in queue:
             if queued.joint is None or queued.cycle != job.cycle or queued.work != self._work \
                     or self.row[queued.joint] == i:
                 break
