@@ -97,7 +97,14 @@ class StatsCollector:
 
     def frame(self, ident: int, queued: int, start: int, end: int, dropped: bool) -> None:
         self.frames += 1
-        self._busy(start, end)
+        w = self.window_ns
+        i = start // w
+        if end <= (i + 1) * w:  # _busy's usual case inlined: this runs for every frame
+            self.busy_ns += end - start
+            busy = self.busy
+            busy[i] = busy.get(i, 0) + end - start
+        else:
+            self._busy(start, end)
         q = start - queued
         if q > self.worst_q:
             self.worst_q = q
