@@ -73,7 +73,10 @@ class PlantNode:
             if kind != "voltage":
                 continue
             joint = codec.joint_of_volt_id[msg.arbitration_id]
-            cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
+            # nearest_cycle inlined (every voltage frame)
+            modulus, ref = codec.modulus[name], self.cycle
+            half = modulus // 2
+            cycle = ref + ((int(values["cycle"]) - ref + half) % modulus) - half
             t_ns = round(msg.timestamp * 1e9)
             late = t_ns > cycle * self.period_ns + self.deadline_ns
             volts = float(values["dac"])
