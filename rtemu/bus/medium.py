@@ -274,6 +274,9 @@ class Medium:
     def next_completion_ns(self) -> int | None:
         """When the frame in flight, or else the frame that wins the next arbitration, completes
         if nothing else is queued (a later bit error may postpone it); None when idle."""
+        flight = self._flight  # one attribute read: a snapshot with or without the lock
+        if flight is not None:
+            return flight[2]
         with self._lock:
             if self._flight is not None:
                 return self._flight[2]
