@@ -334,12 +334,14 @@ class HostNode(ControllerNode):
         return ops
 
     def _host_done(self, job: Job) -> None:
+        send, setpoint_msg, row = self.bus.send, self.codec.setpoint_msg, self.row
         for k, q_ref in job.data:
-            for joint, q in zip(self.all_joints, q_ref, strict=True):
-                if joint in self.row:
-                    self.local_setpoint(joint, k, float(q), 0.0)
+            # tolist(): Python floats, the values float(q) gives, without a numpy scalar each
+            for joint, q in zip(self.all_joints, q_ref.tolist(), strict=True):
+                if joint in row:
+                    self.local_setpoint(joint, k, q, 0.0)
                 else:
-                    self.bus.send(self.codec.setpoint_msg(k, joint, float(q), 0.0))
+                    send(setpoint_msg(k, joint, q, 0.0))
 
     def take(self, msg) -> None:
         """Host frames: board status, and the encoders of its own joints."""
