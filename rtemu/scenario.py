@@ -24,6 +24,7 @@ TIMING_MODELS = ("backplane", "can", "canfd", "ideal")
 STUFFING = ("worst", "exact", "none")
 TRAJECTORIES = ("slow", "fast", "file")
 CONTROL_LAWS = ("pd", "stpp")
+THETA0 = ("zero", "physical")
 JOINTS = (1, 2, 3, 4, 5, 6)
 
 
@@ -49,6 +50,9 @@ class IdentSpec:
     m: int
     forgetting: float
     p0: float
+    #: RLS start: ``zero``, or ``physical`` (the first 4 parameters from
+    #: :func:`rtemu.control.stpp.joint_model` at the start pose; na = nb = 2, nk = 1 only).
+    theta0: str = "zero"
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,10 +62,22 @@ class ControlSpec:
     law: str
     kp: tuple[float, ...]
     kd: tuple[float, ...]
-    #: Closed-loop poles of the self-tuning law (continuous time, rad/s, negative real parts).
-    stpp_bandwidth_rad_s: float
+    #: Closed-loop bandwidth wn of the self-tuning law (rad/s; s^2 + 2 zeta wn s + wn^2).
+    stpp_bandwidth_rad_s: float = 60.0
     #: Samples the self-tuning law waits, on the PD baseline, before trusting the estimate.
-    stpp_warmup: int
+    stpp_warmup: int = 40
+    #: Damping zeta of the closed-loop spec.
+    stpp_damping: float = 1.0
+    #: Real observer pole of Ao, or None: the fastest Am pole squared.
+    stpp_observer_pole: float | None = None
+    #: T = Ao (t0 + t1 q^-1) with zero ramp error (else T = t0 Ao).
+    stpp_ramp_tracking: bool = True
+    #: Clamp an adaptive output beyond the drive range (else hand that sample to PD).
+    stpp_clamp_output: bool = True
+    #: Reject designs whose R' is unstable (Schur-Cohn).
+    stpp_check_r_stable: bool = True
+    #: Guard window on |B(1)|: [b_nom / w, b_nom * w] around the joint's physical model.
+    stpp_b_window: float = 4.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -424,7 +440,7 @@ class _Reader:
 
     def ident(self, raw: Mapping, active: tuple[int, ...]) -> tuple[tuple[int, IdentSpec], ...]:
         p = "identification"
-        keys = {"structure", "na", "nb", "nc", "nk", "m", "forgetting", "p0"}
+        keys = {"structure", "na", "nb", "nc", "nk", "m", "forgetting", "p0", "theta0"}
         t = self.table(raw, p, keys | {"joint"})
         base = self.ident_spec(t, p, None)
         per = t.get("joint", {})
@@ -457,7 +473,14 @@ class _Reader:
                                 lo=0, lo_open=True, hi=1),
             p0=self.get(t, "p0", p, "number", d.p0 if d else 1000.0, lo=0, lo_open=True,
                         hi=1e12),
+            theta0=self.get(t, "theta0", p, "str", d.theta0 if d else "zero", choices=THETA0),
         )
+        if spec.theta0 == "physical" and (spec.na, spec.nb, spec.nk) != (2, 2, 1):
+            key = "theta0" if "theta0" in t else next(
+                (k for k in ("na", "nb", "nk") if k in t), "theta0")
+            raise self.fail(f"{p}.{key}", "na = nb = 2 and nk = 1 with theta0 = \"physical\" "
+                            "(the joint's physical model has 2 poles and 2 zeros, delay 1)",
+                            f"na={spec.na}, nb={spec.nb}, nk={spec.nk}")
         if self.check_deps and (base is None or spec != base):
             from rtemu.ident import make_structure
 
@@ -471,14 +494,28 @@ class _Reader:
 
     def control(self, raw: Mapping) -> ControlSpec:
         p = "control"
-        t = self.table(raw, p, {"law", "kp", "kd", "stpp_bandwidth_rad_s", "stpp_warmup"})
+        t = self.table(raw, p, {"law", "kp", "kd", "stpp_bandwidth_rad_s", "stpp_warmup",
+                                "stpp_damping", "stpp_observer_pole", "stpp_ramp_tracking",
+                                "stpp_clamp_output", "stpp_check_r_stable", "stpp_b_window"})
+        observer = self.get(t, "stpp_observer_pole", p, "number", None, lo=-1, hi=1)
+        if observer is not None and abs(observer) >= 1.0:
+            raise self.fail(f"{p}.stpp_observer_pole", "a number in (-1, 1) (a stable pole)",
+                            observer)
         return ControlSpec(
             law=self.get(t, "law", p, "str", "pd", choices=CONTROL_LAWS),
             kp=self.per_joint(t, "kp", p, 0.0) if "kp" in t else (),
             kd=self.per_joint(t, "kd", p, 0.0) if "kd" in t else (),
-            stpp_bandwidth_rad_s=self.get(t, "stpp_bandwidth_rad_s", p, "number", 30.0, lo=0,
+            stpp_bandwidth_rad_s=self.get(t, "stpp_bandwidth_rad_s", p, "number", 60.0, lo=0,
                                           lo_open=True, hi=1e4),
-            stpp_warmup=self.get(t, "stpp_warmup", p, "int", 200, lo=0, hi=1_000_000),
+            stpp_warmup=self.get(t, "stpp_warmup", p, "int", 40, lo=0, hi=1_000_000),
+            stpp_damping=self.get(t, "stpp_damping", p, "number", 1.0, lo=0, lo_open=True,
+                                  hi=100),
+            stpp_observer_pole=observer,
+            stpp_ramp_tracking=self.get(t, "stpp_ramp_tracking", p, "bool", True),
+            stpp_clamp_output=self.get(t, "stpp_clamp_output", p, "bool", True),
+            stpp_check_r_stable=self.get(t, "stpp_check_r_stable", p, "bool", True),
+            stpp_b_window=self.get(t, "stpp_b_window", p, "number", 4.0, lo=1, lo_open=True,
+                                   hi=1e6),
         )
 
     def bus(self, raw: Mapping) -> BusSpec:

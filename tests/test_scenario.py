@@ -10,7 +10,7 @@ import pytest
 from rtemu.errors import ScenarioError
 from rtemu.scenario import load_scenario, scenario_names, with_overrides
 
-SHIPPED = ["can-1mbit", "host-only", "ident-5ms", "paper-1ms", "paper-6joint"]
+SHIPPED = ["can-1mbit", "host-only", "ident-5ms", "paper-1ms", "paper-6joint", "paper-stpp"]
 
 BASE = """\
 name = "t"
@@ -95,6 +95,21 @@ def test_per_joint_identification_override(tmp_path: Path) -> None:
     assert s.ident_for(3).structure == "arma" and s.ident_for(1).structure == "varmax"
 
 
+def test_stpp_keys_default_to_the_recommended_settings(tmp_path: Path) -> None:
+    c = load_scenario(_write(tmp_path, BASE)).control
+    assert (c.stpp_bandwidth_rad_s, c.stpp_damping, c.stpp_observer_pole, c.stpp_warmup,
+            c.stpp_b_window) == (60.0, 1.0, None, 40, 4.0)
+    assert c.stpp_ramp_tracking and c.stpp_clamp_output and c.stpp_check_r_stable
+    text = BASE.replace('law = "pd"', 'law = "stpp"\nstpp_observer_pole = 0.9\n'
+                        'stpp_ramp_tracking = false\nstpp_damping = 0.7')
+    text = text.replace("forgetting = 0.95", 'forgetting = 0.95\ntheta0 = "physical"')
+    s = load_scenario(_write(tmp_path, text))
+    assert (s.control.stpp_observer_pole, s.control.stpp_ramp_tracking,
+            s.control.stpp_damping) == (0.9, False, 0.7)
+    assert all(s.ident_for(j).theta0 == "physical" for j in (1, 2, 3))
+    assert load_scenario(_write(tmp_path, BASE)).ident_for(1).theta0 == "zero"
+
+
 def test_overrides_win_over_the_file(tmp_path: Path) -> None:
     s = with_overrides(load_scenario(_write(tmp_path, BASE)), duration_s=0.5, seed=9)
     assert (s.duration_s, s.seed, s.n_cycles) == (0.5, 9, 500)
@@ -151,6 +166,44 @@ BAD = [
      "an active joint"),
     (_sub('law = "pd"', 'law = "lqg"'), "control.law", "one of pd, stpp"),
     (_sub('law = "pd"', 'law = "pd"\nkp = [1, 2]'), "control.kp", "a list of 6 numbers"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_gain = 2'), "control.stpp_gain", "unknown key"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_bandwidth_rad_s = 0'),
+     "control.stpp_bandwidth_rad_s", "a number > 0"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_bandwidth_rad_s = "fast"'),
+     "control.stpp_bandwidth_rad_s", "found 'fast'"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_damping = -1'), "control.stpp_damping",
+     "a number > 0"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_observer_pole = 1.0'),
+     "control.stpp_observer_pole", "a number in (-1, 1)"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_observer_pole = -2'),
+     "control.stpp_observer_pole", "a number >= -1"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_observer_pole = "auto"'),
+     "control.stpp_observer_pole", "expected a number"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_ramp_tracking = 1'), "control.stpp_ramp_tracking",
+     "expected a bool"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_clamp_output = "yes"'),
+     "control.stpp_clamp_output", "expected a bool"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_check_r_stable = 0'),
+     "control.stpp_check_r_stable", "expected a bool"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_b_window = 1'), "control.stpp_b_window",
+     "a number > 1"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_warmup = -1'), "control.stpp_warmup", ">= 0"),
+    (_sub('law = "pd"', 'law = "stpp"\nstpp_warmup = 4.5'), "control.stpp_warmup",
+     "expected a int"),
+    (_sub("forgetting = 0.95", 'forgetting = 0.95\ntheta0 = "random"'),
+     "identification.theta0", "one of zero, physical"),
+    (_sub("forgetting = 0.95", 'forgetting = 0.95\ntheta0 = 0'), "identification.theta0",
+     "expected a str"),
+    (_sub("forgetting = 0.95", 'forgetting = 0.95\ntheta0 = "physical"\nna = 3'),
+     "identification.theta0", "na = nb = 2 and nk = 1"),
+    (_sub("forgetting = 0.95", 'forgetting = 0.95\ntheta0 = "physical"\nnk = 2'),
+     "identification.theta0", "found 'na=2, nb=2, nk=2'"),
+    (_add('\n[identification.joint.2]\ntheta0 = "physical"\nnb = 3\n'),
+     "identification.joint.2.theta0", "na = nb = 2 and nk = 1"),
+    # theta0 inherited from the base table: the per-joint key that breaks it is named
+    (lambda text: text.replace("forgetting = 0.95", 'forgetting = 0.95\ntheta0 = "physical"')
+     + '\n[identification.joint.2]\nnb = 3\n',
+     "identification.joint.2.nb", "found 'na=2, nb=3, nk=1'"),
     (_sub('timing = "backplane"', 'timing = "ethernet"'), "bus.timing", "one of backplane"),
     (_sub('timing = "backplane"', 'timing = "can"\nbitrate = 10'), "bus.bitrate", ">= 1000"),
     (_sub('timing = "backplane"', 'timing = "can"\nstuffing = "some"'), "bus.stuffing",

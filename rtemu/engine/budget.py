@@ -118,11 +118,14 @@ def joint_job_ops(s: Scenario, joint: int) -> OpCount:
     st = make_structure(p.structure, na=p.na, nb=p.nb, nc=p.nc, nk=p.nk, m=p.m)
     ops = ops_per_update(st, safeguard_active=True) + PD_WORST + GLUE_OPS
     if s.control.law == "stpp":
-        from rtemu.control.stpp import SelfTuningPolePlacement
+        from rtemu.control.stpp import ops_per_step
 
-        law = SelfTuningPolePlacement(p.na, p.nb, p.nk, period_s=s.period_ns / 1e9,
-                                      wn=s.control.stpp_bandwidth_rad_s)
-        ops = ops + law.ops_per_step("adaptive")
+        # the same options as the run's law (rtemu.engine.system.make_stpp); a (wn, zeta)
+        # spec gives deg Am = 2. The adaptive branch is the dearest of the three.
+        c = s.control
+        ops = ops + ops_per_step(p.na, p.nb, p.nk, integral=True, am_degree=2,
+                                 check_r_stable=c.stpp_check_r_stable,
+                                 ramp_tracking=c.stpp_ramp_tracking, branch="adaptive")
     return ops
 
 

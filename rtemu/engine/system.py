@@ -82,19 +82,53 @@ def make_work(s: Scenario, joints: tuple[int, ...], robot, q0: np.ndarray):
     dac_range = float(robot.param("dac_range")[0])
     drive = (D[0, 0], D[0, 1], D[0, 2], dac_range)
     kp_all, kd_all = gains(s, robot, q0)
+    models = physical_models(s, robot, q0)
+    theta0 = []
+    for j, p, st in zip(joints, specs, structures, strict=True):
+        t0 = np.zeros(st.n_params)
+        if p.theta0 == "physical":
+            t0[:4] = models[j - 1]
+        theta0.append(t0)
     stpp = None
     if s.control.law == "stpp":
-        from rtemu.control.stpp import SelfTuningPolePlacement
-
-        stpp = [SelfTuningPolePlacement(p.na, p.nb, p.nk, period_s=s.period_ns / 1e9,
-                                        wn=s.control.stpp_bandwidth_rad_s,
-                                        warmup=s.control.stpp_warmup, u_max=dac_range)
-                for p in specs]
+        stpp = [make_stpp(s, j, p, robot, models[j - 1], dac_range)
+                for j, p in zip(joints, specs, strict=True)]
     return JointWork(
         structures, [p.forgetting for p in specs], [p.p0 for p in specs],
         1.0 / cpr[idx], period_ns=s.period_ns, drive=drive, law=s.control.law,
-        kp=kp_all[idx], kd=kd_all[idx], stpp=stpp,
+        kp=kp_all[idx], kd=kd_all[idx], stpp=stpp, theta0=theta0,
     ), structures
+
+
+def physical_models(s: Scenario, robot, q0: np.ndarray) -> np.ndarray:
+    """[a1, a2, b1, b2] of joints 1..6 (rows 0..5) from the robot at the start pose: the
+    diagonal inertia, the joint-referred viscous friction B G^2 and the drive's volts per N m
+    (:func:`rtemu.control.stpp.joint_model`; what a control engineer knows before identifying).
+    """
+    from rtemu.control.stpp import joint_model
+
+    inertia = np.diag(robot.inertia(q0))
+    vpn = robot.volts_per_newton_metre
+    visc = robot.param("B") * robot.param("G") ** 2
+    return np.array([joint_model(inertia[j], visc[j], vpn[j], s.period_ns / 1e9)
+                     for j in range(6)])
+
+
+def make_stpp(s: Scenario, joint: int, p, robot, model: np.ndarray, u_max: float):
+    """The self-tuning pole-placement law of ``joint`` with the scenario's options; the drive
+    sign and the guard's window on |B(1)| come from the robot (``model``, its physical model)."""
+    from rtemu.control.stpp import SelfTuningPolePlacement
+
+    c = s.control
+    b_nom = abs(float(model[2] + model[3]))
+    vpn = float(robot.volts_per_newton_metre[joint - 1])
+    return SelfTuningPolePlacement(
+        p.na, p.nb, p.nk, period_s=s.period_ns / 1e9, wn=c.stpp_bandwidth_rad_s,
+        zeta=c.stpp_damping, observer_pole=c.stpp_observer_pole,
+        ramp_tracking=c.stpp_ramp_tracking, clamp_output=c.stpp_clamp_output,
+        check_r_stable=c.stpp_check_r_stable, warmup=c.stpp_warmup, u_max=u_max,
+        b_sign=int(np.sign(vpn)), b_sum_min=b_nom / c.stpp_b_window,
+        b_sum_max=b_nom * c.stpp_b_window)
 
 
 def gains(s: Scenario, robot, q0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -138,16 +138,22 @@ class JointWork:
         One ``rtemu.control.stpp.SelfTuningPolePlacement`` per row under ``stpp``.
     gravity_ff : bool
         Add the host's feed-forward voltage.
+    theta0 : list of ndarray, optional
+        Initial RLS parameters per row (default zeros).
     """
 
     def __init__(self, structures, forgetting, p0, rad_per_count, *, period_ns: int, drive,
-                 law: str, kp, kd, stpp=None, gravity_ff: bool = False) -> None:
+                 law: str, kp, kd, stpp=None, gravity_ff: bool = False,
+                 theta0=None) -> None:
         n = len(structures)
         pmax = max(s.n_params for s in structures)
         hmax = max(s.hist_len for s in structures)
         self.n = n
         self.layouts = np.stack([np.array(s.layout) for s in structures])
         self.theta = np.zeros((n, pmax))
+        if theta0 is not None:
+            for i, t0 in enumerate(theta0):
+                self.theta[i, : len(t0)] = t0
         self.P = np.zeros((n, pmax, pmax))
         for i, s in enumerate(structures):
             self.P[i, : s.n_params, : s.n_params] = np.eye(s.n_params) * p0[i]
