@@ -104,3 +104,12 @@ def test_paper_stpp_is_in_charge_and_tracks_far_better_than_pd(tmp_path: Path) -
         for task, stats in data["tasks"].items():
             assert stats["worst_cost_ns"] <= bounds[(node, task)].cost_ns, (node, task)
             assert stats["worst_response_ns"] <= bounds[(node, task)].bound_ns, (node, task)
+
+
+def test_summary_reports_the_adaptive_share() -> None:
+    from rtemu.engine.summary import _adaptive_share
+
+    assert _adaptive_share([], 100) == 0.0
+    assert _adaptive_share([(45, True)], 100) == 0.55
+    assert _adaptive_share([(10, True), (30, False), (50, True)], 100) == 0.7
+    assert _adaptive_share([(10, True)], 0) == 0.0

@@ -63,6 +63,8 @@ def build_summary(emu: Emulation) -> dict[str, Any]:
                 "updates": int(work.updates[i]),
                 "worst_chain_ns": emu.worst_chain[j],
                 "adaptive_at_end": bool(work.active[i]) if s.control.law == "stpp" else None,
+                "adaptive_share": (_adaptive_share(switches, n)
+                                   if s.control.law == "stpp" else None),
                 "guard_switches": [{"cycle": c, "adaptive": a} for c, a in switches[:20]],
                 "guard_switch_count": len(switches),
             }
@@ -90,3 +92,19 @@ def build_summary(emu: Emulation) -> dict[str, Any]:
         "joints": joints,
         "plant_limit_events": len(emu.sim.events),
     }
+
+
+def _adaptive_share(switches: list[tuple[int, bool]], n_cycles: int) -> float:
+    """Share of the run's cycles in which the adaptive law (not the fallback) was in charge,
+    from the guard's switches (cycle, adaptive after the switch); the law starts guarded."""
+    if n_cycles <= 0:
+        return 0.0
+    on, since, active = 0, 0, False
+    for cycle, adaptive in switches:
+        c = min(max(cycle, 0), n_cycles)
+        if active:
+            on += c - since
+        active, since = adaptive, c
+    if active:
+        on += n_cycles - since
+    return on / n_cycles

@@ -66,8 +66,11 @@ def joint_table(summary: dict[str, Any]) -> str:
     """Per joint: controller, structure, tracking error and final identification loss."""
     rows = []
     for joint, j in summary["joints"].items():
+        share = j.get("adaptive_share")
+        # an adaptive law with a guard: say how much of the run it was in charge
+        law = j["law"] if share is None else f"{j['law']} ({100 * share:.0f} % in charge)"
         rows.append([
-            joint, j["controller"], j["structure"], j["law"],
+            joint, j["controller"], j["structure"], law,
             1000 * j["rms_tracking_error_rad"], 1000 * j["max_tracking_error_rad"],
             j["final_loss"],
             None if j["worst_chain_ns"] is None else j["worst_chain_ns"] / 1000,
