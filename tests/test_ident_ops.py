@@ -32,7 +32,7 @@ IDS = [
 
 
 def _as_dict(ops: OpCount) -> dict[str, int]:
-    return {k: v for k, v in ops.as_dict().items() if k != "sqrt"}
+    return ops.as_dict()
 
 
 @pytest.mark.parametrize(("kind", "orders"), CASES, ids=IDS)

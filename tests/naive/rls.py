@@ -3,9 +3,9 @@ true-system simulation, and an op-counting float type running the same RLS algor
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+
+from naive.counting import Counted, Counter, val
 
 
 def _at(x, i):
@@ -58,75 +58,12 @@ def simulate(structure, theta, u, noise):
     return y
 
 
-@dataclass
-class Counter:
-    """Counts of operations performed on :class:`Counted` values."""
-
-    mul: int = 0
-    add: int = 0
-    div: int = 0
-    cmp: int = 0
-
-    def as_dict(self):
-        return {"mul": self.mul, "add": self.add, "div": self.div, "cmp": self.cmp}
-
-
-class Counted:
-    """A float that counts every multiply, add/subtract, divide and compare it takes part in."""
-
-    __slots__ = ("c", "v")
-
-    def __init__(self, value, counter):
-        self.v = float(value)
-        self.c = counter
-
-    @staticmethod
-    def _val(x):
-        return x.v if isinstance(x, Counted) else float(x)
-
-    def _new(self, value, kind):
-        setattr(self.c, kind, getattr(self.c, kind) + 1)
-        return Counted(value, self.c)
-
-    def __add__(self, o):
-        return self._new(self.v + self._val(o), "add")
-
-    def __radd__(self, o):
-        return self._new(self._val(o) + self.v, "add")
-
-    def __sub__(self, o):
-        return self._new(self.v - self._val(o), "add")
-
-    def __rsub__(self, o):
-        return self._new(self._val(o) - self.v, "add")
-
-    def __mul__(self, o):
-        return self._new(self.v * self._val(o), "mul")
-
-    def __rmul__(self, o):
-        return self._new(self._val(o) * self.v, "mul")
-
-    def __truediv__(self, o):
-        return self._new(self.v / self._val(o), "div")
-
-    def __rtruediv__(self, o):
-        return self._new(self._val(o) / self.v, "div")
-
-    def __gt__(self, o):
-        self.c.cmp += 1
-        return self.v > self._val(o)
-
-
 def _dot(a, b):
     """Dot product as a DSP does it: first product, then multiply-accumulate (p mul, p-1 add)."""
     s = a[0] * b[0]
     for x, z in zip(a[1:], b[1:], strict=True):
         s = s + x * z
     return s
-
-
-def _plain(x):
-    return x.v if isinstance(x, Counted) else float(x)
 
 
 class CountedRls:
@@ -194,7 +131,7 @@ class CountedRls:
                     P[i][j] = P[i][j] * scale
                     P[j][i] = P[i][j]
         self.guard.append(fired)
-        direct = y_k - sum(_plain(t) * _plain(f) for t, f in zip(theta, phi, strict=True))
+        direct = y_k - sum(val(t) * val(f) for t, f in zip(theta, phi, strict=True))
         self.e_post_direct.append(direct)
         if self.s.nc > 0:
             e_post = e * (mu * inv_d)
