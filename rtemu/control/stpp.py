@@ -47,445 +47,78 @@ on the 80386/80387 host it alone takes longer than that estimate and 70 % of 1 m
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from firmware_model.ops import OP_ADD, OP_CMP, OP_DIV, OP_MUL, OpCount, new_counter
-from rtemu._numba import njit
+from firmware_model.ops import OpCount, new_counter
+
+# The kernels with their slots, and the op counts, live in _stpp_kernel and _stpp_counts (module
+# size); every name stays importable from here, where the engine, the bench and the tests take
+# them, hence the re-exports.
+from rtemu.control._stpp_counts import BRANCHES, CODE_BRANCH, _dims, ops_per_step  # noqa: F401
+from rtemu.control._stpp_kernel import (  # noqa: F401
+    CODE_ADAPTIVE,
+    CODE_CLAMPED,
+    CODE_HELD,
+    CODE_PENDING,
+    CODE_REJECTED,
+    CODE_SATURATED,
+    CODE_WARMUP,
+    CODES,
+    L_B_SIGN,
+    L_CHECK_R,
+    L_CLAMP,
+    L_INTEGRAL,
+    L_MAX_HOLD,
+    L_NA,
+    L_NAO,
+    L_NB,
+    L_NK,
+    L_NR,
+    L_NRH,
+    L_NS,
+    L_OFF_DES,
+    L_OFF_R,
+    L_OFF_U,
+    L_OFF_Y,
+    L_RAMP,
+    L_RELEASE,
+    L_STATE_LEN,
+    L_WARMUP,
+    LAYOUT_LEN,
+    P_AC,
+    P_AM1,
+    P_AMD,
+    P_BSUM_MAX,
+    P_BSUM_MIN,
+    P_COEF_MAX,
+    P_IAM1,
+    P_RHO_MIN,
+    P_U_MAX,
+    R_BOUND,
+    R_BSUM,
+    R_ILLCOND,
+    R_SATURATED,
+    R_UNSTABLE,
+    R_WARMUP,
+    REASONS,
+    S_ACTIVE,
+    S_BAD,
+    S_CODE,
+    S_GOOD,
+    S_HAVE,
+    S_HEAD,
+    S_K,
+    S_REASON,
+    S_SWITCHED,
+    _push,
+    _stpp_design,
+    _stpp_law,
+    _stpp_step,
+    _work_len,
+)
 from rtemu.errors import InputError
-
-# layout (int64): orders, options and offsets into ``state``; L_NRH = nao + ramp (r history)
-(L_NA, L_NB, L_NK, L_INTEGRAL, L_CHECK_R, L_NAO, L_WARMUP, L_MAX_HOLD, L_RELEASE,
- L_NR, L_NS, L_OFF_DES, L_OFF_Y, L_OFF_U, L_OFF_R, L_STATE_LEN, L_B_SIGN, L_RAMP,
- L_NRH, L_CLAMP) = range(20)
-LAYOUT_LEN = 20
-# params (float64): thresholds, Am(1), |B(1)| upper bound, Am'(1) = sum i Am_i, 1 / Am(1),
-# then Ac[0..N-1] and Ao[0..nao]
-P_RHO_MIN, P_BSUM_MIN, P_COEF_MAX, P_U_MAX, P_AM1, P_BSUM_MAX, P_AMD, P_IAM1 = range(8)
-P_AC = 8
-# state (float64): counters and flags, the design [t0, R_1..R_nR, S_0..S_nS, t1], histories
-S_K, S_ACTIVE, S_CODE, S_REASON, S_GOOD, S_BAD, S_HAVE, S_SWITCHED = range(8)
-S_HEAD = 8
-
-#: Return codes in ``state[S_CODE]``: what the sample did.
-(CODE_WARMUP, CODE_ADAPTIVE, CODE_HELD, CODE_REJECTED, CODE_PENDING, CODE_SATURATED,
- CODE_CLAMPED) = range(7)
-CODES = ("warmup", "adaptive", "held", "rejected", "pending", "saturated", "clamped")
-#: Reason bits in ``state[S_REASON]``: why a design was rejected or the output not used.
-R_WARMUP, R_ILLCOND, R_BSUM, R_BOUND, R_UNSTABLE, R_SATURATED = 1, 2, 4, 8, 16, 32
-REASONS = ("warmup", "ill-conditioned", "b-sum", "coefficient-bound", "unstable-R",
-           "saturated")
-
-
-@njit
-def _work_len(layout):
-    """Length of the scratch array :func:`_stpp_design` carves its vectors and matrix from."""
-    n_a = layout[L_NA] + layout[L_INTEGRAL]
-    n_b = layout[L_NK] + layout[L_NB] - 1
-    m = n_a + n_b - layout[L_NK]
-    return n_a + 1 + 4 * n_b + 1 + 3 * m + m * m
-
-
-@njit
-def _stpp_design(theta, layout, params, des, work, ops):
-    """Design [t0, R_1..R_nR, S_0..S_nS] into ``des`` from theta; return the reason bits.
-
-    ``work`` (length ``_work_len(layout)``) is scratch: one allocation per step, not ten.
-    """
-    na, nb, nk, integ = layout[L_NA], layout[L_NB], layout[L_NK], layout[L_INTEGRAL]
-    n_a = na + integ          # deg A'
-    n_b = nk + nb - 1         # deg B, and deg R' + 1
-    n = n_a + n_b             # size of the full Sylvester system
-    m = n - nk                # size of the reduced system
-    mul = 0
-    add = 0
-    div = 0
-    cmp = 0
-    o = 0
-    ap = work[o:o + n_a + 1]
-    o += n_a + 1
-    bc = work[o:o + n_b + 1]
-    o += n_b + 1
-    rp = work[o:o + n_b]
-    o += n_b
-    c = work[o:o + n_b]
-    o += n_b
-    tmp = work[o:o + n_b]
-    o += n_b
-    rhs = work[o:o + m]
-    o += m
-    inv = work[o:o + m]
-    o += m
-    x = work[o:o + m]
-    o += m
-    mat = work[o:o + m * m].reshape((m, m))
-    mat[:, :] = 0.0
-    ap[0] = 1.0
-    if integ:
-        ap[1] = -theta[0] - 1.0
-        for i in range(2, na + 1):
-            ap[i] = theta[i - 2] - theta[i - 1]
-        ap[na + 1] = theta[na - 1]
-        add += na
-    else:
-        for i in range(1, na + 1):
-            ap[i] = -theta[i - 1]
-    bc[:] = 0.0
-    for j in range(nb):
-        bc[nk + j] = theta[na + j]
-    # R'_0 = 1 (A'_0 = Ac_0 = 1, B_0 = 0); R'_1..R'_nk-1 by forward substitution, and the
-    # known part moved to the right-hand side of the rows p = nk..n-1.
-    rp[0] = 1.0
-    for p in range(1, n):
-        acc = params[P_AC + p]
-        for j in range(max(0, p - n_a), min(p - 1, nk - 1) + 1):
-            if j == 0:
-                acc -= ap[p]  # R'_0 = 1: no multiply
-            else:
-                acc -= ap[p - j] * rp[j]
-                mul += 1
-            add += 1
-        if p < nk:
-            rp[p] = acc
-        else:
-            rhs[p - nk] = acc
-    for r in range(m):
-        p = r + nk
-        for col in range(nb - 1):  # unknown R'_(nk+col)
-            d = p - nk - col
-            if 0 <= d <= n_a:
-                mat[r, col] = ap[d]
-        for i in range(n_a):  # unknown S_i
-            d = p - i
-            if 0 <= d <= n_b:
-                mat[r, nb - 1 + i] = bc[d]
-    # Gaussian elimination with partial pivoting; det (up to sign) = product of pivots.
-    det = 1.0
-    for k in range(m):
-        piv = k
-        best = abs(mat[k, k])
-        for i in range(k + 1, m):
-            v = abs(mat[i, k])
-            if v > best:
-                best = v
-                piv = i
-        cmp += m - 1 - k
-        if piv != k:
-            for j in range(k, m):
-                t = mat[k, j]
-                mat[k, j] = mat[piv, j]
-                mat[piv, j] = t
-            t = rhs[k]
-            rhs[k] = rhs[piv]
-            rhs[piv] = t
-        if k == 0:
-            det = mat[0, 0]
-        else:
-            det *= mat[k, k]
-            mul += 1
-        inv[k] = 1.0 / mat[k, k]
-        div += 1
-        for i in range(k + 1, m):
-            f = mat[i, k] * inv[k]
-            for j in range(k + 1, m):
-                mat[i, j] -= f * mat[k, j]
-            rhs[i] -= f * rhs[k]
-            mul += m - k + 1
-            add += m - k
-    for i in range(m - 1, -1, -1):
-        acc = rhs[i]
-        for j in range(i + 1, m):
-            acc -= mat[i, j] * x[j]
-        x[i] = acc * inv[i]
-        mul += m - i
-        add += m - 1 - i
-    for col in range(nb - 1):
-        rp[nk + col] = x[col]
-    reason = 0
-    # conditioning: det^2 >= rho_min * ||A'||^(2 n_b) * ||B||^(2 n_a) (Hadamard bound)
-    na2 = 1.0
-    for i in range(1, n_a + 1):
-        na2 += ap[i] * ap[i]
-    nb2 = bc[nk] * bc[nk]
-    bsum = bc[nk]
-    for j in range(1, nb):
-        nb2 += bc[nk + j] * bc[nk + j]
-        bsum += bc[nk + j]
-    pa = na2
-    for _ in range(n_b - 1):
-        pa *= na2
-    pb = nb2
-    for _ in range(n_a - 1):
-        pb *= nb2
-    mul += n_a + nb + (n_b - 1) + (n_a - 1) + 3
-    add += n_a + 2 * (nb - 1)
-    cmp += 3
-    if not det * det > params[P_RHO_MIN] * (pa * pb):  # strict: 0 > 0 rejects B = 0
-        reason |= R_ILLCOND
-    # B(1) inside [b_sum_min, b_sum_max] in magnitude, with the drive's known sign when one is
-    # configured (two compares; the sign is a build option: a sign change, not a compare)
-    sign = layout[L_B_SIGN]
-    if sign > 0:
-        bmag = bsum
-    elif sign < 0:
-        bmag = -bsum
-    else:
-        bmag = abs(bsum)
-    b_ok = bmag >= params[P_BSUM_MIN] and bmag <= params[P_BSUM_MAX]
-    if not b_ok:
-        reason |= R_BSUM
-    t0 = params[P_AM1] / bsum
-    div += 1
-    t1 = 0.0
-    if layout[L_RAMP]:
-        # T = Ao (t0 + t1 q^-1): y = B (t0 + t1 q^-1) / Am r has unit gain and zero ramp error,
-        # i.e. N(1) = Am(1) and N'(1) = Am'(1) for N = B (t0 + t1 q^-1); with g = Am(1) / B(1),
-        # t1 = (Am'(1) - B'(1) g) g / Am(1) and t0 = g - t1
-        bd = 0.0
-        for j in range(nb):
-            w = nk + j  # d/dx of x^(nk+j) at x = 1
-            if w == 1:
-                bd += bc[nk + j]
-            else:
-                bd += w * bc[nk + j]
-                mul += 1
-        add += nb - 1
-        t1 = (params[P_AMD] - bd * t0) * t0 * params[P_IAM1]
-        t0 = t0 - t1
-        mul += 3
-        add += 2
-    # bound on every solved coefficient, t0 and t1 (also catches inf and NaN)
-    cmax = params[P_COEF_MAX]
-    for i in range(m):
-        if not abs(x[i]) <= cmax:
-            reason |= R_BOUND
-    if not abs(t0) <= cmax:
-        reason |= R_BOUND
-    cmp += m + 1
-    if layout[L_RAMP]:
-        if not abs(t1) <= cmax:
-            reason |= R_BOUND
-        cmp += 1
-    if layout[L_CHECK_R]:  # Schur-Cohn: roots of R' inside the unit circle
-        c[:] = rp
-        for j in range(n_b - 1, 0, -1):
-            if not abs(c[j]) < abs(c[0]):
-                reason |= R_UNSTABLE
-            cmp += 1
-            if j > 1:
-                for i in range(j):
-                    tmp[i] = c[0] * c[i] - c[j] * c[j - i]
-                for i in range(j):
-                    c[i] = tmp[i]
-                mul += 2 * j
-                add += j
-    des[0] = t0
-    n_r = layout[L_NR]
-    if integ:  # R = (1 - q^-1) R'
-        for i in range(1, n_b):
-            des[i] = rp[i] - rp[i - 1]
-        des[n_b] = -rp[n_b - 1]
-        add += n_b - 1
-    else:
-        for i in range(1, n_b):
-            des[i] = rp[i]
-    for i in range(n_a):
-        des[1 + n_r + i] = x[nb - 1 + i]
-    des[1 + n_r + n_a] = t1
-    ops[OP_MUL] += mul
-    ops[OP_ADD] += add
-    ops[OP_DIV] += div
-    ops[OP_CMP] += cmp
-    return reason
-
-
-@njit
-def _stpp_law(layout, params, state, y_k, r_k, ops):
-    """u(k) = (t0 + t1 q^-1) Ao r - S y - (R - 1) u from the stored design and histories."""
-    n = layout[L_NA] + layout[L_INTEGRAL] + layout[L_NK] + layout[L_NB] - 1
-    nao, n_r, n_s = layout[L_NAO], layout[L_NR], layout[L_NS]
-    od, oy, ou, orr = layout[L_OFF_DES], layout[L_OFF_Y], layout[L_OFF_U], layout[L_OFF_R]
-    v = r_k
-    for i in range(1, nao + 1):
-        v += params[P_AC + n + i] * state[orr + i - 1]
-    u = state[od] * v
-    if layout[L_RAMP]:  # (Ao r)(k-1) from the r history, which is one longer
-        w = state[orr]
-        for i in range(1, nao + 1):
-            w += params[P_AC + n + i] * state[orr + i]
-        u += state[od + 1 + n_r + n_s + 1] * w
-        ops[OP_MUL] += nao + 1
-        ops[OP_ADD] += nao + 1
-    u -= state[od + 1 + n_r] * y_k
-    for i in range(1, n_s + 1):
-        u -= state[od + 1 + n_r + i] * state[oy + i - 1]
-    for i in range(1, n_r + 1):
-        u -= state[od + i] * state[ou + i - 1]
-    ops[OP_MUL] += nao + n_s + n_r + 2
-    ops[OP_ADD] += nao + n_s + n_r + 1
-    return u
-
-
-@njit
-def _push(state, off, length, value):
-    for i in range(length - 1, 0, -1):
-        state[off + i] = state[off + i - 1]
-    if length > 0:
-        state[off] = value
-
-
-@njit
-def _stpp_step(theta, layout, params, state, y_k, r_k, u_fallback, ops):
-    """One sample: design from theta, guard, output u(k); updates ``state`` in place.
-
-    ``state[S_CODE]`` gets one of the CODE_* values, ``state[S_REASON]`` the reason bits,
-    ``state[S_ACTIVE]`` 1.0 when the adaptive output was applied and ``state[S_SWITCHED]`` 1.0
-    when that changed in this sample (the engine logs "guard engaged/disengaged").
-    """
-    k = int(state[S_K])
-    state[S_K] = k + 1
-    was_active = state[S_ACTIVE] != 0.0
-    active = was_active
-    u = u_fallback
-    reason = 0
-    if k < layout[L_WARMUP]:
-        code = CODE_WARMUP
-        reason = R_WARMUP
-        active = False
-    else:
-        od = layout[L_OFF_DES]
-        n_des = layout[L_OFF_Y] - od
-        buf = np.empty(n_des + _work_len(layout))
-        des = buf[:n_des]
-        reason = _stpp_design(theta, layout, params, des, buf[n_des:], ops)
-        good, bad = int(state[S_GOOD]), int(state[S_BAD])
-        if reason == 0:
-            state[od:od + des.size] = des
-            state[S_HAVE] = 1.0
-            good, bad = good + 1, 0
-        else:
-            good, bad = 0, bad + 1
-        use_law = False
-        if active:
-            if reason == 0:
-                use_law, code = True, CODE_ADAPTIVE
-            elif bad <= layout[L_MAX_HOLD]:
-                use_law, code = True, CODE_HELD
-            else:
-                active, code = False, CODE_REJECTED
-        elif reason == 0:
-            use_law = good >= layout[L_RELEASE]
-            code = CODE_ADAPTIVE if use_law else CODE_PENDING
-        else:
-            code = CODE_REJECTED
-        if use_law:
-            v = _stpp_law(layout, params, state, y_k, r_k, ops)
-            ops[OP_CMP] += 1
-            if abs(v) <= params[P_U_MAX]:
-                u = v
-                active = True
-            elif layout[L_CLAMP]:
-                # the drive saturates anyway; the clamped u enters the R history, which is the
-                # RST form's anti-windup (the observer Ao sees the input actually applied)
-                u = math.copysign(params[P_U_MAX], v)  # a sign transfer, not a compare
-                active, code = True, CODE_CLAMPED
-            else:
-                active, code, good = False, CODE_SATURATED, 0
-                reason |= R_SATURATED
-        state[S_GOOD] = good
-        state[S_BAD] = bad
-    _push(state, layout[L_OFF_Y], layout[L_NS], y_k)
-    _push(state, layout[L_OFF_U], layout[L_NR], u)
-    _push(state, layout[L_OFF_R], layout[L_NRH], r_k)
-    state[S_ACTIVE] = 1.0 if active else 0.0
-    state[S_SWITCHED] = 1.0 if active != was_active else 0.0
-    state[S_CODE] = code
-    state[S_REASON] = reason
-    return u
-
-
-# ---------------------------------------------------------------- Python side: counts, design
-
-
-def _dims(na: int, nb: int, nk: int, integral: bool) -> tuple[int, int, int, int]:
-    n_a = na + int(integral)
-    n_b = nk + nb - 1
-    return n_a, n_b, n_a + n_b, n_a + n_b - nk
-
-
-def ops_per_step(
-    na: int = 2, nb: int = 2, nk: int = 1, *, integral: bool = True, am_degree: int = 2,
-    check_r_stable: bool = True, ramp_tracking: bool = True, branch: str = "adaptive",
-) -> OpCount:
-    """Closed-form operations of one :func:`_stpp_step`, per branch.
-
-    Parameters
-    ----------
-    na, nb, nk : int
-        Orders of the identified A, B and the input delay.
-    integral : bool
-        Integral action (R contains 1 - q^-1).
-    am_degree : int
-        Degree of Am (2 for a (wn, zeta) spec, else the number of explicit poles); Ao has
-        degree ``deg(Am Ao) - am_degree``.
-    check_r_stable : bool
-        Whether the Schur-Cohn test on R' runs.
-    ramp_tracking : bool
-        T = Ao (t0 + t1 q^-1) with zero ramp error (else T = t0 Ao).
-    branch : str
-        ``"warmup"`` (no design), ``"design"`` (design and checks, fallback output: codes
-        rejected and pending) or ``"adaptive"`` (design, checks, control law and saturation
-        compare: codes adaptive, held and saturated).
-
-    Returns
-    -------
-    OpCount
-    """
-    if branch not in BRANCHES:
-        raise InputError(f"branch: expected one of {', '.join(BRANCHES)}, got {branch!r}")
-    if branch == "warmup":
-        return OpCount()
-    n_a, n_b, n, m = _dims(na, nb, nk, integral)
-    # known part: for each row p = 1..n-1 the terms j in [max(0, p-n_a), min(p-1, nk-1)];
-    # each is an add, and a multiply unless j = 0 (R'_0 = 1)
-    k_add = sum(max(0, min(p - 1, nk - 1) - max(0, p - n_a) + 1) for p in range(1, n))
-    k_mul = sum(max(0, min(p - 1, nk - 1) - max(1, p - n_a) + 1) for p in range(1, n))
-    s1 = m * (m - 1) // 2                      # sum of t, t = 0..m-1
-    s2 = (m - 1) * m * (2 * m - 1) // 6        # sum of t^2
-    mul = k_mul + (s2 + 2 * s1) + (m - 1) + (s1 + m)  # elimination, det, back substitution
-    add = k_add + (s2 + s1) + s1
-    mul += n_a + nb + (n_b - 1) + (n_a - 1) + 3       # norms, powers, conditioning test
-    add += n_a + 2 * (nb - 1) + int(integral) * (na + n_b - 1)
-    cmp = s1 + 3 + m + 1
-    if check_r_stable:
-        d = n_b - 1
-        cmp += d
-        mul += sum(2 * j for j in range(2, d + 1))
-        add += sum(range(2, d + 1))
-    div = m + 1
-    nao = n - 1 - am_degree
-    if ramp_tracking:
-        mul += sum(1 for j in range(nb) if nk + j != 1) + 3
-        add += nb + 1
-        cmp += 1
-    if branch == "adaptive":
-        n_r, n_s = n_b - 1 + int(integral), n_a - 1
-        mul += nao + n_s + n_r + 2
-        add += nao + n_s + n_r + 1
-        cmp += 1
-        if ramp_tracking:
-            mul += nao + 1
-            add += nao + 1
-    return OpCount(mul=mul, add=add, div=div, cmp=cmp)
-
-
-#: Op-count branches of :func:`ops_per_step` and the codes that take each.
-BRANCHES = ("warmup", "design", "adaptive")
-CODE_BRANCH = {"warmup": "warmup", "rejected": "design", "pending": "design",
-               "adaptive": "adaptive", "held": "adaptive", "saturated": "adaptive",
-               "clamped": "adaptive"}
 
 
 def discrete_poles(period_s: float, wn: float, zeta: float) -> np.ndarray:
