@@ -9,6 +9,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -207,3 +208,30 @@ class Reader:
             else:
                 total += self.number(entry, part, full).value
         return total
+
+
+def shipped_profiles(folder: str) -> list[str]:
+    """Names of the profiles shipped in ``firmware_model/<folder>/``, sorted."""
+    return sorted(p.stem for p in _folder(folder).glob("*.toml"))
+
+
+def profile_path(name: str | Path, folder: str, *, caller: str, what: str) -> Path:
+    """Resolve a profile given as a path to a TOML file or as the name of a shipped one.
+
+    Raises
+    ------
+    ProfileError
+        The name is neither a file nor a shipped profile (lists the shipped ones).
+    """
+    path = Path(name)
+    if path.suffix == ".toml" or path.is_file():
+        return path
+    path = _folder(folder) / f"{name}.toml"
+    if not path.is_file():
+        raise ProfileError(f"{caller}: unknown {what} {str(name)!r}; "
+                           f"shipped profiles: {shipped_profiles(folder)}")
+    return path
+
+
+def _folder(folder: str) -> Path:
+    return Path(str(resources.files("firmware_model") / folder))

@@ -7,21 +7,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from fractions import Fraction
-from importlib import resources
 from pathlib import Path
 
-from firmware_model._profile import Number, ProfileError, Reader, format_fraction, read_toml
+from firmware_model._profile import (
+    Number,
+    Reader,
+    format_fraction,
+    profile_path,
+    read_toml,
+    shipped_profiles,
+)
 
 __all__ = ["BackplaneCosts", "available_backplanes", "load_backplane"]
 
 
-def _bus_dir() -> Path:
-    return Path(str(resources.files("firmware_model") / "buses"))
-
-
 def available_backplanes() -> list[str]:
     """Return the names of the shipped bus profiles, sorted."""
-    return sorted(p.stem for p in _bus_dir().glob("*.toml"))
+    return shipped_profiles("buses")
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,12 +87,7 @@ def load_backplane(name: str | Path = "pc-at") -> BackplaneCosts:
         Unknown name, unreadable file, or a missing or malformed field (names the file, the
         field and the problem).
     """
-    path = Path(name)
-    if not (path.suffix == ".toml" or path.is_file()):
-        path = _bus_dir() / f"{name}.toml"
-        if not path.is_file():
-            raise ProfileError(f"load_backplane: unknown bus profile {str(name)!r}; "
-                               f"shipped profiles: {available_backplanes()}")
+    path = profile_path(name, "buses", caller="load_backplane", what="bus profile")
     doc = read_toml(path)
     r = Reader(path)
     r.only_keys(doc, {"bus", "clock", "cost"}, "")

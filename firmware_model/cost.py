@@ -11,13 +11,21 @@ import math
 import re
 from collections.abc import Mapping
 from fractions import Fraction
-from importlib import resources
 from numbers import Integral
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from firmware_model._profile import MARKS, Number, ProfileError, Reader, format_fraction, read_toml
+from firmware_model._profile import (
+    MARKS,
+    Number,
+    ProfileError,
+    Reader,
+    format_fraction,
+    profile_path,
+    read_toml,
+    shipped_profiles,
+)
 from firmware_model.ops import OP_KINDS, OpCount
 
 __all__ = ["ProcessorModel", "ProfileError", "available_processors", "load_processor"]
@@ -28,13 +36,9 @@ _FRAME_KEYS = {"unit", "word_bytes", "header_words", "per_word", "per_frame"}
 _CLOCK_SUFFIX = re.compile(r"^(?P<name>.+?)@(?P<mhz>\d+(?:\.\d+)?)\s*(?:mhz)?$", re.IGNORECASE)
 
 
-def _processor_dir() -> Path:
-    return Path(str(resources.files("firmware_model") / "processors"))
-
-
 def available_processors() -> list[str]:
     """Return the names of the shipped processor profiles, sorted."""
-    return sorted(p.stem for p in _processor_dir().glob("*.toml"))
+    return shipped_profiles("processors")
 
 
 class ProcessorModel:
@@ -240,12 +244,7 @@ def load_processor(name_or_path: str | Path, *, clock_mhz: float | None = None) 
         text, clock = match["name"], suffix_mhz
     else:
         clock = None if clock_mhz is None else _clock_arg(clock_mhz)
-    path = Path(text)
-    if not (path.suffix == ".toml" or path.is_file()):
-        path = _processor_dir() / f"{text}.toml"
-        if not path.is_file():
-            raise ProfileError(f"load_processor: unknown processor profile {text!r}; "
-                               f"shipped profiles: {available_processors()}")
+    path = profile_path(text, "processors", caller="load_processor", what="processor profile")
     return _parse(path, read_toml(path), clock)
 
 
