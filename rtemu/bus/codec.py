@@ -94,17 +94,10 @@ class _Plan:
         self.enc_fn, self.dec_fn = _compile(self)
 
 
-def _compile(plan: _Plan) -> tuple[Any, Any]:
-    # The fast path unrolled into one function per message and direction (the loop over the
-    # signal table, its mode tests and tuple unpacking cost more than the arithmetic). Same
-    # operations in the same order as FrameCodec._fast_encode and the decode loop, so the bits
-    # and the floats are identical; constants travel in the namespace, never as repr().
-    ns: dict[str, Any] = {"struct": struct}
-    enc = ["def enc(signals):", "    try:"]
-    enc += [f"        v{i} = signals[{e[0]!r}]" for i, e in enumerate(plan.enc)]
-    enc += ["    except KeyError:", "        return None"]
-    checks = []
-    terms = []
+def _enc_exprs(plan: _Plan, ns: dict[str, Any]) -> tuple[list[str], list[str]]:
+    # per signal i of plan.enc (value v{i}): its range check and its shifted raw term; the
+    # constants go into ns, never into the source as repr()
+    checks, terms = [], []
     for i, (_, start, mask, lo, hi, mode, a, b) in enumerate(plan.enc):
         ns[f"lo{i}"], ns[f"hi{i}"], ns[f"a{i}"], ns[f"b{i}"] = lo, hi, a, b
         checks.append(f"lo{i} <= v{i} <= hi{i}")
@@ -117,22 +110,42 @@ def _compile(plan: _Plan) -> tuple[Any, Any]:
         else:
             raw = f"int.from_bytes(struct.pack(a{i}, v{i}), 'little')"
         terms.append(f"(({raw}) & {mask}) << {start}")
+    return checks, terms
+
+
+def _dec_expr(plan: _Plan, i: int, ns: dict[str, Any]) -> tuple[list[str], str]:
+    # statements that leave the raw field of signal i of plan.dec in r{i} (sign applied), and
+    # the expression of its physical value
+    _, start, mask, sign, mode, scale, offset, fmt = plan.dec[i]
+    ns[f"s{i}"], ns[f"o{i}"], ns[f"f{i}"] = scale, offset, fmt
+    lines = [f"    r{i} = (word >> {start}) & {mask}"]
+    if mode == _FLOAT:
+        width = 4 if fmt == "<f" else 8
+        return lines, f"struct.unpack(f{i}, r{i}.to_bytes({width}, 'little'))[0] * s{i} + o{i}"
+    if sign:
+        lines += [f"    if r{i} & {sign}:", f"        r{i} -= {sign << 1}"]
+    return lines, f"r{i}" if mode == _IDENTITY else f"r{i} * s{i} + o{i}"
+
+
+def _compile(plan: _Plan) -> tuple[Any, Any]:
+    # The fast path unrolled into one function per message and direction (the loop over the
+    # signal table, its mode tests and tuple unpacking cost more than the arithmetic). Same
+    # operations in the same order as FrameCodec._fast_encode and the decode loop, so the bits
+    # and the floats are identical; constants travel in the namespace, never as repr().
+    ns: dict[str, Any] = {"struct": struct}
+    enc = ["def enc(signals):", "    try:"]
+    enc += [f"        v{i} = signals[{e[0]!r}]" for i, e in enumerate(plan.enc)]
+    enc += ["    except KeyError:", "        return None"]
+    checks, terms = _enc_exprs(plan, ns)
     if checks:
         enc += [f"    if not ({' and '.join(checks)}):", "        return None"]
     enc += [f"    return ({' | '.join(terms) or '0'}).to_bytes({plan.length}, 'little')"]
     dec = ["def dec(data):", f"    if len(data) < {plan.length}:", "        return None",
            f"    word = int.from_bytes(data[:{plan.length}], 'little')"]
     out = []
-    for i, (sname, start, mask, sign, mode, scale, offset, fmt) in enumerate(plan.dec):
-        ns[f"s{i}"], ns[f"o{i}"], ns[f"f{i}"] = scale, offset, fmt
-        dec.append(f"    r{i} = (word >> {start}) & {mask}")
-        if mode == _FLOAT:
-            width = 4 if fmt == "<f" else 8
-            value = f"struct.unpack(f{i}, r{i}.to_bytes({width}, 'little'))[0] * s{i} + o{i}"
-        else:
-            if sign:
-                dec += [f"    if r{i} & {sign}:", f"        r{i} -= {sign << 1}"]
-            value = f"r{i}" if mode == _IDENTITY else f"r{i} * s{i} + o{i}"
+    for i, (sname, *_) in enumerate(plan.dec):
+        lines, value = _dec_expr(plan, i, ns)
+        dec += lines
         out.append(f"{sname!r}: {value}")
     dec.append(f"    return {{{', '.join(out)}}}")
     exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # source generated just above
