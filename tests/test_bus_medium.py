@@ -313,3 +313,39 @@ def test_docstring_examples():
 
     for module in (rtemu.bus.medium, rtemu.bus.codec):
         assert doctest.testmod(module).failed == 0
+
+
+def test_next_ns_tracks_next_completion(medium, rng):
+    # the attribute the engine reads per event equals the method at every step
+    from rtemu.bus.medium import NEVER
+    from rtemu.engine.core import NEVER as ENGINE_NEVER
+
+    assert NEVER == ENGINE_NEVER
+    nodes = [medium.bus(f"n{i}") for i in range(3)]
+    t = 0
+    for _ in range(200):
+        t += int(rng.integers(0, 150 * US))
+        medium.advance(t)
+        assert medium.next_ns == (medium.next_completion_ns() or NEVER)
+        if rng.random() < 0.7:
+            nodes[int(rng.integers(0, 3))].send(_msg(int(rng.integers(1, 0x7FF)),
+                                                     int(rng.integers(0, 9))))
+        assert medium.next_ns == (medium.next_completion_ns() or NEVER)
+
+
+def test_ready_list_names_each_bus_with_frames_once(medium):
+    ready = medium.watch_ready()
+    a, b, c = medium.bus("a"), medium.bus("b"), medium.bus("c")
+    a.send(_msg(0x10))
+    a.send(_msg(0x11))
+    medium.advance(1000 * US)
+    assert ready == [b, c]  # attach order, once each although each got two frames
+    ready.clear()
+    assert b.recv(0) is not None  # b not read dry: not listed again
+    a.send(_msg(0x12))
+    medium.advance(2000 * US)
+    assert ready == []  # both still had frames waiting
+    assert len(_drain(c)) == 3
+    a.send(_msg(0x13))
+    medium.advance(3000 * US)
+    assert ready == [c]  # c was read dry, b was not

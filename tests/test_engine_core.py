@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from rtemu.engine.core import EmptySchedule, Environment
+from rtemu.engine.core import NEVER, EmptySchedule, Environment
 from rtemu.engine.rt import FellBehind, RealtimeEnvironment
 from rtemu.errors import InputError
 
@@ -77,3 +77,47 @@ def test_realtime_strict_raises_when_behind() -> None:
     env.schedule(2_000_000, 0, lambda: None)
     with pytest.raises(FellBehind, match="behind the wall clock"):
         env.run()
+
+
+class _Source:
+    """An event source outside the heap: due at the instants in ``times``, one per firing."""
+
+    def __init__(self, env: Environment, times: list[int], got: list) -> None:
+        self.env, self.times, self.got = env, list(times), got
+        self.next_ns = self.times[0] if self.times else NEVER
+
+    def fire(self) -> None:
+        self.got.append((self.env.now, "src"))
+        self.times.pop(0)
+        self.next_ns = self.times[0] if self.times else NEVER
+
+
+@pytest.mark.parametrize("env_cls", [Environment, RealtimeEnvironment])
+def test_source_fires_in_time_order_and_first_at_a_tie(env_cls) -> None:
+    env = env_cls() if env_cls is Environment else env_cls(factor=1e-6)
+    got = []
+    for time_ns, prio, tag in [(10, 1, "a"), (20, 0, "b"), (40, 9, "c")]:
+        env.schedule(time_ns, prio, lambda tag=tag: got.append((env.now, tag)))
+    src = _Source(env, [5, 10, 20, 30, 40, 50], got)
+    env.run(until=50, source=src, fire=src.fire)
+    assert got == [(5, "src"), (10, "src"), (10, "a"), (20, "src"), (20, "b"), (30, "src"),
+                   (40, "src"), (40, "c")]
+    assert env.now == 50 and src.next_ns == 50  # due at `until`: not fired
+
+
+def test_source_may_become_due_now_from_an_event() -> None:
+    # an event that makes the source due at the current instant: it fires before the events
+    # still waiting at that instant, as a heap entry of priority PRIO_BUS would
+    env = Environment()
+    got = []
+    src = _Source(env, [], got)
+
+    def wake() -> None:
+        got.append((env.now, "wake"))
+        src.times.append(env.now)
+        src.next_ns = env.now
+
+    env.schedule(10, 1, wake)
+    env.schedule(10, 2, lambda: got.append((env.now, "later")))
+    env.run(source=src, fire=src.fire)
+    assert got == [(10, "wake"), (10, "src"), (10, "later")]

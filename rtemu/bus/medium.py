@@ -30,6 +30,9 @@ _MEDIA_LOCK = threading.Lock()
 
 _new_message = can.Message.__new__
 
+#: :attr:`Medium.next_ns` when nothing is queued or in flight (the engine's ``core.NEVER``).
+NEVER = 1 << 62
+
 
 @dataclass(slots=True)
 class Delivery:
@@ -160,12 +163,17 @@ class Medium:
         self._seq = 0
         self._flight: tuple | None = None  # (entry, start_ns, end_ns, failed)
         self._idle_at = 0
+        #: When the frame in flight, or else the next winner, completes (``next_completion_ns``
+        #: as an attribute, :data:`NEVER` when idle), kept current by every send and advance:
+        #: the engine reads it once per event instead of scheduling an event per frame.
+        self.next_ns = NEVER
         self._nodes: list[RtemuBus] = []
         # (identifier, extended, sender) -> ((bus, is_rx), ...): who receives such a frame.
         # Filters and attachments change rarely, frames every few microseconds: the receivers
         # are worked out once per identifier and sender and dropped on any change.
         self._routes: dict[tuple, tuple] = {}
         self._listeners: list[Callable[[Delivery], None]] = []
+        self._ready: list[RtemuBus] | None = None
         self._closers: list[Callable[[], None]] = []
         self._logs: list = []
         self._lock = threading.RLock()
@@ -238,6 +246,18 @@ class Medium:
         """Call ``fn(delivery)`` for every frame that finishes (dropped ones included)."""
         self._listeners.append(fn)
 
+    def watch_ready(self) -> list[RtemuBus]:
+        """Start keeping the list of node buses that have frames waiting; return it.
+
+        A bus is appended when a delivery finds its receive queue empty, so each appears once
+        until its owner has read its queue dry; the owner (the engine) reads and clears the
+        list after each :meth:`advance`. The engine learns whom to wake this way, at the cost of
+        one test per delivery, instead of working it out from a listener per frame.
+        """
+        if self._ready is None:
+            self._ready = []
+        return self._ready
+
     def _add_closer(self, fn: Callable[[], None]) -> None:
         self._closers.append(fn)
 
@@ -265,11 +285,26 @@ class Medium:
             self._seq += 1
             key = self._seq if self._fifo else _arbitration_key(msg)
             heapq.heappush(self._pending, (key, self._seq, copy, bus, self.now_ns, dur, 1))
+            if self._flight is None:
+                self._update_next()
+
+    def _update_next(self) -> None:
+        # next_completion_ns() into next_ns (call with the lock held)
+        flight = self._flight
+        if flight is not None:
+            self.next_ns = flight[2]
+        elif self._pending:
+            idle = self._idle_at
+            now = self.now_ns
+            self.next_ns = (idle if idle > now else now) + self._pending[0][5]
+        else:
+            self.next_ns = NEVER
 
     def _flush_node(self, bus: RtemuBus) -> None:
         with self._lock:
             self._pending = [e for e in self._pending if e[3] is not bus]
             heapq.heapify(self._pending)
+            self._update_next()
 
     def next_completion_ns(self) -> int | None:
         """When the frame in flight, or else the frame that wins the next arbitration, completes
@@ -318,6 +353,7 @@ class Medium:
                 self._finish(flight)
                 finished += 1 if not flight[3] else 0
             self.now_ns = t_ns
+            self._update_next()
         return finished
 
     def _start(self, entry: tuple, start: int) -> tuple:
@@ -350,6 +386,7 @@ class Medium:
             if route is None:
                 route = self._receivers(msg, sender)
             copies, taker = route
+            ready = self._ready
             for bus, is_rx in copies:
                 out = _new_message(can.Message)
                 out.arbitration_id = ident
@@ -364,10 +401,14 @@ class Medium:
                 out.channel = channel
                 out.timestamp = stamp
                 out.is_rx = is_rx
+                if ready is not None and not bus._queue:
+                    ready.append(bus)
                 bus._queue.append(out)
                 if bus._waiting:
                     bus._wake()
             if taker is not None:
+                if ready is not None and not taker._queue:
+                    ready.append(taker)
                 taker._queue.append(msg)
                 if taker._waiting:
                     taker._wake()

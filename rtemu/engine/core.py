@@ -25,6 +25,9 @@ PRIO_LATE = 9
 
 Callback = Callable[[], None]
 
+#: ``next_ns`` of an event source with nothing due (later than any emulated instant).
+NEVER = 1 << 62
+
 
 class EmptySchedule(Exception):
     """Raised by :meth:`Environment.step` when no event is left."""
@@ -79,19 +82,52 @@ class Environment:
         self._now = time_ns
         callback()
 
-    def run(self, until: int | None = None) -> None:
+    def run(self, until: int | None = None, source: object | None = None,
+            fire: Callback | None = None) -> None:
         """Run events until the queue is empty or, with ``until``, up to (excluding) that time.
 
         With ``until`` the clock ends at exactly ``until`` even if no event falls there.
+
+        ``source`` is an event source outside the heap: an object whose ``next_ns`` attribute
+        is the instant it is next due (:data:`NEVER` when nothing is), kept current by the
+        source itself; ``fire()`` is called at that instant, ahead of every heap event of the
+        same instant (as if it had priority :data:`PRIO_BUS`). The bus medium is one: it
+        finishes a frame every few microseconds, and reading one attribute per event costs
+        far less than a heap entry per frame.
         """
         if until is not None and until < self._now:
             raise InputError(f"until={until} lies before now={self._now}")
         queue = self._queue
         pop = heapq.heappop
-        # Inlined step(): this loop runs once per event, tens of thousands of times per run.
-        while queue and (until is None or queue[0][0] < until):
-            time_ns, _, _, callback = pop(queue)
-            self._now = time_ns
-            callback()
+        limit = NEVER if until is None else until
+        if source is None:
+            # Inlined step(): this loop runs once per event, tens of thousands of times a run.
+            while queue and queue[0][0] < limit:
+                time_ns, _, _, callback = pop(queue)
+                self._now = time_ns
+                callback()
+        else:
+            while True:
+                due = source.next_ns
+                if queue:
+                    head = queue[0]
+                    if due <= head[0]:  # the source first at a tie (PRIO_BUS is the lowest)
+                        if due >= limit:
+                            break
+                        if due > self._now:
+                            self._now = due
+                        fire()
+                        continue
+                    if head[0] >= limit:
+                        break
+                    pop(queue)
+                    self._now = head[0]
+                    head[3]()
+                elif due < limit:
+                    if due > self._now:
+                        self._now = due
+                    fire()
+                else:
+                    break
         if until is not None:
             self._now = until

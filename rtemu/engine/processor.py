@@ -96,8 +96,6 @@ class Processor:
     on_job : callable, optional
         ``on_job(node, job)`` for every finished job, before its outputs become visible
         (jobs.csv, trace, bringing the medium up to the finish instant).
-    after_job : callable, optional
-        ``after_job()`` once the job's ``on_finish`` ran (the engine schedules the bus).
     """
 
     def __init__(
@@ -110,7 +108,6 @@ class Processor:
         period_ns: int,
         n_cycles: int,
         on_job: Callable[[str, Job], None] | None = None,
-        after_job: Callable[[], None] | None = None,
     ) -> None:
         self.env = env
         self.node = node
@@ -123,7 +120,6 @@ class Processor:
         # busy ns per sampling window, as a list: a numpy scalar += costs ~5x a list's
         self._busy = [0] * (max(int(n_cycles), 1) + 1)
         self._on_job = on_job
-        self._after_job = after_job
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
         # the cost model runs once per distinct count, not once per job.
         self._costs: dict[tuple[int, ...], int] = {}
@@ -182,8 +178,6 @@ class Processor:
         if self._on_job is not None:
             self._on_job(self.node, job)
         job.on_finish(job)
-        if self._after_job is not None:
-            self._after_job()
         self._start_next()
 
     @property

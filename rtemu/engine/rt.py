@@ -7,8 +7,9 @@ seconds per emulated second; ``strict`` raises when the emulator falls behind th
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
-from rtemu.engine.core import EmptySchedule, Environment
+from rtemu.engine.core import NEVER, EmptySchedule, Environment
 from rtemu.errors import InputError, RtemuError
 
 
@@ -55,11 +56,8 @@ class RealtimeEnvironment(Environment):
         """Restart the wall-clock reference at the current emulated time."""
         self._wall0 = time.monotonic_ns() - int(self.now * self._factor)
 
-    def step(self) -> None:
-        """Wait until the next event is due in wall time, then run it like the base class."""
-        due = self.peek()
-        if due is None:
-            raise EmptySchedule()
+    def _pace(self, due: int) -> None:
+        # hold back until ``due`` is reached in wall time (or note how far behind we are)
         target = self._wall0 + int(due * self._factor)
         lag = time.monotonic_ns() - target
         if lag < 0:
@@ -71,15 +69,35 @@ class RealtimeEnvironment(Environment):
                     f"emulation fell {lag / 1e6:.3f} ms behind the wall clock at "
                     f"t={due} ns (strict live mode, slack {self._slack_ns / 1e6:.3f} ms)"
                 )
+
+    def step(self) -> None:
+        """Wait until the next event is due in wall time, then run it like the base class."""
+        due = self.peek()
+        if due is None:
+            raise EmptySchedule()
+        self._pace(due)
         super().step()
 
-    def run(self, until: int | None = None) -> None:
-        """Like :meth:`Environment.run`, but every event goes through the paced :meth:`step`."""
+    def run(self, until: int | None = None, source: object | None = None,
+            fire: Callable[[], None] | None = None) -> None:
+        """Like :meth:`Environment.run`, but every event (and every firing of ``source``) is
+        held back until its wall-clock instant."""
         if until is not None and until < self.now:
             raise InputError(f"until={until} lies before now={self.now}")
+        limit = NEVER if until is None else until
         while True:
             due = self.peek()
-            if due is None or (until is not None and due >= until):
+            due = NEVER if due is None else due
+            src = source.next_ns if source is not None else NEVER
+            if src <= due:
+                if src >= limit:
+                    break
+                self._pace(src)
+                if src > self._now:
+                    self._now = src
+                fire()
+                continue
+            if due >= limit:
                 break
             self.step()
         if until is not None:

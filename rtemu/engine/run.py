@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from rtemu.engine import system
-from rtemu.engine.core import PRIO_BUS, PRIO_SAMPLE, Environment
+from rtemu.engine.core import PRIO_SAMPLE, Environment
 from rtemu.engine.frames import Codec, frame_bytes_of
 from rtemu.engine.monitor import DeadlineMonitor, Miss
 from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
@@ -94,12 +94,12 @@ class Emulation:
             self.medium.log_to(str(self.out / s.bus.log))
         if s.bus.mirror_interface is not None:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
-        self.medium.add_listener(self._on_delivery)
+        self._ready = self.medium.watch_ready()
+        if self.rundir is not None:
+            self.medium.add_listener(self._on_delivery)
         self.plant.observers.append(self._on_voltage)
 
         # --- instrumentation ----------------------------------------------------------
-        self._bus_times: set[int] = set()
-        self._dirty: list[object] = []
         active = s.plant.active_joints
         self.err_sq = np.zeros(6)
         self.err_max = np.zeros(6)
@@ -126,7 +126,7 @@ class Emulation:
             model = system.processor_model(spec)
             proc = Processor(env, spec.name, model, monitor=self.monitor,
                              period_ns=self.period, n_cycles=self.n_cycles,
-                             on_job=self._on_job, after_job=self._kick)
+                             on_job=self._on_job)
             self.processors[spec.name] = proc
             work = None
             if spec.joints:
@@ -162,12 +162,8 @@ class Emulation:
                     system.receive_ids(codec, s, spec.joints, host=False)))
                 node = ControllerNode(spec.name, bus, proc, codec, board=index, **common)
             self.controllers.append(node)
-        # which nodes to poll after a frame with a given identifier was delivered
-        self.route: dict[int, list] = {}
-        nodes = [self.plant, *self.controllers]
-        for node in nodes:
-            for flt in node.bus.filters or []:
-                self.route.setdefault(flt["can_id"], []).append(node)
+        # whom to wake when the medium put frames in a node bus's queue
+        self._node_of = {node.bus: node for node in (self.plant, *self.controllers)}
         self.owner = {j: n.name for n in self.controllers for j in n.joints}
         self._expects = [(j, self.owner[j], f"j{j}") for j in s.plant.active_joints]
 
@@ -188,7 +184,6 @@ class Emulation:
         self.cycles_done = k + 1
         if k + 1 < self.n_cycles:
             env.schedule(t + self.period, PRIO_SAMPLE, self._sample)
-        self._kick()
         if (k + 1) % self.progress_every == 0:
             if self.rundir is not None:
                 self.rundir.flush()  # the logs on disk never lag more than a progress step
@@ -197,39 +192,26 @@ class Emulation:
 
     def _advance_bus(self, t: int) -> None:
         self.medium.advance(t)
-        if self._dirty:
-            dirty, self._dirty = self._dirty, []
-            for node in dirty:
-                node.poll()
+        ready = self._ready
+        if ready:
+            buses = ready[:]
+            ready.clear()
+            node_of = self._node_of
+            for bus in buses:
+                node_of[bus].poll()
 
     def _bus_event(self) -> None:
-        t = self.env._now
-        self._bus_times.discard(t)
-        self._advance_bus(t)
-        self._kick()
-
-    def _kick(self) -> None:
-        nxt = self.medium.next_completion_ns()
-        if nxt is not None and nxt not in self._bus_times:
-            self._bus_times.add(nxt)
-            now = self.env.now
-            self.env.schedule(nxt if nxt > now else now, PRIO_BUS, self._bus_event)
+        # the medium's next completion is due (env.run reads medium.next_ns before each event)
+        self._advance_bus(self.env._now)
 
     # --- observers ----------------------------------------------------------------------
 
     def _on_delivery(self, d) -> None:
-        # Runs for every frame: only wake the receivers and trace it (the medium keeps the
-        # bus statistics itself).
-        ident = d.msg.arbitration_id
-        if not d.dropped:
-            dirty = self._dirty
-            for node in self.route.get(ident, ()):
-                if node not in dirty:
-                    dirty.append(node)
-        if self.rundir is not None:
-            self.rundir.trace.frame_span(
-                self.codec.names_by_id.get(ident, "?"), d.sender, d.start_ns, d.end_ns,
-                d.queued_ns, d.attempts, d.dropped)
+        # With a run directory, every frame goes on the trace's bus track (the medium keeps the
+        # bus statistics itself, and wakes the receivers through its ready list).
+        self.rundir.trace.frame_span(
+            self.codec.names_by_id.get(d.msg.arbitration_id, "?"), d.sender, d.start_ns,
+            d.end_ns, d.queued_ns, d.attempts, d.dropped)
 
     def _on_voltage(self, t_ns: int, joint: int, cycle: int, volts: float, applied: bool) -> None:
         # The voltage frame as the plant received it (the plant decoded its cycle): check it
@@ -241,7 +223,7 @@ class Emulation:
             self.worst_chain[joint] = chain
 
     def _on_job(self, node: str, job: Job) -> None:
-        if self.medium.now_ns != job.finish_ns or self._dirty:
+        if self.medium.now_ns != job.finish_ns or self._ready:
             self._advance_bus(job.finish_ns)
         if self.rundir is not None:
             self.rundir.job(node, job.task, job.cycle, job.joint, job.release_ns, job.start_ns,
@@ -279,7 +261,8 @@ class Emulation:
             sync()  # live pacing: the wall-clock reference starts now, not at set-up
         try:
             self.env.schedule(0, PRIO_SAMPLE, self._sample)
-            self.env.run(until=self.n_cycles * self.period)
+            self.env.run(until=self.n_cycles * self.period, source=self.medium,
+                         fire=self._bus_event)
             self._advance_bus(self.env.now)
             self.monitor.finalize(self.n_cycles * self.period, self._worst_cost,
                                   self._backlogged)
