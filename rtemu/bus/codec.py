@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import struct
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -94,17 +95,22 @@ class _Plan:
         self.enc_fn, self.dec_fn = _compile(self)
 
 
-def _enc_exprs(plan: _Plan, ns: dict[str, Any]) -> tuple[list[str], list[str]]:
+def _enc_exprs(plan: _Plan, ns: dict[str, Any],
+               lean: bool = False) -> tuple[list[str], list[str]]:
     # per signal i of plan.enc (value v{i}): its range check and its shifted raw term; the
-    # constants go into ns, never into the source as repr()
+    # constants go into ns, never into the source as repr(). lean (the positional encoder, which
+    # falls back to encode() on any exception) drops what cannot change an accepted result: an
+    # int offset of 0 (v - 0 is v for an int or a float) and round() of an identity signal (v &
+    # mask is round(v) & mask for an int; a float raises TypeError, so encode() handles it).
     checks, terms = [], []
     for i, (_, start, mask, lo, hi, mode, a, b) in enumerate(plan.enc):
         ns[f"lo{i}"], ns[f"hi{i}"], ns[f"a{i}"], ns[f"b{i}"] = lo, hi, a, b
         checks.append(f"lo{i} <= v{i} <= hi{i}")
         if mode == _LINEAR:
-            raw = f"round((v{i} - a{i}) / b{i})"
+            zero = lean and type(a) is int and a == 0
+            raw = f"round(v{i} / b{i})" if zero else f"round((v{i} - a{i}) / b{i})"
         elif mode == _IDENTITY:
-            raw = f"round(v{i})"
+            raw = f"v{i}" if lean else f"round(v{i})"
         elif mode == _METHOD:
             raw = f"a{i}(v{i})"
         else:
@@ -113,11 +119,24 @@ def _enc_exprs(plan: _Plan, ns: dict[str, Any]) -> tuple[list[str], list[str]]:
     return checks, terms
 
 
-def _dec_expr(plan: _Plan, i: int, ns: dict[str, Any]) -> tuple[list[str], str]:
+def _dec_expr(plan: _Plan, i: int, ns: dict[str, Any],
+              lean: bool = False) -> tuple[list[str], str]:
     # statements that leave the raw field of signal i of plan.dec in r{i} (sign applied), and
-    # the expression of its physical value
+    # the expression of its physical value. lean (the tuple decoder) gives one expression with
+    # the same value, type and bits: the sign by (r ^ sign) - sign, and no "+ offset" for an
+    # offset 0 that cannot change r * scale (scale > 0, so never -0.0; an int 0, or a float
+    # scale, so the type stays)
     _, start, mask, sign, mode, scale, offset, fmt = plan.dec[i]
     ns[f"s{i}"], ns[f"o{i}"], ns[f"f{i}"] = scale, offset, fmt
+    if lean and mode != _FLOAT:
+        raw = f"((word >> {start}) & {mask})"
+        if sign:
+            raw = f"(({raw} ^ {sign}) - {sign})"
+        if mode == _IDENTITY:
+            return [], raw
+        keep = not (offset == 0 and scale > 0
+                    and (type(offset) is int or type(scale) is float))
+        return [], f"{raw} * s{i}" + (f" + o{i}" if keep else "")
     lines = [f"    r{i} = (word >> {start}) & {mask}"]
     if mode == _FLOAT:
         width = 4 if fmt == "<f" else 8
@@ -134,7 +153,7 @@ def _compile(plan: _Plan) -> tuple[Any, Any]:
     # and the floats are identical; constants travel in the namespace, never as repr().
     ns: dict[str, Any] = {"struct": struct}
     enc = ["def enc(signals):", "    try:"]
-    enc += [f"        v{i} = signals[{e[0]!r}]" for i, e in enumerate(plan.enc)]
+    enc += [f"        v{i} = signals[{e[0]!r}]" for i, e in enumerate(plan.enc)] or ["        pass"]
     enc += ["    except KeyError:", "        return None"]
     checks, terms = _enc_exprs(plan, ns)
     if checks:
@@ -150,6 +169,59 @@ def _compile(plan: _Plan) -> tuple[Any, Any]:
     dec.append(f"    return {{{', '.join(out)}}}")
     exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # source generated just above
     return ns["enc"], ns["dec"]
+
+
+def _compile_encoder(plan: _Plan, order: list[int], slow: Any, fast: bool) -> Any:
+    # fn(*values) -> can.Message for FrameCodec.encoder: the parameters are the v{i} of
+    # _enc_exprs in the caller's order, so the arithmetic is encode()'s own, and the Message is
+    # built in the same call. Any failure (out of range, NaN, a choice name, a type the
+    # arithmetic rejects) returns slow(name, dict), i.e. encode() itself, so the result or the
+    # exception is encode()'s; slow is called outside the except block so its exception carries
+    # no unrelated __context__. Without a fast path (fast False) fn only calls encode().
+    names = tuple(plan.message.signals[i].name for i in order)
+    ns: dict[str, Any] = {"struct": struct, "new": _new_message, "Message": can.Message,
+                          "slow": slow, "name": plan.message.name, "names": names,
+                          "fid": plan.frame_id, "ext": plan.ext, "dlc": plan.dlc, "fd": plan.fd}
+    params = ", ".join(f"v{i}" for i in order)
+    values = f"({params},)" if order else "()"
+    src = [f"def enc({params}):"]
+    if fast:
+        checks, terms = _enc_exprs(plan, ns, lean=True)
+        src += ["    data = None", "    try:",
+                f"        if {' and '.join(checks) or 'True'}:",
+                f"            data = bytearray(({' | '.join(terms) or '0'})"
+                f".to_bytes({plan.length}, 'little'))",
+                "    except Exception:", "        pass",
+                "    if data is not None:", "        msg = new(Message)"]
+        src += [f"        msg.{attr} = {value}" for attr, value in (
+            ("timestamp", "0.0"), ("arbitration_id", "fid"), ("is_extended_id", "ext"),
+            ("is_remote_frame", "False"), ("is_error_frame", "False"), ("channel", "None"),
+            ("dlc", "dlc"), ("data", "data"), ("is_fd", "fd"), ("is_rx", "False"),
+            ("bitrate_switch", "fd"), ("error_state_indicator", "False"))]
+        src += ["        return msg"]
+    src += [f"    return slow(name, dict(zip(names, {values})))"]
+    exec("\n".join(src), ns)  # source generated just above
+    return ns["enc"]
+
+
+def _compile_tuple_decoder(plan: _Plan, picks: list[int]) -> Any:
+    # fn(data) -> tuple of the plan.dec signals picked, with dec_fn's arithmetic for each (only
+    # the picked ones are computed). Every field lies inside the message (cantools' strict load
+    # checks it), so a longer payload needs no slice: the bits above the message are never read.
+    ns: dict[str, Any] = {"struct": struct}
+    fits = all(d[1] + d[2].bit_length() <= 8 * plan.length for d in plan.dec)
+    payload = "data" if fits else f"data[:{plan.length}]"
+    src = ["def dec(data):", f"    if len(data) < {plan.length}:", "        return None",
+           f"    word = int.from_bytes({payload}, 'little')"]
+    exprs = {}
+    for i in picks:
+        if i not in exprs:
+            lines, exprs[i] = _dec_expr(plan, i, ns, lean=True)
+            src += lines
+    out = ", ".join(exprs[i] for i in picks)
+    src.append(f"    return ({out},)" if picks else "    return ()")
+    exec("\n".join(src), ns)  # source generated just above
+    return ns["dec"]
 
 
 class FrameCodec:
@@ -225,6 +297,54 @@ class FrameCodec:
         msg.error_state_indicator = False
         return msg
 
+    def encoder(self, name: str, signals: Sequence[str]) -> Callable[..., can.Message]:
+        """``fn(*values) -> can.Message``: :meth:`encode` of message ``name`` with the physical
+        values of ``signals`` given positionally, in that order.
+
+        ``fn(*values)`` returns a Message equal in every attribute to
+        ``encode(name, dict(zip(signals, values)))`` and raises exactly what that raises; it
+        saves the dict and the dispatch (the fast path is generated for the given order).
+
+        Parameters
+        ----------
+        name : str
+            A message of the database.
+        signals : sequence of str
+            Every signal of the message, each once, in the order ``fn`` takes them (of a
+            multiplexed message: the signals of one multiplexer value, which cantools checks).
+
+        Raises
+        ------
+        DbcError
+            If ``name`` is not in the database, or ``signals`` misses, repeats or adds a name.
+
+        Examples
+        --------
+        >>> codec = FrameCodec()
+        >>> volt = codec.encoder("VOLT_J1", ("dac", "cycle"))
+        >>> bytes(volt(1.5, 7)) == bytes(codec.encode("VOLT_J1", {"dac": 1.5, "cycle": 7}))
+        True
+        """
+        plan = self._plan(name)
+        expected = [s.name for s in plan.message.signals]
+        given = [signals] if isinstance(signals, str) else list(signals)
+        # a multiplexed message is encoded from the signals of one multiplexer value only
+        # (cantools refuses the others), so its encoder takes those and cantools checks them
+        muxed = any(s.is_multiplexer or s.multiplexer_ids for s in plan.message.signals)
+        problems = [
+            (label, names) for label, names in (
+                ("missing", [] if muxed else [n for n in expected if n not in given]),
+                ("unknown", [n for n in given if n not in expected]),
+                ("repeated", sorted({n for n in given if given.count(n) > 1}, key=str)))
+            if names]
+        if problems or isinstance(signals, str):
+            detail = "; ".join(f"{label} {names}" for label, names in problems)
+            raise DbcError(f"signals: an encoder of {name} takes each of its signals {expected} "
+                           f"once, as a sequence of names; given {signals!r}"
+                           + (f" ({detail})" if detail else ""))
+        order = [expected.index(n) for n in given]
+        return _compile_encoder(plan, order, self.encode, self.fast and plan.enc is not None)
+
     @staticmethod
     def _fast_encode(plan: _Plan, signals: dict[str, float]) -> bytes:
         word = 0
@@ -272,6 +392,61 @@ class FrameCodec:
         plan = self._plan(name)
         return plan.dec_fn if self.fast else None
 
+    def tuple_decoder(self, name: str,
+                      signals: Sequence[str]) -> Callable[[bytes | bytearray], tuple | None]:
+        """``fn(data) -> tuple | None``: the physical values of ``signals`` of message ``name``
+        decoded from a payload, in the given order.
+
+        Each value is the very one (same type, same bits) :meth:`decode` gives for that signal;
+        only the signals asked for are computed. ``fn`` returns None when ``data`` is shorter
+        than the message (then :meth:`decode` says why). Messages without a fast path go
+        through cantools, as in :meth:`decode`.
+
+        Parameters
+        ----------
+        name : str
+            A message of the database.
+        signals : sequence of str
+            Any of its signals, in the order of the tuple (a name may repeat).
+
+        Raises
+        ------
+        DbcError
+            If ``name`` is not in the database or a name in ``signals`` is not one of its
+            signals.
+
+        Examples
+        --------
+        >>> codec = FrameCodec()
+        >>> volt = codec.tuple_decoder("VOLT_J1", ("cycle", "dac"))
+        >>> volt(codec.encode("VOLT_J1", {"dac": 1.5, "cycle": 7}).data)
+        (7, 1.5)
+        """
+        plan = self._plan(name)
+        expected = [s.name for s in plan.message.signals]
+        given = [signals] if isinstance(signals, str) else list(signals)
+        unknown = [n for n in given if n not in expected]
+        if unknown or isinstance(signals, str):
+            raise DbcError(f"signals: {name} has the signals {expected}; given {signals!r}"
+                           + (f" (unknown {unknown})" if unknown else "")
+                           + (", a sequence of names was expected" if isinstance(signals, str)
+                              else ""))
+        if self.fast and plan.dec is not None:
+            return _compile_tuple_decoder(plan, [expected.index(n) for n in given])
+        length, slow, keys = plan.length, self._cantools_decode, tuple(given)
+
+        def dec(data: bytes | bytearray) -> tuple | None:
+            if len(data) < length:
+                return None
+            values = slow(plan, data)
+            try:
+                return tuple(values[k] for k in keys)
+            except KeyError:  # a multiplexed signal the multiplexer value leaves out
+                raise DbcError(f"data: this {name} frame carries the signals {list(values)}, "
+                               f"not all of {list(keys)}") from None
+
+        return dec
+
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
         """Return the message name and its physical signal values (choices not applied).
 
@@ -289,9 +464,13 @@ class FrameCodec:
             values = plan.dec_fn(msg.data)  # None: payload shorter than the message
             if values is not None:
                 return plan.message.name, values
+        return plan.message.name, self._cantools_decode(plan, msg.data)
+
+    @staticmethod
+    def _cantools_decode(plan: _Plan, data: bytes | bytearray) -> dict[str, float]:
         try:
-            values = plan.message.decode(bytes(msg.data), decode_choices=False, scaling=True)
+            values = plan.message.decode(bytes(data), decode_choices=False, scaling=True)
         except Exception as exc:
-            raise DbcError(f"msg: cannot decode 0x{msg.arbitration_id:X} as "
+            raise DbcError(f"msg: cannot decode 0x{plan.frame_id:X} as "
                            f"{plan.message.name}: {exc}") from exc
-        return plan.message.name, dict(values)
+        return dict(values)
