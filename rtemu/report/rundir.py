@@ -1,8 +1,9 @@
 """The run directory: summary.json, misses.jsonl, jobs.csv and trace.json, written as the run goes.
 
-Every writer flushes as it goes; ``summary.json`` is written with ``complete: false`` at the
-start and rewritten at the end, so an interrupted run still leaves parseable files. frames.log
-is written by the bus's log writer (:mod:`rtemu.bus`), not here.
+jobs.csv and trace.json capture each record as integers and format them in bulk at
+:meth:`RunDirectory.flush`, at close and every few thousand records; ``summary.json`` is written
+with ``complete: false`` at the start and rewritten at the end, so an interrupted run still
+leaves parseable files. frames.log is written by the bus's log writer (:mod:`rtemu.bus`).
 """
 
 from __future__ import annotations
@@ -12,11 +13,16 @@ import os
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 JOBS_HEADER = "cycle,node,task,joint,release_ns,start_ns,finish_ns,mul,add,div,cost_ns"
 SUMMARY = "summary.json"
 MISSES = "misses.jsonl"
 JOBS = "jobs.csv"
 TRACE = "trace.json"
+
+#: captured values a writer holds before it formats them (bounds its memory between flushes)
+BUFFER_VALUES = 32_768
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -30,98 +36,163 @@ def write_json_atomic(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
+#: values per captured trace row: template (or literal), start, end, then up to 5 arguments
+_TRACE_WIDTH = 8
+#: values per captured jobs.csv row: template, cycle, release, start, finish, mul, add, div, cost
+_JOBS_WIDTH = 9
+
+
+def _us_fields(rows: np.ndarray, fast: np.ndarray) -> np.ndarray:
+    # trace rows carry start and end; the event has start and duration, both in microseconds
+    from rtemu.report._format import SAFE_US3
+
+    rows[fast, 2] -= rows[fast, 1]
+    return fast & ((np.abs(rows[:, 1]) >= SAFE_US3) | (np.abs(rows[:, 2]) >= SAFE_US3))
+
+
 class TraceWriter:
     """Chrome trace event format (JSON array form), one track per processor and one for the bus.
 
     Complete events (``ph: X``) for jobs and frames, instant events (``ph: i``) for deadline
-    misses; timestamps in microseconds with nanosecond decimals. The array is closed by
-    :meth:`close`; if the process dies first, Perfetto and chrome://tracing still load the
-    file (the format allows the closing bracket to be missing).
+    misses; timestamps in microseconds with nanosecond decimals. Events are kept in call
+    order as rows of integers (a template per track and name) and formatted in bulk by
+    :meth:`flush`, :meth:`close` and whenever :data:`BUFFER_VALUES` values are held. The array
+    is closed by :meth:`close`; if the process dies first, Perfetto and chrome://tracing still
+    load the file (the format allows the closing bracket to be missing).
     """
 
     def __init__(self, path: Path, tracks: list[str]) -> None:
-        self._f = open(path, "w", encoding="utf-8")
-        self._f.write("[\n")
-        self._first = True
-        self._heads: dict[tuple[str, str], str] = {}
-        # durations repeat (a frame type's time, a job's cost): each is formatted once
-        self._durs: dict[int, str] = {}
-        self._senders: dict[str, str] = {}
+        from rtemu.report._format import Templates
+
+        self._f = open(path, "wb")
         self.tid = {name: i + 1 for i, name in enumerate(tracks)}
-        self._meta("process_name", 0, {"name": "rtemu"})
+        meta = [self._meta("process_name", 0, {"name": "rtemu"})]
         for name, tid in self.tid.items():
-            self._meta("thread_name", tid, {"name": name})
-            self._meta("thread_sort_index", tid, {"sort_index": tid})
+            meta.append(self._meta("thread_name", tid, {"name": name}))
+            meta.append(self._meta("thread_sort_index", tid, {"sort_index": tid}))
+        self._f.write(("[\n" + ",\n".join(meta)).encode("utf-8"))
+        self._templates = Templates(_TRACE_WIDTH)
+        self._heads: dict[tuple[str, str], str] = {}
+        self._frames: dict[tuple, int] = {}
+        self._jobs: dict[tuple[str, str], int] = {}
+        # per template, what the Python path needs: (head, sender part, dropped part)
+        self._texts: list[tuple[str, str | None, str | None]] = []
+        self._rows: list = []
+        self._literals: list[str] = []
 
-    def _emit(self, text: str) -> None:
-        if self._first:
-            self._first = False
-            self._f.write(text)
-        else:
-            self._f.write(",\n" + text)
+    @staticmethod
+    def _meta(name: str, tid: int, args: dict) -> str:
+        return json.dumps({"name": name, "ph": "M", "pid": 1, "tid": tid, "args": args})
 
-    def _meta(self, name: str, tid: int, args: dict) -> None:
-        self._emit(json.dumps({"name": name, "ph": "M", "pid": 1, "tid": tid, "args": args}))
-
-    def span(self, track: str, name: str, start_ns: int, end_ns: int, args_json: str) -> None:
-        """A complete event on ``track``; ``args_json`` is a ready JSON object text."""
-        # called for every job and frame: the constant head of the event is built once
+    def _head(self, track: str, name: str) -> str:
         head = self._heads.get((track, name))
         if head is None:
             head = self._heads[(track, name)] = (
                 f',\n{{"name":{json.dumps(name)},"ph":"X","pid":1,"tid":{self.tid[track]},"ts":')
-        self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{(end_ns - start_ns) / 1000:.3f},'
-                      f'"args":{args_json}}}')
-
-    def _head(self, track: str, name: str) -> str:
-        head = self._heads[(track, name)] = (
-            f',\n{{"name":{json.dumps(name)},"ph":"X","pid":1,"tid":{self.tid[track]},"ts":')
         return head
 
-    def _dur(self, dur_ns: int) -> str:
-        text = self._durs[dur_ns] = f"{dur_ns / 1000:.3f}"
-        return text
+    def _literal(self, text: str) -> None:
+        rows = self._rows
+        rows += (-1 - len(self._literals), 0, 0, 0, 0, 0, 0, 0)
+        self._literals.append(text)
+        if len(rows) >= BUFFER_VALUES:
+            self._drain()
+
+    def span(self, track: str, name: str, start_ns: int, end_ns: int, args_json: str) -> None:
+        """A complete event on ``track``; ``args_json`` is a ready JSON object text."""
+        self._literal(f'{self._head(track, name)}{start_ns / 1000:.3f},'
+                      f'"dur":{(end_ns - start_ns) / 1000:.3f},"args":{args_json}}}')
+
+    def _frame_template(self, name: str, sender: str, dropped: bool) -> int:
+        from rtemu.report._format import OP_INT, OP_US3
+
+        head = self._head("bus", name)
+        pre = f',"args":{{"sender":"{sender}","queued_ns":'
+        post = f',"dropped":{"true" if dropped else "false"}}}}}'
+        t = self._templates.add([head, (OP_US3, 1), ',"dur":', (OP_US3, 2), pre, (OP_INT, 3),
+                                 ',"attempts":', (OP_INT, 4), post])
+        self._texts.append((head, pre, post))
+        self._frames[(name, sender, dropped)] = t
+        return t
 
     def frame_span(self, name: str, sender: str, start_ns: int, end_ns: int, queued_ns: int,
                    attempts: int, dropped: bool) -> None:
         """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
-        ``queued_ns``, ``attempts`` and ``dropped``, in one formatting step."""
-        head = self._heads.get(("bus", name)) or self._head("bus", name)
-        dur = end_ns - start_ns
-        dur_text = self._durs.get(dur) or self._dur(dur)
-        pre = self._senders.get(sender)
-        if pre is None:
-            pre = self._senders[sender] = f'"args":{{"sender":"{sender}","queued_ns":'
-        self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{dur_text},{pre}{queued_ns},'
-                      f'"attempts":{attempts},"dropped":{"true" if dropped else "false"}}}}}')
+        ``queued_ns``, ``attempts`` and ``dropped`` (integers but ``dropped``)."""
+        # the hot path: one dict look-up and one list extend per frame, formatting comes later
+        t = self._frames.get((name, sender, dropped))
+        if t is None:
+            t = self._frame_template(name, sender, dropped)
+        rows = self._rows
+        rows += (t, start_ns, end_ns, queued_ns, attempts, 0, 0, 0)
+        if len(rows) >= BUFFER_VALUES:
+            self._drain()
+
+    def _job_template(self, track: str, task: str) -> int:
+        from rtemu.report._format import OP_INT, OP_US3
+
+        head = self._head(track, task)
+        t = self._templates.add([
+            head, (OP_US3, 1), ',"dur":', (OP_US3, 2), ',"args":{"cycle":', (OP_INT, 3),
+            ',"release_ns":', (OP_INT, 4), ',"mul":', (OP_INT, 5), ',"add":', (OP_INT, 6),
+            ',"div":', (OP_INT, 7), "}}"])
+        self._texts.append((head, None, None))
+        self._jobs[(track, task)] = t
+        return t
 
     def job_span(self, track: str, task: str, start_ns: int, end_ns: int, cycle: int,
                  release_ns: int, ops: tuple[int, ...]) -> None:
         """A job on its processor's track: what :meth:`span` writes with the args ``cycle``,
-        ``release_ns`` and the ``mul``, ``add``, ``div`` counts, in one formatting step."""
-        head = self._heads.get((track, task)) or self._head(track, task)
-        dur = end_ns - start_ns
-        dur_text = self._durs.get(dur) or self._dur(dur)
-        self._f.write(f'{head}{start_ns / 1000:.3f},"dur":{dur_text},"args":{{"cycle":{cycle},'
-                      f'"release_ns":{release_ns},"mul":{ops[0]},"add":{ops[1]},'
-                      f'"div":{ops[2]}}}}}')
+        ``release_ns`` and the ``mul``, ``add``, ``div`` counts (integers)."""
+        t = self._jobs.get((track, task))
+        if t is None:
+            t = self._job_template(track, task)
+        rows = self._rows
+        rows += (t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
+        if len(rows) >= BUFFER_VALUES:
+            self._drain()
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
         """An instant event (a deadline miss) on ``track``."""
-        self._emit(json.dumps({
+        self._literal(",\n" + json.dumps({
             "name": name, "ph": "i", "s": "t", "pid": 1, "tid": self.tid[track],
             "ts": round(t_ns / 1000, 3), "args": args,
         }, separators=(",", ":")))
 
+    def _py_row(self, t: int, v: list) -> str:
+        # the per-record formatting, for values the compiled path does not take
+        head, pre, post = self._texts[t]
+        times = f'{head}{v[1] / 1000:.3f},"dur":{(v[2] - v[1]) / 1000:.3f}'
+        if pre is not None:
+            return f'{times}{pre}{v[3]},"attempts":{v[4]}{post}'
+        return (f'{times},"args":{{"cycle":{v[3]},"release_ns":{v[4]},"mul":{v[5]},'
+                f'"add":{v[6]},"div":{v[7]}}}}}')
+
+    def _drain(self) -> None:
+        # format what is held and hand it to the file; cleared only once written
+        rows = self._rows
+        if rows:
+            from rtemu.report._format import format_rows
+
+            self._f.write(format_rows(self._templates, rows, self._literals, self._py_row,
+                                      _us_fields))
+            rows.clear()
+            self._literals.clear()
+
     def flush(self) -> None:
-        """Push buffered events to the file."""
-        self._f.flush()
+        """Format the events held and push them to the file."""
+        if not self._f.closed:
+            self._drain()
+            self._f.flush()
 
     def close(self) -> None:
-        """Close the JSON array and the file."""
+        """Write the events held, close the JSON array and the file."""
         if not self._f.closed:
-            self._f.write("\n]\n")
-            self._f.close()
+            try:
+                self._drain()
+                self._f.write(b"\n]\n")
+            finally:
+                self._f.close()
 
 
 class RunDirectory:
@@ -136,11 +207,17 @@ class RunDirectory:
     """
 
     def __init__(self, out: Path, *, tracks: list[str]) -> None:
+        from rtemu.report._format import Templates
+
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self._misses = open(self.out / MISSES, "w", encoding="utf-8")
-        self._jobs = open(self.out / JOBS, "w", encoding="utf-8", newline="")
-        self._jobs.write(JOBS_HEADER + "\n")
+        self._jobs = open(self.out / JOBS, "wb")
+        self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
+        self._job_templates = Templates(_JOBS_WIDTH)
+        self._job_ids: dict[tuple, int] = {}
+        self._job_mids: list[str] = []
+        self._job_rows: list = []
         self.trace = TraceWriter(self.out / TRACE, tracks)
         self._closed = False
 
@@ -152,28 +229,64 @@ class RunDirectory:
         """Append one deadline-miss record to misses.jsonl."""
         self._misses.write(json.dumps(record, separators=(", ", ": ")) + "\n")
 
+    def _job_template(self, node: str, task: str, joint: int | None) -> int:
+        from rtemu.report._format import OP_INT
+
+        mid = f",{node},{task},{'' if joint is None else joint},"
+        parts: list = [(OP_INT, 1), mid]
+        for col in range(2, 9):
+            parts += [(OP_INT, col), "," if col < 8 else "\n"]
+        t = self._job_templates.add(parts)
+        self._job_mids.append(mid)
+        self._job_ids[(node, task, joint)] = t
+        return t
+
     def job(self, node: str, task: str, cycle: int, joint: int | None, release_ns: int,
             start_ns: int, finish_ns: int, ops: tuple[int, ...], cost_ns: int) -> None:
-        """Append one job to jobs.csv."""
-        self._jobs.write(
-            f"{cycle},{node},{task},{'' if joint is None else joint},{release_ns},{start_ns},"
-            f"{finish_ns},{ops[0]},{ops[1]},{ops[2]},{cost_ns}\n"
-        )
+        """Append one job to jobs.csv (integers but ``node``, ``task``)."""
+        t = self._job_ids.get((node, task, joint))
+        if t is None:
+            t = self._job_template(node, task, joint)
+        rows = self._job_rows
+        rows += (t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns)
+        if len(rows) >= BUFFER_VALUES:
+            self._drain_jobs()
+
+    def _job_py_row(self, t: int, v: list) -> str:
+        return f"{v[1]}{self._job_mids[t]}{v[2]},{v[3]},{v[4]},{v[5]},{v[6]},{v[7]},{v[8]}\n"
+
+    def _drain_jobs(self) -> None:
+        rows = self._job_rows
+        if rows:
+            from rtemu.report._format import format_rows
+
+            self._jobs.write(format_rows(self._job_templates, rows, [], self._job_py_row))
+            rows.clear()
 
     def flush(self) -> None:
-        """Flush every stream (called at progress ticks and on interruption)."""
+        """Format what the writers hold and flush every stream (called at progress ticks and
+        on interruption): everything recorded so far is then on disk."""
+        if self._closed:
+            return
         self._misses.flush()
+        self._drain_jobs()
         self._jobs.flush()
         self.trace.flush()
 
     def close(self) -> None:
-        """Flush and close everything but the summary (written separately)."""
+        """Write what the writers hold and close everything but the summary (written
+        separately)."""
         if self._closed:
             return
         self._closed = True
-        self._misses.close()
-        self._jobs.close()
-        self.trace.close()
+        try:
+            self._misses.close()
+            try:
+                self._drain_jobs()
+            finally:
+                self._jobs.close()
+        finally:
+            self.trace.close()
 
 
 def read_summary(run_dir: Path) -> dict[str, Any]:
