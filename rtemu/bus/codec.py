@@ -2,7 +2,9 @@
 
 cantools is the definition and the decoder of record; the fast path is derived from the loaded
 cantools database (bit positions, scaling, ranges) for little-endian signals and agrees with it
-(tests/test_bus_codec.py checks both ways with hypothesis).
+(tests/test_bus_codec.py checks both ways with hypothesis). ``encoder``/``tuple_decoder`` give
+positional per-message functions for hot loops, identical to encode/decode
+(tests/test_bus_codec_positional.py).
 """
 
 from __future__ import annotations
@@ -104,8 +106,16 @@ def _enc_exprs(plan: _Plan, ns: dict[str, Any],
     # mask is round(v) & mask for an int; a float raises TypeError, so encode() handles it).
     checks, terms = [], []
     for i, (_, start, mask, lo, hi, mode, a, b) in enumerate(plan.enc):
+        if lean and mode == _IDENTITY:
+            # only an int gets through v & mask, and for an int lo <= v is ceil(lo) <= v (an
+            # int-int comparison, cheaper); an unbounded side needs no test at all
+            lo = None if lo == -math.inf else math.ceil(lo)
+            hi = None if hi == math.inf else math.floor(hi)
         ns[f"lo{i}"], ns[f"hi{i}"], ns[f"a{i}"], ns[f"b{i}"] = lo, hi, a, b
-        checks.append(f"lo{i} <= v{i} <= hi{i}")
+        if lo is not None and hi is not None:
+            checks.append(f"lo{i} <= v{i} <= hi{i}")
+        elif lo is not None or hi is not None:
+            checks.append(f"lo{i} <= v{i}" if hi is None else f"v{i} <= hi{i}")
         if mode == _LINEAR:
             zero = lean and type(a) is int and a == 0
             raw = f"round(v{i} / b{i})" if zero else f"round((v{i} - a{i}) / b{i})"
