@@ -429,8 +429,8 @@ class FrameCodec:
         --------
         >>> codec = FrameCodec()
         >>> volt = codec.tuple_decoder("VOLT_J1", ("cycle", "dac"))
-        >>> volt(codec.encode("VOLT_J1", {"dac": 1.5, "cycle": 7}).data)
-        (7, 1.5)
+        >>> volt(codec.encode("VOLT_J1", {"dac": 1.25, "cycle": 7}).data)
+        (7, 1.25)
         """
         plan = self._plan(name)
         expected = [s.name for s in plan.message.signals]
