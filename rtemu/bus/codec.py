@@ -313,7 +313,10 @@ class FrameCodec:
 
         ``fn(*values)`` returns a Message equal in every attribute to
         ``encode(name, dict(zip(signals, values)))`` and raises exactly what that raises; it
-        saves the dict and the dispatch (the fast path is generated for the given order).
+        saves the dict and the dispatch (the fast path is generated for the given order). Any
+        value the generated path does not take (out of range, NaN, a choice name, a float for
+        an unscaled integer signal) goes to :meth:`encode` itself, correct but slower: pass
+        ints for the unscaled signals in a hot loop.
 
         Parameters
         ----------
