@@ -128,8 +128,16 @@ def _signals_for(message, draw):
 def _outcome(call):
     try:
         return "ok", call()
-    except Exception as exc:  # compared as (type, message)
-        return "error", type(exc), str(exc)
+    except Exception as exc:  # compared as type, message and chain
+        return "error", _chain(exc)
+
+
+def _chain(exc, depth=6):
+    """The exception and those it was raised from or during, as (type, message) pairs."""
+    if exc is None or depth == 0:
+        return None
+    return (type(exc), str(exc), _chain(exc.__cause__, depth - 1),
+            _chain(exc.__context__, depth - 1))
 
 
 def _same_message(got, expected):
@@ -193,9 +201,11 @@ def test_encoder_raises_what_encode_raises(codecs, case, fast, data):
 ])
 def test_out_of_range_and_non_numeric_values_give_encode_error(codecs, name, values, error):
     codec = codecs[("shipped", True)]
-    got = _outcome(lambda: codec.encoder(name, list(values))(*values.values()))
+    fn = codec.encoder(name, list(values))
+    got = _outcome(lambda: fn(*values.values()))
     expected = _outcome(lambda: codec.encode(name, values))
-    assert expected[:2] == ("error", error)
+    assert expected[0] == "error" and expected[1][0] is error
+    # same type, message and chain: the generated path's own failure is not attached
     assert got == expected
 
 
@@ -259,7 +269,7 @@ def test_tuple_decoder_gives_decode_values_types_and_bits(codecs, case, fast, da
         assert got[0] == "ok", got
         assert [_key(v) for v in got[1]] == [_key(expected[1][1][p]) for p in picks]
     else:  # a multiplexed signal this frame does not carry
-        assert _muxed(message) and got[:2] == ("error", DbcError)
+        assert _muxed(message) and got[0] == "error" and got[1][0] is DbcError
 
 
 def test_tuple_decoder_fast_path_does_not_use_cantools(codecs, monkeypatch):

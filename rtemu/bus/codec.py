@@ -186,7 +186,7 @@ def _compile_encoder(plan: _Plan, order: list[int], slow: Any, fast: bool) -> An
     # _enc_exprs in the caller's order, so the arithmetic is encode()'s own, and the Message is
     # built in the same call. Any failure (out of range, NaN, a choice name, a type the
     # arithmetic rejects) returns slow(name, dict), i.e. encode() itself, so the result or the
-    # exception is encode()'s; slow is called outside the except block so its exception carries
+    # exception is encode()'s; slow is called after the try statement, so its exception carries
     # no unrelated __context__. Without a fast path (fast False) fn only calls encode().
     names = tuple(plan.message.signals[i].name for i in order)
     ns: dict[str, Any] = {"struct": struct, "new": _new_message, "Message": can.Message,
@@ -197,18 +197,16 @@ def _compile_encoder(plan: _Plan, order: list[int], slow: Any, fast: bool) -> An
     src = [f"def enc({params}):"]
     if fast:
         checks, terms = _enc_exprs(plan, ns, lean=True)
-        src += ["    data = None", "    try:",
-                f"        if {' and '.join(checks) or 'True'}:",
+        src += ["    try:", f"        if {' and '.join(checks) or 'True'}:",
                 f"            data = bytearray(({' | '.join(terms) or '0'})"
                 f".to_bytes({plan.length}, 'little'))",
-                "    except Exception:", "        pass",
-                "    if data is not None:", "        msg = new(Message)"]
-        src += [f"        msg.{attr} = {value}" for attr, value in (
+                "            msg = new(Message)"]
+        src += [f"            msg.{attr} = {value}" for attr, value in (
             ("timestamp", "0.0"), ("arbitration_id", "fid"), ("is_extended_id", "ext"),
             ("is_remote_frame", "False"), ("is_error_frame", "False"), ("channel", "None"),
             ("dlc", "dlc"), ("data", "data"), ("is_fd", "fd"), ("is_rx", "False"),
             ("bitrate_switch", "fd"), ("error_state_indicator", "False"))]
-        src += ["        return msg"]
+        src += ["            return msg", "    except Exception:", "        pass"]
     src += [f"    return slow(name, dict(zip(names, {values})))"]
     exec("\n".join(src), ns)  # source generated just above
     return ns["enc"]
