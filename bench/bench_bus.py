@@ -107,7 +107,7 @@ CYCLE = [
 
 
 def bench_positional(codec: FrameCodec, n: int, repeat: int) -> list[tuple[str, list[float]]]:
-    """Per-call microseconds (best of ``repeat`` interleaved runs of ``n`` calls) per frame of
+    """Per-call CPU microseconds (best of ``repeat`` interleaved runs of ``n`` calls) per frame of
     CYCLE: encoder, encode with the dict built per call, cantools through a fast=False codec;
     tuple_decoder, fast_decoder (the dict path of decode), decode, cantools."""
     slow = FrameCodec(fast=False)
@@ -123,7 +123,8 @@ def bench_positional(codec: FrameCodec, n: int, repeat: int) -> list[tuple[str, 
         stmts = [f"enc({args})", f"codec.encode({name!r}, {literal})",
                  f"slow.encode({name!r}, {literal})",
                  "dec(data)", "fdec(data)", "codec.decode(msg)", "slow.decode(msg)"]
-        timers = [timeit.Timer(stmt, globals=ns) for stmt in stmts]
+        # CPU time of this process: the 2 shared cores make wall time jumpy
+        timers = [timeit.Timer(stmt, timer=time.process_time, globals=ns) for stmt in stmts]
         best = [float("inf")] * len(timers)
         for _ in range(repeat):  # interleaved, so a burst of load hits every variant alike
             for i, timer in enumerate(timers):
@@ -133,7 +134,7 @@ def bench_positional(codec: FrameCodec, n: int, repeat: int) -> list[tuple[str, 
 
 
 def print_positional(rows: list[tuple[str, list[float]]], n: int, repeat: int) -> None:
-    print(f"positional codec, us per call (best of {repeat} x {n} calls; ratio = old/new):")
+    print(f"positional codec, CPU us per call (best of {repeat} x {n} calls; ratio = old/new):")
     print(f"{'frame':8s} {'encoder':>8s} {'encode':>8s} {'cantools':>8s} {'enc x':>6s} "
           f"{'cant x':>7s} | {'tuple':>7s} {'dict':>7s} {'decode':>7s} {'cantools':>8s} "
           f"{'dec x':>6s} {'cant x':>7s}")
