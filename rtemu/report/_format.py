@@ -1,32 +1,39 @@
-"""Bulk text formatting for the run-directory writers: records captured as rows of int64 are
+"""Bulk text formatting for the run-directory writers: records captured as integers are
 rendered through per-template programs of constant byte strings and numeric fields.
 
 Writers register a template per constant context (a track and task, an identifier and its
-flags) and capture only integers per record; one compiled call then writes many records.
+flags) and capture only a template number and integers per record; one compiled call then
+writes many records.
 """
 
 from __future__ import annotations
+
+import math
+import struct
 
 import numpy as np
 
 from rtemu._numba import njit
 
-#: program operations (pairs ``op, arg`` in a template's program)
+#: program operations (pairs ``op, arg`` in a template's program; ``arg`` is a field of the
+#: record, counted from 0 after its template number)
 OP_END = 0
 OP_CONST = 1  #: arg: constant index
-OP_INT = 2  #: arg: column; the integer in decimal (``str(int)``)
-OP_US3 = 3  #: arg: column; nanoseconds as microseconds, ``f"{ns / 1000:.3f}"``
-OP_SEC6 = 4  #: arg: column; microseconds as seconds, ``f"{us / 1e6:f}"`` (us >= 0)
-OP_HEX = 5  #: arg: column c; data bytes [row[c], row[c + 1]) upper-cased (hex digits)
+OP_INT = 2  #: the integer in decimal (``str(int)``)
+OP_US3 = 3  #: nanoseconds as microseconds, ``f"{ns / 1000:.3f}"``
+OP_DUR = 4  #: fields arg and arg + 1 are start and end: ``f"{(end - start) / 1000:.3f}"``
+OP_SEC6 = 5  #: microseconds (>= 0) as seconds with 6 decimals
+OP_HEX = 6  #: fields arg, arg + 1 are a range of ``data``, copied upper-cased (hex digits)
+#: how many fields each operation reads from arg on
+_READS = {OP_INT: 1, OP_US3: 1, OP_DUR: 2, OP_SEC6: 1, OP_HEX: 2}
 
-#: integers every operation formats exactly; writers send larger ones down a Python path
-SAFE_INT = 1 << 62
 #: |ns| below this format as microseconds exactly with integer arithmetic (a double holding
-#: ns / 1000 is then within 1.3e-4 of the 3-decimal value, far from a rounding boundary)
+#: ns / 1000 is then within 1.3e-4 of the 3-decimal value, far from a rounding boundary);
+#: a batch holding a larger one takes the Python path
 SAFE_US3 = 1 << 50
+_INT64_MIN = -(1 << 63)
 #: most bytes one numeric field takes (sign, 19 digits, point)
 _FIELD = 24
-
 
 
 @njit
@@ -65,19 +72,31 @@ def _fixed(out, p, v, scale, places):
 
 
 @njit
-def _render(rows, prog, tstart, consts, coff, lits, loff, data, out):
-    """Render every row of ``rows`` into ``out``; return the number of bytes written.
+def _copy(out, p, src, lo, hi):
+    for i in range(lo, hi):
+        out[p] = src[i]
+        p += 1
+    return p
 
-    Column 0 of a row is its template (>= 0) or ``-1 - k`` for literal text ``k``.
+
+@njit
+def _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, data, out):
+    """Render the records in ``vals`` into ``out``; return the bytes written, or -1 when a
+    value is outside what the integer formatting reproduces exactly (nothing is then valid).
+
+    A record is its template number (>= 0) and that template's fields, or ``-1 - k`` for
+    literal text ``k`` followed by ``lit_skip`` ignored values.
     """
     p = 0
-    for r in range(rows.shape[0]):
-        t = rows[r, 0]
+    r = 0
+    n = vals.shape[0]
+    while r < n:
+        t = vals[r]
+        r += 1
         if t < 0:
             k = -1 - t
-            for i in range(loff[k], loff[k + 1]):
-                out[p] = lits[i]
-                p += 1
+            p = _copy(out, p, lits, loff[k], loff[k + 1])
+            r += lit_skip
             continue
         j = tstart[t]
         while True:
@@ -87,20 +106,29 @@ def _render(rows, prog, tstart, consts, coff, lits, loff, data, out):
             if op == OP_END:
                 break
             if op == OP_CONST:
-                for i in range(coff[arg], coff[arg + 1]):
-                    out[p] = consts[i]
-                    p += 1
-            elif op == OP_INT:
-                p = _int(out, p, rows[r, arg])
-            elif op == OP_US3:
-                p = _fixed(out, p, rows[r, arg], 1000, 3)
+                p = _copy(out, p, consts, coff[arg], coff[arg + 1])
+                continue
+            v = vals[r + arg]
+            if op == OP_INT:
+                if v == _INT64_MIN:
+                    return -1
+                p = _int(out, p, v)
+            elif op == OP_US3 or op == OP_DUR:
+                if op == OP_DUR:
+                    if v <= -SAFE_US3 or v >= SAFE_US3:
+                        return -1
+                    v = vals[r + arg + 1] - v
+                if v <= -SAFE_US3 or v >= SAFE_US3:
+                    return -1
+                p = _fixed(out, p, v, 1000, 3)
             elif op == OP_SEC6:
-                p = _fixed(out, p, rows[r, arg], 1000000, 6)
+                p = _fixed(out, p, v, 1000000, 6)
             else:  # OP_HEX
-                for i in range(rows[r, arg], rows[r, arg + 1]):
+                for i in range(v, vals[r + arg + 1]):
                     c = data[i]
                     out[p] = c - 32 if c >= 97 else c  # hex digits: a-f -> A-F
                     p += 1
+        r += nfields[t]
     return p
 
 
@@ -109,20 +137,15 @@ _ZERO_OFF = np.zeros(1, dtype=np.int64)
 
 
 class Templates:
-    """The templates of one output file and their compiled rendering.
+    """The record templates of one output file and their compiled rendering."""
 
-    Parameters
-    ----------
-    width : int
-        Columns per row (column 0 is the template or literal; the rest are the fields).
-    """
-
-    def __init__(self, width: int) -> None:
-        self.width = width
+    def __init__(self) -> None:
         self._consts = bytearray()
         self._coff = [0]
         self._prog: list[int] = []
         self._tstart: list[int] = []
+        #: fields per template (the values that follow its number in a record)
+        self.nfields: list[int] = []
         self._bound: list[int] = []
         self._arrays: tuple | None = None
 
@@ -132,10 +155,10 @@ class Templates:
     def add(self, parts: list) -> int:
         """Register a template; return its number.
 
-        ``parts`` holds ``str`` constants and ``(op, column)`` fields in output order.
+        ``parts`` holds ``str`` constants and ``(op, field)`` pairs in output order.
         """
         self._tstart.append(len(self._prog))
-        bound = 0
+        bound = fields = 0
         for part in parts:
             if isinstance(part, str):
                 raw = part.encode("utf-8")
@@ -146,27 +169,31 @@ class Templates:
                 self._prog += (OP_CONST, len(self._coff) - 2)
                 bound += len(raw)
             else:
-                op, col = part
-                if not (OP_INT <= op <= OP_HEX and 1 <= col < self.width - (op == OP_HEX)):
-                    raise ValueError(f"parts: bad field {part!r} for width {self.width}")
-                self._prog += (op, col)
+                op, field = part
+                if op not in _READS or field < 0:
+                    raise ValueError(f"parts: bad field {part!r}")
+                self._prog += (op, field)
+                fields = max(fields, field + _READS[op])
                 bound += 0 if op == OP_HEX else _FIELD
         self._prog += (OP_END, 0)
+        self.nfields.append(fields)
         self._bound.append(bound)
         self._arrays = None
         return len(self._tstart) - 1
 
-    def render(self, rows: np.ndarray, literals: list[bytes] = (),
-               data: np.ndarray | None = None) -> bytes:
-        """The text of ``rows`` (int64, shape ``(n, width)``), literals by ``-1 - k`` in
-        column 0, hex digits for :data:`OP_HEX` fields from ``data`` (uint8)."""
+    def render(self, vals: np.ndarray, literals: list[bytes] = (),
+               data: np.ndarray | None = None, lit_skip: int = 0) -> bytes | None:
+        """The text of the records in ``vals`` (int64), literal ``k`` for a record ``-1 - k``,
+        hex digits for :data:`OP_HEX` fields from ``data`` (uint8); None when a value is
+        outside the exact integer formatting (format that batch in Python)."""
         if self._arrays is None:
             self._arrays = (np.array(self._prog, dtype=np.int64),
                             np.array(self._tstart, dtype=np.int64),
+                            np.array(self.nfields, dtype=np.int64),
                             np.frombuffer(bytes(self._consts), dtype=np.uint8).copy(),
                             np.array(self._coff, dtype=np.int64),
                             max(self._bound, default=0))
-        prog, tstart, consts, coff, bound = self._arrays
+        prog, tstart, nfields, consts, coff, bound = self._arrays
         if literals:
             lits = np.frombuffer(b"".join(literals), dtype=np.uint8)
             loff = np.zeros(len(literals) + 1, dtype=np.int64)
@@ -175,51 +202,96 @@ class Templates:
             lits, loff = _EMPTY_U8, _ZERO_OFF
         if data is None:
             data = _EMPTY_U8
-        out = np.empty(len(rows) * bound + len(lits) + len(data), dtype=np.uint8)
-        n = _render(np.ascontiguousarray(rows, dtype=np.int64), prog, tstart, consts, coff,
-                    lits, loff, data, out)
-        return out[:n].tobytes()
+        # every record has at least its number: len(vals) bounds the records
+        out = np.empty(len(vals) * bound + len(lits) + len(data), dtype=np.uint8)
+        n = _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, data, out)
+        return None if n < 0 else out[:n].tobytes()
 
 
-def int_rows(flat: list, width: int) -> np.ndarray | None:
-    """Captured values as int64 rows of ``width``, or None when one is not an integer (a float
-    formats differently) or does not fit in int64."""
-    with np.errstate(all="ignore"):  # numpy integers in the sum may wrap: only its type counts
-        try:
-            total = sum(flat)
-        except TypeError:
-            return None
-    if not isinstance(total, (int, np.integer)):
-        return None
+def int_values(flat: list) -> np.ndarray | None:
+    """Captured values as int64, or None when one is not an integer (a float formats
+    differently) or does not fit in int64."""
+    # struct converts faster than numpy from a list, and refuses what is not an integer
     try:
-        rows = np.fromiter(flat, dtype=np.int64, count=len(flat))
-    except (OverflowError, TypeError, ValueError):
+        raw = struct.pack(f"{len(flat)}q", *flat)
+    except (struct.error, TypeError, OverflowError):
         return None
-    return rows.reshape(-1, width)
+    return np.frombuffer(raw, dtype=np.int64)
 
 
-def format_rows(templates: Templates, flat: list, literals: list[str], py_row,
-                prepare=None) -> bytes:
-    """The text of captured rows (``flat``: ``templates.width`` values per row, column 0 the
-    template or ``-1 - k`` for ``literals[k]``).
+def float_values(flat: list) -> np.ndarray | None:
+    """Captured numbers as float64 (what ``"%f"`` formats), or None when one is not a number
+    (None, a string)."""
+    try:
+        raw = struct.pack(f"{len(flat)}d", *flat)
+    except (struct.error, TypeError, OverflowError):
+        return None
+    return np.frombuffer(raw, dtype=np.float64)
 
-    Rows of integers within :data:`SAFE_INT` go through the compiled renderer; any other row
-    is ``py_row(template, values)`` (Python formatting, exact for any value), and so is every
-    row of a batch holding a value that is not an integer. ``prepare(rows, fast)`` may change
-    the fast rows in place and returns a mask of rows it sends to the Python path.
+
+@njit
+def _candump_records(ids, stamps, floor, data, rec):
+    # python-can's stamp rule (the first frame's stamp is the floor of later ones); the
+    # stamp in microseconds where integer rounding equals "%f" (which rounds the double's
+    # exact value: not within 1e-3 us of a half microsecond, end_ns % 1000 == 500), else
+    # the record's number is set to -1 (a line for the Python path); each payload's range
+    # in ``data`` (hex digits separated by commas)
+    d = 0
+    nd = data.shape[0]
+    for i in range(rec.shape[0]):
+        ts = stamps[i]
+        if ts < floor:
+            ts = floor
+        us = ts * 1e6
+        ok = ts >= 0.0 and ts < 1e6 and math.copysign(1.0, ts) > 0.0
+        if ok:
+            ok = abs(us - math.floor(us) - 0.5) > 1e-3
+        rec[i, 0] = ids[i] if ok else -1
+        rec[i, 1] = math.floor(us + 0.5) if ok else 0
+        rec[i, 2] = d
+        while d < nd and data[d] != 44:  # ',': hex digits never hold one
+            d += 1
+        rec[i, 3] = d
+        d += 1
+
+
+def candump_records(ids: list[int], stamps: list, hexes: list[str], floor: float
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Records (template, microseconds, payload range) of held candump lines and the payload
+    digits (``data``); a record whose line Python must format has template -1. None when a
+    stamp is not a number (None)."""
+    vals = float_values(stamps)
+    if vals is None or isinstance(floor, str):
+        return None
+    data = np.frombuffer(",".join(hexes).encode("ascii"), dtype=np.uint8)
+    rec = np.empty((len(hexes), 4), dtype=np.int64)
+    _candump_records(int_values(ids), vals, float(floor), data, rec)
+    return rec, data
+
+
+def format_records(templates: Templates, flat: list, literals: list[str], py_record) -> bytes:
+    """The text of captured records (``flat``: each record its template number and fields,
+    or ``-1 - k`` for ``literals[k]``).
+
+    Integers go through the compiled renderer; a batch holding anything it does not format
+    exactly (a float, a huge value) is formatted record by record with
+    ``py_record(template, fields)`` (Python formatting, exact for any value).
     """
-    w = templates.width
-    rows = int_rows(flat, w)
-    if rows is None:
-        return "".join(literals[-1 - flat[i]] if flat[i] < 0 else py_row(flat[i], flat[i:i + w])
-                       for i in range(0, len(flat), w)).encode("utf-8")
-    record = rows[:, 0] >= 0
-    slow = record & ((rows >= SAFE_INT) | (rows <= -SAFE_INT)).any(axis=1)
-    if prepare is not None:
-        slow |= prepare(rows, record & ~slow)
-    encoded = [text.encode("utf-8") for text in literals]
-    for r in np.flatnonzero(slow).tolist():
-        i = r * w
-        encoded.append(py_row(flat[i], flat[i:i + w]).encode("utf-8"))
-        rows[r, 0] = -len(encoded)
-    return templates.render(rows, encoded)
+    vals = int_values(flat)
+    if vals is not None:
+        text = templates.render(vals, [t.encode("utf-8") for t in literals])
+        if text is not None:
+            return text
+    nfields = templates.nfields
+    parts = []
+    i, n = 0, len(flat)
+    while i < n:
+        t = flat[i]
+        if t < 0:
+            parts.append(literals[-1 - t])
+            i += 1
+        else:
+            k = nfields[t]
+            parts.append(py_record(t, flat[i + 1:i + 1 + k]))
+            i += 1 + k
+    return "".join(parts).encode("utf-8")

@@ -13,8 +13,6 @@ import os
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 JOBS_HEADER = "cycle,node,task,joint,release_ns,start_ns,finish_ns,mul,add,div,cost_ns"
 SUMMARY = "summary.json"
 MISSES = "misses.jsonl"
@@ -36,29 +34,15 @@ def write_json_atomic(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
-#: values per captured trace row: template (or literal), start, end, then up to 5 arguments
-_TRACE_WIDTH = 8
-#: values per captured jobs.csv row: template, cycle, release, start, finish, mul, add, div, cost
-_JOBS_WIDTH = 9
-
-
-def _us_fields(rows: np.ndarray, fast: np.ndarray) -> np.ndarray:
-    # trace rows carry start and end; the event has start and duration, both in microseconds
-    from rtemu.report._format import SAFE_US3
-
-    rows[fast, 2] -= rows[fast, 1]
-    return fast & ((np.abs(rows[:, 1]) >= SAFE_US3) | (np.abs(rows[:, 2]) >= SAFE_US3))
-
-
 class TraceWriter:
     """Chrome trace event format (JSON array form), one track per processor and one for the bus.
 
     Complete events (``ph: X``) for jobs and frames, instant events (``ph: i``) for deadline
     misses; timestamps in microseconds with nanosecond decimals. Events are kept in call
-    order as rows of integers (a template per track and name) and formatted in bulk by
-    :meth:`flush`, :meth:`close` and whenever :data:`BUFFER_VALUES` values are held. The array
-    is closed by :meth:`close`; if the process dies first, Perfetto and chrome://tracing still
-    load the file (the format allows the closing bracket to be missing).
+    order as a template number (one per track and name) and integers, and formatted in bulk
+    by :meth:`flush`, :meth:`close` and whenever :data:`BUFFER_VALUES` values are held. The
+    array is closed by :meth:`close`; if the process dies first, Perfetto and chrome://tracing
+    still load the file (the format allows the closing bracket to be missing).
     """
 
     def __init__(self, path: Path, tracks: list[str]) -> None:
@@ -71,13 +55,15 @@ class TraceWriter:
             meta.append(self._meta("thread_name", tid, {"name": name}))
             meta.append(self._meta("thread_sort_index", tid, {"sort_index": tid}))
         self._f.write(("[\n" + ",\n".join(meta)).encode("utf-8"))
-        self._templates = Templates(_TRACE_WIDTH)
+        self._templates = Templates()
         self._heads: dict[tuple[str, str], str] = {}
-        self._frames: dict[tuple, int] = {}
-        self._jobs: dict[tuple[str, str], int] = {}
-        # per template, what the Python path needs: (head, sender part, dropped part)
+        # template numbers by name, sender and dropped (frames), by track then task (jobs):
+        # nested dicts, cheaper per call than a tuple key
+        self._frames: dict[str, dict[str, dict[bool, int]]] = {}
+        self._jobs: dict[str, dict[str, int]] = {}
+        # per template, what the Python path needs: head, sender part, dropped part
         self._texts: list[tuple[str, str | None, str | None]] = []
-        self._rows: list = []
+        self._values: list = []
         self._literals: list[str] = []
 
     @staticmethod
@@ -92,10 +78,10 @@ class TraceWriter:
         return head
 
     def _literal(self, text: str) -> None:
-        rows = self._rows
-        rows += (-1 - len(self._literals), 0, 0, 0, 0, 0, 0, 0)
+        values = self._values
+        values.append(-1 - len(self._literals))
         self._literals.append(text)
-        if len(rows) >= BUFFER_VALUES:
+        if len(values) >= BUFFER_VALUES:
             self._drain()
 
     def span(self, track: str, name: str, start_ns: int, end_ns: int, args_json: str) -> None:
@@ -104,52 +90,54 @@ class TraceWriter:
                       f'"dur":{(end_ns - start_ns) / 1000:.3f},"args":{args_json}}}')
 
     def _frame_template(self, name: str, sender: str, dropped: bool) -> int:
-        from rtemu.report._format import OP_INT, OP_US3
+        from rtemu.report._format import OP_DUR, OP_INT, OP_US3
 
         head = self._head("bus", name)
         pre = f',"args":{{"sender":"{sender}","queued_ns":'
         post = f',"dropped":{"true" if dropped else "false"}}}}}'
-        t = self._templates.add([head, (OP_US3, 1), ',"dur":', (OP_US3, 2), pre, (OP_INT, 3),
-                                 ',"attempts":', (OP_INT, 4), post])
+        t = self._templates.add([head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), pre, (OP_INT, 2),
+                                 ',"attempts":', (OP_INT, 3), post])
         self._texts.append((head, pre, post))
-        self._frames[(name, sender, dropped)] = t
+        self._frames.setdefault(name, {}).setdefault(sender, {})[dropped] = t
         return t
 
     def frame_span(self, name: str, sender: str, start_ns: int, end_ns: int, queued_ns: int,
                    attempts: int, dropped: bool) -> None:
         """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
-        ``queued_ns``, ``attempts`` and ``dropped`` (integers but ``dropped``)."""
-        # the hot path: one dict look-up and one list extend per frame, formatting comes later
-        t = self._frames.get((name, sender, dropped))
-        if t is None:
+        ``queued_ns``, ``attempts`` and ``dropped`` (integers but ``sender``)."""
+        # the hot path: dict look-ups and one list extend per frame, formatting comes later
+        try:
+            t = self._frames[name][sender][dropped]
+        except KeyError:
             t = self._frame_template(name, sender, dropped)
-        rows = self._rows
-        rows += (t, start_ns, end_ns, queued_ns, attempts, 0, 0, 0)
-        if len(rows) >= BUFFER_VALUES:
+        values = self._values
+        values += (t, start_ns, end_ns, queued_ns, attempts)
+        if len(values) >= BUFFER_VALUES:
             self._drain()
 
     def _job_template(self, track: str, task: str) -> int:
-        from rtemu.report._format import OP_INT, OP_US3
+        from rtemu.report._format import OP_DUR, OP_INT, OP_US3
 
         head = self._head(track, task)
         t = self._templates.add([
-            head, (OP_US3, 1), ',"dur":', (OP_US3, 2), ',"args":{"cycle":', (OP_INT, 3),
-            ',"release_ns":', (OP_INT, 4), ',"mul":', (OP_INT, 5), ',"add":', (OP_INT, 6),
-            ',"div":', (OP_INT, 7), "}}"])
+            head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), ',"args":{"cycle":', (OP_INT, 2),
+            ',"release_ns":', (OP_INT, 3), ',"mul":', (OP_INT, 4), ',"add":', (OP_INT, 5),
+            ',"div":', (OP_INT, 6), "}}"])
         self._texts.append((head, None, None))
-        self._jobs[(track, task)] = t
+        self._jobs.setdefault(track, {})[task] = t
         return t
 
     def job_span(self, track: str, task: str, start_ns: int, end_ns: int, cycle: int,
                  release_ns: int, ops: tuple[int, ...]) -> None:
         """A job on its processor's track: what :meth:`span` writes with the args ``cycle``,
         ``release_ns`` and the ``mul``, ``add``, ``div`` counts (integers)."""
-        t = self._jobs.get((track, task))
-        if t is None:
+        try:
+            t = self._jobs[track][task]
+        except KeyError:
             t = self._job_template(track, task)
-        rows = self._rows
-        rows += (t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
-        if len(rows) >= BUFFER_VALUES:
+        values = self._values
+        values += (t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
+        if len(values) >= BUFFER_VALUES:
             self._drain()
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
@@ -159,24 +147,24 @@ class TraceWriter:
             "ts": round(t_ns / 1000, 3), "args": args,
         }, separators=(",", ":")))
 
-    def _py_row(self, t: int, v: list) -> str:
-        # the per-record formatting, for values the compiled path does not take
+    def _py_record(self, t: int, v: list) -> str:
+        # the per-record formatting, for batches the compiled path does not take
         head, pre, post = self._texts[t]
-        times = f'{head}{v[1] / 1000:.3f},"dur":{(v[2] - v[1]) / 1000:.3f}'
+        times = f'{head}{v[0] / 1000:.3f},"dur":{(v[1] - v[0]) / 1000:.3f}'
         if pre is not None:
-            return f'{times}{pre}{v[3]},"attempts":{v[4]}{post}'
-        return (f'{times},"args":{{"cycle":{v[3]},"release_ns":{v[4]},"mul":{v[5]},'
-                f'"add":{v[6]},"div":{v[7]}}}}}')
+            return f'{times}{pre}{v[2]},"attempts":{v[3]}{post}'
+        return (f'{times},"args":{{"cycle":{v[2]},"release_ns":{v[3]},"mul":{v[4]},'
+                f'"add":{v[5]},"div":{v[6]}}}}}')
 
     def _drain(self) -> None:
         # format what is held and hand it to the file; cleared only once written
-        rows = self._rows
-        if rows:
-            from rtemu.report._format import format_rows
+        values = self._values
+        if values:
+            from rtemu.report._format import format_records
 
-            self._f.write(format_rows(self._templates, rows, self._literals, self._py_row,
-                                      _us_fields))
-            rows.clear()
+            self._f.write(format_records(self._templates, values, self._literals,
+                                         self._py_record))
+            values.clear()
             self._literals.clear()
 
     def flush(self) -> None:
@@ -214,10 +202,10 @@ class RunDirectory:
         self._misses = open(self.out / MISSES, "w", encoding="utf-8")
         self._jobs = open(self.out / JOBS, "wb")
         self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
-        self._job_templates = Templates(_JOBS_WIDTH)
-        self._job_ids: dict[tuple, int] = {}
+        self._job_templates = Templates()
+        self._job_ids: dict[str, dict[str, dict[int | None, int]]] = {}
         self._job_mids: list[str] = []
-        self._job_rows: list = []
+        self._job_values: list = []
         self.trace = TraceWriter(self.out / TRACE, tracks)
         self._closed = False
 
@@ -233,35 +221,37 @@ class RunDirectory:
         from rtemu.report._format import OP_INT
 
         mid = f",{node},{task},{'' if joint is None else joint},"
-        parts: list = [(OP_INT, 1), mid]
-        for col in range(2, 9):
-            parts += [(OP_INT, col), "," if col < 8 else "\n"]
+        parts: list = [(OP_INT, 0), mid]
+        for field in range(1, 8):
+            parts += [(OP_INT, field), "," if field < 7 else "\n"]
         t = self._job_templates.add(parts)
         self._job_mids.append(mid)
-        self._job_ids[(node, task, joint)] = t
+        self._job_ids.setdefault(node, {}).setdefault(task, {})[joint] = t
         return t
 
     def job(self, node: str, task: str, cycle: int, joint: int | None, release_ns: int,
             start_ns: int, finish_ns: int, ops: tuple[int, ...], cost_ns: int) -> None:
         """Append one job to jobs.csv (integers but ``node``, ``task``)."""
-        t = self._job_ids.get((node, task, joint))
-        if t is None:
+        try:
+            t = self._job_ids[node][task][joint]
+        except KeyError:
             t = self._job_template(node, task, joint)
-        rows = self._job_rows
-        rows += (t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns)
-        if len(rows) >= BUFFER_VALUES:
+        values = self._job_values
+        values += (t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns)
+        if len(values) >= BUFFER_VALUES:
             self._drain_jobs()
 
-    def _job_py_row(self, t: int, v: list) -> str:
-        return f"{v[1]}{self._job_mids[t]}{v[2]},{v[3]},{v[4]},{v[5]},{v[6]},{v[7]},{v[8]}\n"
+    def _job_py_record(self, t: int, v: list) -> str:
+        return f"{v[0]}{self._job_mids[t]}{v[1]},{v[2]},{v[3]},{v[4]},{v[5]},{v[6]},{v[7]}\n"
 
     def _drain_jobs(self) -> None:
-        rows = self._job_rows
-        if rows:
-            from rtemu.report._format import format_rows
+        values = self._job_values
+        if values:
+            from rtemu.report._format import format_records
 
-            self._jobs.write(format_rows(self._job_templates, rows, [], self._job_py_row))
-            rows.clear()
+            self._jobs.write(format_records(self._job_templates, values, [],
+                                            self._job_py_record))
+            values.clear()
 
     def flush(self) -> None:
         """Format what the writers hold and flush every stream (called at progress ticks and
