@@ -109,45 +109,63 @@ class Codec:
         self.joint_of_volt_id = {v: j for j, v in self.volt_id.items()}
         self.sp_joint = {f"SP_J{j}": j for j in self.joints}
         # per standard identifier: (name, kind, fast decoder or None); built once, used for
-        # every received frame
+        # every frame that goes through decode()
         self._dec = {m.frame_id: (m.name, self.kind.get(m.name), self.fc.fast_decoder(m.name))
                      for m in self.fc.db.messages if not m.is_extended_frame}
-        # per joint: (name, counter modulus) of its setpoint and voltage frames
-        self._sp = {j: (f"SP_J{j}", self.modulus[f"SP_J{j}"]) for j in self.joints}
-        self._volt = {j: (f"VOLT_J{j}", self.modulus[f"VOLT_J{j}"]) for j in self.joints}
+        # positional encoders of the frames sent every cycle (no dict per frame): per encoder
+        # frame (encoder, counter modulus, [count index per signal or -1 for an unused one])
+        fc = self.fc
+        self._enc_fns = []
+        for name, sigs, base in self._enc:
+            order = ["cycle", *[n for n in base if n != "cycle"]]
+            index = {sig: j - 1 for j, sig in sigs}
+            self._enc_fns.append((fc.encoder(name, order), self.modulus[name],
+                                  [index.get(n, -1) for n in order[1:]]))
+        self._sync = (fc.encoder("SYNC", ["cycle"]), self.modulus["SYNC"])
+        self._sp = {j: (fc.encoder(f"SP_J{j}", ["q_ref", "ff", "cycle"]),
+                        self.modulus[f"SP_J{j}"]) for j in self.joints}
+        self._volt = {j: (fc.encoder(f"VOLT_J{j}", ["dac", "cycle"]),
+                          self.modulus[f"VOLT_J{j}"]) for j in self.joints}
 
     def frame_id(self, name: str) -> int:
         """Identifier of message ``name``."""
         return self.fc.message(name).frame_id
 
+    def decoder(self, name: str, signals: list[str]):
+        """``fn(data) -> tuple`` of ``signals`` of message ``name`` (the receivers' fast path)."""
+        return self.fc.tuple_decoder(name, signals)
+
     def encoder_msgs(self, cycle: int, counts) -> list[can.Message]:
-        """The encoder frames of cycle k from the six encoder counts."""
+        """The encoder frames of cycle k from the six encoder counts (int64 array or list)."""
+        counts = counts.tolist() if hasattr(counts, "tolist") else list(counts)
         out = []
-        for name, sigs, base in self._enc:
-            values = dict(base)
-            for j, sig in sigs:
-                values[sig] = int(counts[j - 1])
-            values["cycle"] = cycle % self.modulus[name]
-            out.append(self.fc.encode(name, values))
+        for enc, modulus, index in self._enc_fns:
+            out.append(enc(cycle % modulus, *[counts[i] if i >= 0 else 0 for i in index]))
         return out
 
     def sync_msg(self, cycle: int) -> can.Message:
         """SYNC of cycle k."""
-        return self.fc.encode("SYNC", {"cycle": cycle % self.modulus["SYNC"]})
+        enc, modulus = self._sync
+        return enc(cycle % modulus)
 
     def setpoint_msg(self, cycle: int, joint: int, q_ref: float, ff: float) -> can.Message:
         """Setpoint of ``joint`` for cycle ``cycle``: reference position and feed-forward."""
-        name, modulus = self._sp[joint] if joint in self._sp else (f"SP_J{joint}", None)
-        if modulus is None:
-            modulus = self.modulus[name]
-        return self.fc.encode(name, {"q_ref": q_ref, "ff": ff, "cycle": cycle % modulus})
+        entry = self._sp.get(joint)
+        if entry is None:  # a joint this run does not have: the database still knows it
+            name = f"SP_J{joint}"
+            return self.fc.encode(name, {"q_ref": q_ref, "ff": ff,
+                                         "cycle": cycle % self.modulus[name]})
+        enc, modulus = entry
+        return enc(q_ref, ff, cycle % modulus)
 
     def voltage_msg(self, cycle: int, joint: int, volts: float) -> can.Message:
         """Voltage command of ``joint`` for cycle k."""
-        name, modulus = self._volt[joint] if joint in self._volt else (f"VOLT_J{joint}", None)
-        if modulus is None:
-            modulus = self.modulus[name]
-        return self.fc.encode(name, {"dac": volts, "cycle": cycle % modulus})
+        entry = self._volt.get(joint)
+        if entry is None:
+            name = f"VOLT_J{joint}"
+            return self.fc.encode(name, {"dac": volts, "cycle": cycle % self.modulus[name]})
+        enc, modulus = entry
+        return enc(volts, cycle % modulus)
 
     def status_msg(self, board: int, cycle: int, *, overrun=(0, 0), guard=(0, 0),
                    misses: int = 0, loss=(0.0, 0.0)) -> can.Message:

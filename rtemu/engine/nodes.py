@@ -16,8 +16,17 @@ from collections.abc import Callable
 
 import numpy as np
 
-from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY, Codec, nearest_cycle
+from rtemu.engine.frames import (
+    HEARTBEAT_EVERY,
+    STATUS_EVERY,
+    Codec,
+    encoder_message,
+    nearest_cycle,
+)
 from rtemu.engine.processor import Job, Processor
+
+# kinds of the frames a controller takes on its fast path
+_ENC, _SP, _SYNC = 0, 1, 2
 
 
 class PlantNode:
@@ -53,6 +62,10 @@ class PlantNode:
         self.applied = 0
         #: Observers of every voltage frame received: fn(t_ns, joint, cycle, volts, applied).
         self.observers: list[Callable[[int, int, int, float, bool], None]] = []
+        # per voltage identifier: (joint, tuple decoder of (cycle, dac), counter modulus)
+        self._rx = {ident: (j, codec.decoder(f"VOLT_J{j}", ["cycle", "dac"]),
+                            codec.modulus[f"VOLT_J{j}"])
+                    for j, ident in codec.volt_id.items()}
 
     def sample(self, cycle: int, t_ns: int) -> None:
         """Sampling instant t_k: integrate up to it, latch the encoders, send their frames."""
@@ -67,27 +80,40 @@ class PlantNode:
     def poll(self) -> None:
         """Apply (or, under ``hold``, drop when late) every voltage frame that arrived."""
         recv = self.bus.recv
-        codec = self.codec
+        rx = self._rx
         while (msg := recv(timeout=0)) is not None:
-            name, kind, values = codec.decode(msg)
-            if kind != "voltage":
+            entry = None if msg.is_extended_id else rx.get(msg.arbitration_id)
+            values = entry[1](msg.data) if entry is not None else None
+            if values is None:  # not a voltage frame of this run, or a short payload
+                self._take_other(msg)
                 continue
-            joint = codec.joint_of_volt_id[msg.arbitration_id]
+            joint, _, modulus = entry
+            counter, volts = values
             # nearest_cycle inlined (every voltage frame)
-            modulus, ref = codec.modulus[name], self.cycle
+            ref = self.cycle
             half = modulus // 2
-            cycle = ref + ((int(values["cycle"]) - ref + half) % modulus) - half
-            t_ns = round(msg.timestamp * 1e9)
-            late = t_ns > cycle * self.period_ns + self.deadline_ns
-            volts = float(values["dac"])
-            apply = not (late and self.hold)
-            if apply:
-                self.sim.set_voltage(joint, volts, t_ns)
-                self.applied += 1
-            else:
-                self.dropped_late += 1
-            for fn in self.observers:
-                fn(t_ns, joint, cycle, volts, apply)
+            self._apply(joint, ref + ((counter - ref + half) % modulus) - half, float(volts),
+                        round(msg.timestamp * 1e9))
+
+    def _take_other(self, msg) -> None:
+        # the general path: decode through the codec (its errors name the frame)
+        name, kind, values = self.codec.decode(msg)
+        if kind != "voltage":
+            return
+        joint = self.codec.joint_of_volt_id[msg.arbitration_id]
+        cycle = nearest_cycle(int(values["cycle"]), self.cycle, self.codec.modulus[name])
+        self._apply(joint, cycle, float(values["dac"]), round(msg.timestamp * 1e9))
+
+    def _apply(self, joint: int, cycle: int, volts: float, t_ns: int) -> None:
+        late = t_ns > cycle * self.period_ns + self.deadline_ns
+        apply = not (late and self.hold)
+        if apply:
+            self.sim.set_voltage(joint, volts, t_ns)
+            self.applied += 1
+        else:
+            self.dropped_late += 1
+        for fn in self.observers:
+            fn(t_ns, joint, cycle, volts, apply)
 
 
 class ControllerNode:
@@ -149,6 +175,22 @@ class ControllerNode:
         self.cycle = 0
         self._batch: set[int] = set()  # rows already computed by the running batch
         self._enc_sigs = [(i, f"enc_{j}") for i, j in enumerate(joints)]
+        # the frames this node takes every cycle, per identifier: (kind, tuple decoder, counter
+        # modulus, rows). Encoder frames decode (cycle, counts of this node's joints in them).
+        self._rx: dict[int, tuple] = {}
+        groups: dict[str, list[int]] = {}
+        for i, j in enumerate(joints):
+            groups.setdefault(encoder_message(j), []).append(i)
+        for name, rows in groups.items():
+            sigs = ["cycle", *[f"enc_{joints[i]}" for i in rows]]
+            self._rx[codec.frame_id(name)] = (_ENC, codec.decoder(name, sigs),
+                                              codec.modulus[name], rows)
+        for i, j in enumerate(joints):
+            name = f"SP_J{j}"
+            self._rx[codec.frame_id(name)] = (_SP, codec.decoder(name, ["cycle", "q_ref", "ff"]),
+                                              codec.modulus[name], i)
+        self._rx[codec.frame_id("SYNC")] = (_SYNC, codec.decoder("SYNC", ["cycle"]),
+                                            codec.modulus["SYNC"], None)
         self._tasks = [f"j{j}" for j in joints]
         self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
 
@@ -157,11 +199,34 @@ class ControllerNode:
     def poll(self) -> None:
         """Take in the frames that arrived; release the joint jobs whose inputs are complete."""
         recv = self.bus.recv
+        rx = self._rx
         while (msg := recv(timeout=0)) is not None:
-            self.take(msg)
+            entry = None if msg.is_extended_id else rx.get(msg.arbitration_id)
+            values = entry[1](msg.data) if entry is not None else None
+            if values is None:  # another frame (status, a joint not ours) or a short payload
+                self.take(msg)
+                continue
+            kind, _, modulus, rows = entry
+            # nearest_cycle inlined (every frame)
+            ref = self.cycle
+            half = modulus // 2
+            cycle = ref + ((values[0] - ref + half) % modulus) - half
+            if kind == _ENC:
+                if cycle > ref:
+                    self.cycle = cycle
+                enc_cycle, enc_counts = self.enc_cycle, self.enc_counts
+                for i, count in zip(rows, values[1:], strict=True):
+                    enc_cycle[i] = cycle
+                    enc_counts[i] = count
+                    self._try_release(i, cycle)
+            elif kind == _SP:
+                self.sp[rows][cycle] = (float(values[1]), float(values[2]))
+                self._try_release(rows, self.enc_cycle[rows])
+            elif cycle > ref:
+                self.cycle = cycle
 
     def take(self, msg) -> None:
-        """Handle one received frame."""
+        """Handle one received frame (the general path: decoded through the codec)."""
         codec = self.codec
         name, kind, values = codec.decode(msg)
         if kind == "encoder":
