@@ -349,3 +349,20 @@ def test_ready_list_names_each_bus_with_frames_once(medium):
     a.send(_msg(0x13))
     medium.advance(3000 * US)
     assert ready == [c]  # c was read dry, b was not
+
+
+def test_stats_folded_in_bulk_equal_frame_by_frame(rng):
+    # the medium appends records and folds them in bulk; the per-frame path is the reference
+    from rtemu.bus.stats import StatsCollector
+
+    one, bulk = StatsCollector(1000), StatsCollector(1000)
+    for _ in range(5000):
+        queued = int(rng.integers(0, 10**6))
+        start = queued + int(rng.integers(0, 3000))
+        end = start + int(rng.integers(0, 2500))  # some cross one or two window edges
+        rec = (int(rng.integers(0, 8)), queued, start, end, bool(rng.random() < 0.1))
+        one.frame(*rec)
+        bulk.pending.append(rec)
+        if rng.random() < 0.001:
+            bulk.fold()
+    assert bulk.snapshot(2 * 10**6) == one.snapshot(2 * 10**6)

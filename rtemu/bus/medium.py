@@ -17,7 +17,7 @@ import can
 import numpy as np
 
 from rtemu.bus.frame import check_identifier
-from rtemu.bus.stats import StatsCollector
+from rtemu.bus.stats import FOLD_EVERY, StatsCollector
 from rtemu.errors import BusError, InputError
 
 if TYPE_CHECKING:
@@ -178,6 +178,7 @@ class Medium:
         self._logs: list = []
         self._lock = threading.RLock()
         self._stats = StatsCollector(stats_window_ns)
+        self._stats_pending = self._stats.pending  # one append per frame, folded in bulk
         self._closed = False
         with _MEDIA_LOCK:
             if channel in _MEDIA:
@@ -282,9 +283,14 @@ class Medium:
         copy.timestamp = 0.0
         copy.is_rx = True
         with self._lock:
-            self._seq += 1
-            key = self._seq if self._fifo else _arbitration_key(msg)
-            heapq.heappush(self._pending, (key, self._seq, copy, bus, self.now_ns, dur, 1))
+            seq = self._seq = self._seq + 1
+            if self._fifo:
+                key = seq
+            elif copy.is_extended_id or copy.is_remote_frame:
+                key = _arbitration_key(copy)
+            else:
+                key = copy.arbitration_id << 21  # _arbitration_key of a standard data frame
+            heapq.heappush(self._pending, (key, seq, copy, bus, self.now_ns, dur, 1))
             if self._flight is None:
                 self._update_next()
 
@@ -328,9 +334,19 @@ class Medium:
             raise InputError(f"t_ns: cannot move time back from {self.now_ns} to {t_ns}")
         if self._closed:
             raise BusError(f"medium {self.channel!r} is closed")
-        finished = 0
         with self._lock:
+            # nothing can finish or start before t_ns: only the clock moves (most calls)
+            flight = self._flight
+            if flight is not None:
+                if flight[2] > t_ns:
+                    self.now_ns = t_ns
+                    return 0
+            elif not self._pending:
+                self.now_ns = t_ns
+                return 0
+            finished = 0
             pending = self._pending
+            faults = self.error_prob
             while True:
                 flight = self._flight
                 if flight is None:
@@ -343,7 +359,10 @@ class Medium:
                     if start > t_ns or (start == t_ns and head[5] > 0):
                         break
                     heapq.heappop(pending)
-                    flight = self._start(head, start)
+                    if faults:
+                        flight = self._start(head, start)
+                    else:  # _start without a fault draw
+                        flight = self._flight = (head, start, start + head[5], False)
                 if flight[2] > t_ns:
                     break
                 self._flight = None
@@ -379,14 +398,17 @@ class Medium:
         if not dropped:
             # Every receiver gets its own Message (as from a real driver). Attributes are read
             # once and the copies built slot by slot: this loop is the medium's hot path.
-            ident, ext, remote = msg.arbitration_id, msg.is_extended_id, msg.is_remote_frame
-            err, dlc, data, fd = msg.is_error_frame, msg.dlc, msg.data, msg.is_fd
-            brs, esi, channel = msg.bitrate_switch, msg.error_state_indicator, msg.channel
+            ident, ext = msg.arbitration_id, msg.is_extended_id
             route = self._routes.get((ident, ext, sender))
             if route is None:
                 route = self._receivers(msg, sender)
             copies, taker = route
             ready = self._ready
+            if copies:
+                remote, err, dlc, data = (msg.is_remote_frame, msg.is_error_frame, msg.dlc,
+                                          msg.data)
+                fd, brs, esi = msg.is_fd, msg.bitrate_switch, msg.error_state_indicator
+                channel = msg.channel
             for bus, is_rx in copies:
                 out = _new_message(can.Message)
                 out.arbitration_id = ident
@@ -412,7 +434,11 @@ class Medium:
                 taker._queue.append(msg)
                 if taker._waiting:
                     taker._wake()
-        self._stats.frame(msg.arbitration_id, queued, start, end, dropped)
+        stats = self._stats_pending
+        stats.append((msg.arbitration_id, queued, start, end, dropped))
+        if len(stats) >= FOLD_EVERY:
+            self._stats.fold()
+            self._stats_pending = self._stats.pending
         if self._listeners:
             record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)
             for fn in self._listeners:
@@ -432,7 +458,9 @@ class Medium:
 
     def stats(self) -> BusStats:
         """Bus load per window, per-identifier counts, worst queuing delay so far."""
-        return self._stats.snapshot(self.now_ns)
+        snap = self._stats.snapshot(self.now_ns)
+        self._stats_pending = self._stats.pending
+        return snap
 
     def log_to(self, path: str, **kwargs: object) -> None:
         """Write every delivered frame to ``path`` through python-can's writer for its suffix

@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
+
+#: Records :class:`StatsCollector` keeps before folding them into its figures.
+FOLD_EVERY = 4096
+
 
 @dataclass(frozen=True, slots=True)
 class IdStats:
@@ -69,7 +74,13 @@ class BusStats:
 
 
 class StatsCollector:
-    """Accumulates what :class:`BusStats` reports; one call per finished frame."""
+    """Accumulates what :class:`BusStats` reports.
+
+    Either one :meth:`frame` call per finished frame, or (the medium's hot path) one tuple
+    ``(ident, queued, start, end, dropped)`` appended to :attr:`pending` per frame, which
+    :meth:`fold` turns into the same figures in bulk: sums and maxima do not depend on the
+    order, so both ways give identical statistics.
+    """
 
     def __init__(self, window_ns: int) -> None:
         if not isinstance(window_ns, int) or window_ns <= 0:
@@ -80,6 +91,55 @@ class StatsCollector:
         self.busy: dict[int, int] = {}
         self.per_id: dict[int, list[int]] = {}  # id -> [count, dropped, worst_q, worst_r]
         self.frames = self.dropped = self.errors = self.busy_ns = self.worst_q = 0
+        #: Finished frames not yet folded in: (ident, queued, start, end, dropped).
+        self.pending: list[tuple[int, int, int, int, bool]] = []
+
+    def fold(self) -> None:
+        """Fold :attr:`pending` into the figures (numpy over the batch; frames that cross a
+        window edge are split one by one)."""
+        recs = self.pending
+        if not recs:
+            return
+        self.pending = []
+        a = np.array(recs, dtype=np.int64).reshape(-1, 5)
+        ident, queued, start, end, dropped = a.T
+        w = self.window_ns
+        win = start // w
+        inside = end <= (win + 1) * w
+        busy = self.busy
+        if inside.any():
+            wins, inv = np.unique(win[inside], return_inverse=True)
+            sums = np.zeros(len(wins), dtype=np.int64)
+            np.add.at(sums, inv, (end - start)[inside])
+            for i, add in zip(wins.tolist(), sums.tolist(), strict=True):
+                busy[i] = busy.get(i, 0) + add
+            self.busy_ns += int((end - start)[inside].sum())
+        for s0, e0 in zip(start[~inside].tolist(), end[~inside].tolist(), strict=True):
+            self._busy(s0, e0)
+        self.frames += len(a)
+        q = start - queued
+        r = end - queued
+        self.worst_q = max(self.worst_q, int(q.max()))
+        self.dropped += int(dropped.sum())
+        ids, inv = np.unique(ident, return_inverse=True)
+        count = np.bincount(inv, minlength=len(ids))
+        drops = np.bincount(inv, weights=dropped, minlength=len(ids)).astype(np.int64)
+        wq = np.zeros(len(ids), dtype=np.int64)
+        wr = np.zeros(len(ids), dtype=np.int64)
+        np.maximum.at(wq, inv, q)
+        np.maximum.at(wr, inv, r)
+        per_id = self.per_id
+        for k, c, d, x, y in zip(ids.tolist(), count.tolist(), drops.tolist(), wq.tolist(),
+                                 wr.tolist(), strict=True):
+            rec = per_id.get(k)
+            if rec is None:
+                rec = per_id[k] = [0, 0, 0, 0]
+            rec[0] += c
+            rec[1] += d
+            if x > rec[2]:
+                rec[2] = x
+            if y > rec[3]:
+                rec[3] = y
 
     def _busy(self, start: int, end: int) -> None:
         self.busy_ns += end - start
@@ -125,6 +185,7 @@ class StatsCollector:
         self._busy(start, end)
 
     def snapshot(self, now_ns: int) -> BusStats:
+        self.fold()
         n_windows = max(self.busy, default=-1) + 1
         windows = [self.busy.get(i, 0) / self.window_ns for i in range(n_windows)]
         return BusStats(
