@@ -107,7 +107,7 @@ class FrameLog:
         mid, eol = self._head(msg)
         remote = bool(msg.is_remote_frame)
         parts = ["(", (OP_SEC6, 0), ") " + mid] + ([] if remote else [(OP_HEX, 1), eol])
-        t = self._ids[key] = self._templates.add(parts)
+        t = self._ids[key] = self._templates.add(parts, fields=3)  # remote frames too
         self._lines.append((mid, eol, remote))
         return t
 

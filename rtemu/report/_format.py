@@ -152,13 +152,14 @@ class Templates:
     def __len__(self) -> int:
         return len(self._tstart)
 
-    def add(self, parts: list) -> int:
+    def add(self, parts: list, fields: int = 0) -> int:
         """Register a template; return its number.
 
-        ``parts`` holds ``str`` constants and ``(op, field)`` pairs in output order.
+        ``parts`` holds ``str`` constants and ``(op, field)`` pairs in output order; a record
+        of the template has ``fields`` values after its number, or as many as the parts read.
         """
         self._tstart.append(len(self._prog))
-        bound = fields = 0
+        bound = 0
         for part in parts:
             if isinstance(part, str):
                 raw = part.encode("utf-8")
