@@ -34,41 +34,63 @@ SAFE_US3 = 1 << 50
 _INT64_MIN = -(1 << 63)
 #: most bytes one numeric field takes (sign, 19 digits, point)
 _FIELD = 24
+#: "00" to "99", the digit pairs
+_PAIRS = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), dtype=np.uint8).copy()
 
 
 @njit
-def _int(out, p, v):
-    if v < 0:
-        out[p] = 45  # '-'
-        p += 1
-        v = -v
+def _uint(out, p, v):
+    # the decimal digits of v >= 0 at out[p:], two at a time from the right
     n = 1
     t = v
     while t >= 10:
         t //= 10
         n += 1
     q = p + n
-    for i in range(n):
-        out[q - 1 - i] = 48 + v % 10
-        v //= 10
+    i = q
+    while v >= 100:
+        k = (v % 100) * 2
+        v //= 100
+        i -= 2
+        out[i] = _PAIRS[k]
+        out[i + 1] = _PAIRS[k + 1]
+    if v >= 10:
+        out[i - 2] = _PAIRS[2 * v]
+        out[i - 1] = _PAIRS[2 * v + 1]
+    else:
+        out[i - 1] = 48 + v
     return q
 
 
 @njit
-def _fixed(out, p, v, scale, places):
-    # v / scale with exactly ``places`` decimals (v integer, scale = 10 ** places)
+def _us3(out, p, v):
+    # f"{v / 1000:.3f}" for |v| < SAFE_US3
     if v < 0:
-        out[p] = 45
+        out[p] = 45  # '-'
         p += 1
         v = -v
-    p = _int(out, p, v // scale)
+    p = _uint(out, p, v // 1000)
+    f = v % 1000
+    k = (f % 100) * 2
     out[p] = 46  # '.'
-    p += 1
-    frac = v % scale
-    for i in range(places):
-        out[p + places - 1 - i] = 48 + frac % 10
-        frac //= 10
-    return p + places
+    out[p + 1] = 48 + f // 100
+    out[p + 2] = _PAIRS[k]
+    out[p + 3] = _PAIRS[k + 1]
+    return p + 4
+
+
+@njit
+def _sec6(out, p, v):
+    # v >= 0 microseconds as seconds with 6 decimals
+    p = _uint(out, p, v // 1000000)
+    f = v % 1000000
+    out[p] = 46
+    for i in range(3):
+        k = (f % 100) * 2
+        f //= 100
+        out[p + 5 - 2 * i] = _PAIRS[k]
+        out[p + 6 - 2 * i] = _PAIRS[k + 1]
+    return p + 7
 
 
 @njit
@@ -110,9 +132,13 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, dat
                 continue
             v = vals[r + arg]
             if op == OP_INT:
-                if v == _INT64_MIN:
-                    return -1
-                p = _int(out, p, v)
+                if v < 0:
+                    if v == _INT64_MIN:
+                        return -1
+                    out[p] = 45  # '-'
+                    p += 1
+                    v = -v
+                p = _uint(out, p, v)
             elif op == OP_US3 or op == OP_DUR:
                 if op == OP_DUR:
                     if v <= -SAFE_US3 or v >= SAFE_US3:
@@ -120,9 +146,9 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, dat
                     v = vals[r + arg + 1] - v
                 if v <= -SAFE_US3 or v >= SAFE_US3:
                     return -1
-                p = _fixed(out, p, v, 1000, 3)
+                p = _us3(out, p, v)
             elif op == OP_SEC6:
-                p = _fixed(out, p, v, 1000000, 6)
+                p = _sec6(out, p, v)
             else:  # OP_HEX
                 for i in range(v, vals[r + arg + 1]):
                     c = data[i]
@@ -148,6 +174,8 @@ class Templates:
         self.nfields: list[int] = []
         self._bound: list[int] = []
         self._arrays: tuple | None = None
+        # the output buffer, kept between renders: fresh pages cost more than the formatting
+        self._out = _EMPTY_U8
 
     def __len__(self) -> int:
         return len(self._tstart)
@@ -178,7 +206,7 @@ class Templates:
                 bound += 0 if op == OP_HEX else _FIELD
         self._prog += (OP_END, 0)
         self.nfields.append(fields)
-        self._bound.append(bound)
+        self._bound.append(-(-bound // (1 + fields)))  # bytes per value of a record
         self._arrays = None
         return len(self._tstart) - 1
 
@@ -203,8 +231,10 @@ class Templates:
             lits, loff = _EMPTY_U8, _ZERO_OFF
         if data is None:
             data = _EMPTY_U8
-        # every record has at least its number: len(vals) bounds the records
-        out = np.empty(len(vals) * bound + len(lits) + len(data), dtype=np.uint8)
+        need = len(vals) * bound + len(lits) + len(data)
+        if len(self._out) < need:
+            self._out = np.empty(max(need, 2 * len(self._out)), dtype=np.uint8)
+        out = self._out
         n = _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, data, out)
         return None if n < 0 else out[:n].tobytes()
 
