@@ -25,6 +25,10 @@ C_GRAV = 19  # gravity magnitude (same on every row)
 C_IXY, C_IYZ, C_IXZ = 20, 21, 22  # products of inertia (0 for the bare PUMA; a payload adds them)
 N_COLS = 23
 NJ = 6
+#: ``held`` value of a joint that is locked for good (braked, inactive): it never moves, so
+#: the dynamics skip its mass-matrix column and its drive torque; 1 marks a joint held for now
+#: (stiction, a hard stop), whose drive torque decides when it breaks away.
+LOCKED_HELD = 2
 
 
 def pack(table: dict, payload_kg: float = 0.0, payload_com=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -157,14 +161,17 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
 
 
 @njit
-def _mass_matrix(R, pstar, P, F, N, M, h):
+def _mass_matrix(R, pstar, P, F, N, M, skip):
     """M(q) column by column: RNE with qd = 0, qdd = e_k and no gravity (armature included).
 
     Specialised for speed: with qd = 0 every angular velocity is 0, and links before k do not
-    move, so the forward pass starts at link k and drops the velocity terms. ``h`` is unused
-    scratch kept for the signature.
+    move, so the forward pass starts at link k and drops the velocity terms. Columns k with
+    ``skip[k] == LOCKED_HELD`` are not computed (they keep old values): a locked joint never
+    moves and nothing reads its column (see :func:`_forward`).
     """
     for k in range(NJ):
+        if skip[k] == LOCKED_HELD:
+            continue
         ax = ay = az = 0.0
         vx = vy = vz = 0.0
         for j in range(k, NJ):
@@ -269,14 +276,17 @@ def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
     for i in range(NJ):
         drive[i] = 0.0  # doubles as the zero qdd of the bias pass; filled at the end
     _rne_core(R, pstar, P, qd, drive, P[0, C_GRAV], F, N, h)
-    _mass_matrix(R, pstar, P, F, N, M, b)
+    # Columns of locked joints are skipped: the solve reads only free rows and columns, and a
+    # held joint's drive multiplies them by its zero acceleration; no drive of a locked joint
+    # is computed (its brake absorbs anything).
+    _mass_matrix(R, pstar, P, F, N, M, held)
     for i in range(NJ):
         b[i] = tau[i] - h[i]
         if held[i] == 0:
             b[i] += _friction(P, i, qd[i], dirn[i])
     _solve_free(M, b, held, L, qdd)
     for i in range(NJ):
-        if held[i] != 0:
+        if held[i] != 0 and held[i] != LOCKED_HELD:
             s = b[i]
             for k in range(NJ):
                 s -= M[i, k] * qdd[k]
@@ -317,10 +327,11 @@ def _rne_batch(q, qd, qdd, P, grav_scale, with_friction, tau):
 def _inertia_batch(q, P, M):
     """Mass matrices over rows."""
     R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
-    F, N, h = np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros(NJ)
+    F, N = np.zeros((NJ, 3)), np.zeros((NJ, 3))
+    every = np.zeros(NJ, dtype=np.int64)  # no column skipped
     for r in range(q.shape[0]):
         _links(q[r], P, R, pstar)
-        _mass_matrix(R, pstar, P, F, N, M[r], h)
+        _mass_matrix(R, pstar, P, F, N, M[r], every)
 
 
 @njit

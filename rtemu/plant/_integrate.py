@@ -21,6 +21,7 @@ from rtemu.plant._dynamics import (
     C_CPOS,
     C_QHI,
     C_QLO,
+    LOCKED_HELD,
     NJ,
     _drive_torque,
     _forward,
@@ -55,7 +56,7 @@ def _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive):
                 mode[i] = STUCK
             else:
                 dirn[i] = 0.0
-        held[i] = 0 if mode[i] == SLIP else 1
+        held[i] = 0 if mode[i] == SLIP else (LOCKED_HELD if mode[i] == LOCKED else 1)
         if mode[i] != SLIP and mode[i] != LOCKED:
             n_held_releasable += 1
     # Release at most one joint per pass, the one furthest outside its band: releasing it
