@@ -265,3 +265,17 @@ def test_interrupted_emulation_leaves_valid_files(tmp_path):
         text = (cut / name).read_text()
         assert text.endswith("\n") and text.count("\n") > 20
         assert (full / name).read_text().startswith(text)
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc"])
+def test_frames_after_close_are_ignored(tmp_path, suffix):
+    log = FrameLog(tmp_path / f"f{suffix}")
+    msg = can.Message(arbitration_id=1, is_extended_id=False, timestamp=1.0)
+    log(SimpleNamespace(msg=msg, dropped=False))
+    log.close()
+    text = (tmp_path / f"f{suffix}").read_bytes()
+    log(SimpleNamespace(msg=msg, dropped=False))
+    log.flush()
+    log.close()
+    assert (tmp_path / f"f{suffix}").read_bytes() == text
+    assert log.frames_written == 1

@@ -1,4 +1,5 @@
-"""Frame logs: every delivered frame through python-can's writer for the file suffix."""
+"""Frame logs: every delivered frame through python-can's writer for the file suffix; candump
+``.log`` lines (python-can's text) are captured per frame and formatted in bulk."""
 
 from __future__ import annotations
 
@@ -29,7 +30,11 @@ def _candump_text(templates, lines: list, held: list, floor) -> str:
                                     ).encode("utf-8"))
         rec[i, 0] = -len(literals)
     # literal lines keep their record: the renderer skips its other 3 values
-    return templates.render(rec.ravel(), literals, data, lit_skip=3).decode("utf-8")
+    text = templates.render(rec.ravel(), literals, data, lit_skip=3)
+    if text is None:  # not reached (stamps below 1e6 s, small integers): kept exact anyway
+        return "".join(_candump_py(lines, held[i], held[i + 1], held[i + 2], floor)
+                       for i in range(0, len(held), 3))
+    return text.decode("utf-8")
 
 
 def _candump_py(lines: list, t: int, ts, hexes: str, floor) -> str:
@@ -50,7 +55,9 @@ class FrameLog:
     channel : str
         Channel written for frames that carry none.
     flush_every : int
-        Flush text formats after this many frames, so an interrupted run leaves a valid log.
+        Write out and flush text formats after this many frames (candump lines are held and
+        formatted together until then, or until :meth:`flush` or :meth:`close`), so an
+        interrupted run leaves a valid log.
     """
 
     def __init__(
@@ -81,6 +88,7 @@ class FrameLog:
         # frames, on flush() and on close(). Same text and same timestamp rule as python-can's
         # CanutilsLogWriter.on_message_received, which builds and writes each line itself.
         self._candump = type(self._writer) is can.CanutilsLogWriter
+        self._holding = self._candump  # candump and not closed: the one test per frame
         self._file = file
         self._ids: dict[tuple, int] = {}
         # plain frames (standard identifier, data, not FD): template by identifier, checked
@@ -133,9 +141,9 @@ class FrameLog:
         return mid, eol
 
     def __call__(self, delivery: object) -> None:
-        if delivery.dropped or self._closed:
+        if delivery.dropped:
             return
-        if self._candump:
+        if self._holding:
             # the hot path: a template number, the stamp and the payload's digits are held;
             # formatting comes later
             msg = delivery.msg
@@ -153,6 +161,8 @@ class FrameLog:
             if len(held) >= self._held_max:
                 self._write_out()
                 self._flush()
+            return
+        if self._closed:
             return
         self._writer.on_message_received(delivery.msg)
         self._count += 1
@@ -186,6 +196,7 @@ class FrameLog:
         """Finish the file (python-can ``stop()``); safe to call twice."""
         if not self._closed:
             self._closed = True
+            self._holding = False
             try:
                 self._write_out()
             finally:
