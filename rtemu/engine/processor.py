@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 
@@ -141,24 +142,24 @@ class Processor:
             self._costs[ops] = cost
         return cost
 
-    def _start_next(self) -> None:
-        if not self.queue:
-            self.busy = False
-            return
-        self.run_job(self.queue.popleft())
-
     def run_job(self, job: Job) -> None:
         """Start ``job`` now: run its work, cost it, and schedule its finish."""
-        now = self.env.now
+        env = self.env
+        now = env._now
         job.start_ns = now
         ops = tuple(job.work(job).tolist())
         job.ops = ops
-        job.cost_ns = self.cost_ns(ops) + job.extra_ns
-        job.finish_ns = now + job.cost_ns
-        self.env.schedule(job.finish_ns, PRIO_FINISH, lambda: self._finish(job))
+        cost = self._costs.get(ops)  # cost_ns() inlined for the usual cache hit
+        if cost is None:
+            cost = self.cost_ns(ops)
+        cost += job.extra_ns
+        job.cost_ns = cost
+        job.finish_ns = now + cost
+        env.schedule(now + cost, PRIO_FINISH, partial(self._finish, job))
 
     def _finish(self, job: Job) -> None:
-        response = job.finish_ns - job.release_ns
+        start, finish, release, cost = job.start_ns, job.finish_ns, job.release_ns, job.cost_ns
+        response = finish - release
         stats = self.stats.get(job.task)
         if stats is None:
             stats = self.stats[job.task] = TaskStats()
@@ -166,19 +167,26 @@ class Processor:
         stats.total_response_ns += response
         if response > stats.worst_response_ns:
             stats.worst_response_ns = response
-        if job.cost_ns > stats.worst_cost_ns:
-            stats.worst_cost_ns = job.cost_ns
-        self._account_busy(job.start_ns, job.finish_ns)
+        if cost > stats.worst_cost_ns:
+            stats.worst_cost_ns = cost
+        k = start // self.period_ns
+        if finish <= (k + 1) * self.period_ns and k < len(self._busy):
+            self._busy[k] += finish - start  # _account_busy's usual case: one window
+        else:
+            self._account_busy(start, finish)
         job.missed = self.monitor.check_job(
-            job.cycle, self.node, job.task, job.joint, job.cycle_start_ns, job.release_ns,
-            job.start_ns, job.finish_ns, job.cost_ns, job.deadline_ns,
+            job.cycle, self.node, job.task, job.joint, job.cycle_start_ns, release, start,
+            finish, cost, job.deadline_ns,
         )
         if job.missed:
             stats.misses += 1
         if self._on_job is not None:
             self._on_job(self.node, job)
         job.on_finish(job)
-        self._start_next()
+        if self.queue:  # _start_next inlined
+            self.run_job(self.queue.popleft())
+        else:
+            self.busy = False
 
     @property
     def busy_ns(self) -> np.ndarray:
