@@ -393,9 +393,12 @@ class HostNode(ControllerNode):
 
     def _host_work(self, job: Job) -> np.ndarray:
         # cycle 0 also needs its own setpoints (there is no cycle -1 to have sent them)
-        targets = (0, 1) if job.cycle == 0 else (job.cycle + 1,)
         ops = np.zeros(5, dtype=np.int64)
-        job.data = tuple((k, self.host_job(k, ops)) for k in targets)
+        if job.cycle == 0:
+            job.data = ((0, self.host_job(0, ops)), (1, self.host_job(1, ops)))
+        else:
+            k = job.cycle + 1
+            job.data = ((k, self.host_job(k, ops)),)
         return ops
 
     def _host_done(self, job: Job) -> None:
