@@ -209,3 +209,12 @@ def test_drive_torque_sign_and_bound(joint, volts) -> None:
 
 
 _ROBOT = Puma560()
+
+
+def test_encoder_counts_equal_encoders_as_ints(rng) -> None:
+    robot = Puma560()
+    lo, hi = robot.param("qlim_lower"), robot.param("qlim_upper")
+    for _ in range(20):
+        sim = PlantSim(robot, rng.uniform(lo, hi))
+        got, expected = sim.encoder_counts(), sim.encoders()
+        assert got == expected.tolist() and all(type(c) is int for c in got)

@@ -136,8 +136,10 @@ class Codec:
         return self.fc.tuple_decoder(name, signals)
 
     def encoder_msgs(self, cycle: int, counts) -> list[can.Message]:
-        """The encoder frames of cycle k from the six encoder counts (int64 array or list)."""
-        counts = counts.tolist() if hasattr(counts, "tolist") else list(counts)
+        """The encoder frames of cycle k from the six encoder counts (list of ints, or an int64
+        array)."""
+        if hasattr(counts, "tolist"):
+            counts = counts.tolist()
         out = []
         for enc, modulus, index in self._enc_fns:
             out.append(enc(cycle % modulus, *[counts[i] if i >= 0 else 0 for i in index]))

@@ -72,7 +72,7 @@ class PlantNode:
         self.sim.advance(t_ns)
         self.cycle = cycle
         send = self.bus.send
-        for msg in self.codec.encoder_msgs(cycle, self.sim.encoders()):
+        for msg in self.codec.encoder_msgs(cycle, self.sim.encoder_counts()):
             send(msg)
         if cycle % HEARTBEAT_EVERY == 0:
             send(self.codec.heartbeat_msg("PLANT"))

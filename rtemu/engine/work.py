@@ -44,8 +44,8 @@ def _to_code(u, lsb_inv, code_min, code_max, ops):
 # Columns of the per-row float array ``rows`` and entries of ``consts``: a dozen arguments
 # instead of thirty-five, because Numba's dispatcher checks every argument on every call.
 (C_COUNTS, C_R, C_RPREV, C_UFF, C_YPREV, C_RADPC, C_FORG, C_MAXTR, C_LOSS, C_KP, C_KD, C_U,
- C_CODE, C_ACTIVE, C_SWITCHED, C_PRIMED) = range(16)
-N_COLS = 16
+ C_CODE, C_ACTIVE, C_SWITCHED, C_PRIMED, C_UPDATES) = range(17)
+N_COLS = 17
 K_INVP, K_LSB, K_LSBINV, K_CMIN, K_CMAX, K_UMAX, K_USEFF, K_LAW = range(8)
 N_CONSTS = 8
 
@@ -88,6 +88,7 @@ def _end_job(i, row, consts, layouts, hist, u, ops):
     _push_input(layouts[i], hist[i], u_applied)
     row[C_U] = u_applied
     row[C_CODE] = code
+    row[C_UPDATES] += 1.0  # bookkeeping, not target work: no ops
 
 
 @njit
@@ -187,7 +188,11 @@ class JointWork:
             self.st_params = np.zeros((n, 1))
             self.st_state = np.zeros((n, 1))
         self.ops = np.zeros((n, N_OP_KINDS), dtype=np.int64)
-        self.updates = np.zeros(n, dtype=np.int64)
+
+    @property
+    def updates(self) -> np.ndarray:
+        """RLS updates (jobs) done per row, int64 (a copy)."""
+        return self.rows[:, C_UPDATES].astype(np.int64)
 
     def run(self, lo: int, hi: int) -> None:
         """Run the jobs of rows ``lo .. hi-1`` on the inputs in ``counts``, ``r``, ``u_ff``."""
@@ -197,9 +202,6 @@ class JointWork:
         else:
             _joint_jobs_pd(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
                            self.hist, self.ops)
-        updates = self.updates
-        for i in range(lo, hi):  # numpy's slice += costs more than the kernel for 1-2 rows
-            updates[i] += 1
 
 
 def _pad(rows: list[np.ndarray]) -> np.ndarray:

@@ -6,6 +6,7 @@ sub-steps split exactly at every input instant. See ``_integrate`` for the frict
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -102,6 +103,7 @@ class PlantSim:
         self._D = drive_table(robot)
         self._dac_range = float(robot.param("dac_range")[0])
         self._cpr = robot.counts_per_rad
+        self._cpr_list = [float(c) for c in self._cpr]
         # rows q, qd, dirn, tau: one array so the compiled call takes few arguments
         self._X = np.zeros((4, N_JOINTS))
         self._X[0], self._X[1] = q[0], qd
@@ -189,6 +191,11 @@ class PlantSim:
     def encoders(self) -> np.ndarray:
         """Quantised motor-encoder positions at :attr:`time_ns`, int64 counts (floor)."""
         return np.floor(self._q * self._cpr).astype(np.int64)
+
+    def encoder_counts(self) -> list[int]:
+        """:meth:`encoders` as a list of Python ints (the same floor of the same products;
+        cheaper for a caller that packs them into frames one by one)."""
+        return [math.floor(q * c) for q, c in zip(self._q.tolist(), self._cpr_list, strict=True)]
 
     def state(self) -> PlantState:
         """Exact positions and velocities at :attr:`time_ns` (copies)."""
