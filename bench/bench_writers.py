@@ -1,11 +1,15 @@
 """Run-directory writers: CPU per emulated cycle of the bulk writers against per-record formatting.
 
-Run as ``python bench/bench_writers.py [--duration S] [--repeat N]``. The writer calls of a real
-paper-1ms run (about 8 frames and 4 jobs per 1 ms cycle: frames.log lines, jobs.csv rows, trace
-spans, the flush every 100 cycles) are recorded once, then replayed into rtemu's writers and
-into the per-record reference (``tests/naive/writers.py``, the formatting rtemu used before),
-alternately, in the same process; the outputs are checked byte for byte. A replay into writers
-that do nothing measures the replay loop itself, which is subtracted. Prints a Markdown table.
+Run as ``python bench/bench_writers.py [--duration S] [--repeat N] [--engine N]``. The writer
+calls of a real paper-1ms run (about 8 frames and 4 jobs per 1 ms cycle: frames.log lines,
+jobs.csv rows, trace spans, the flush every 100 cycles) are recorded once, then replayed into
+rtemu's writers and into the per-record reference (``tests/naive/writers.py``, the formatting
+rtemu used before), alternately, in the same process, all calls and each file's alone; the
+outputs are checked byte for byte. A replay into writers that do nothing measures the replay
+loop itself, which is subtracted. With ``--engine N``, N rounds of whole paper-1ms runs of
+``--duration`` seconds, interleaved: rtemu's writers, the per-record writers, writers that do
+nothing (what the engine's call sites and the medium's deliveries cost) and no run directory.
+Prints Markdown tables.
 """
 
 from __future__ import annotations
@@ -81,6 +85,8 @@ class _Null:
         pass
 
     __call__ = job = frame_span = job_span = instant = miss = flush = close = _nothing
+    write_summary = _nothing
+    frames_written = 0
 
 
 def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
@@ -114,26 +120,71 @@ def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
     return time.process_time() - c0
 
 
+def _replays(calls: list, kwargs: dict, cycles: int, repeat: int, tmp: Path) -> dict:
+    """Best CPU us per cycle of each writer kind over ``calls`` (the replay loop subtracted)."""
+    best: dict[str, list[float]] = {"new": [], "naive": [], "null": []}
+    for _ in range(repeat):
+        for kind in best:  # alternated: a shared machine's speed drifts within minutes
+            best[kind].append(replay(calls, kwargs, tmp / kind, kind))
+    null = min(best["null"])
+    return {k: 1e6 * (min(v) - null) / cycles for k, v in best.items() if k != "null"}
+
+
+def _engine(duration: float, rounds: int) -> dict[str, float]:
+    """Best CPU us per cycle of whole paper-1ms runs with each kind of writers."""
+    from naive import writers as naive
+
+    import rtemu.bus.log
+    import rtemu.report.rundir
+    from rtemu.engine.run import Emulation
+    from rtemu.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario("paper-1ms"), duration_s=duration)
+    kinds = {"rtemu": (rtemu.report.rundir.RunDirectory, rtemu.bus.log.FrameLog),
+             "per-record": (naive.RunDirectory, naive.FrameLog), "null": (_Null, _Null),
+             "none": None}
+    best: dict[str, list[float]] = {k: [] for k in kinds}
+    saved = kinds["rtemu"]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            for k in range(rounds + 1):  # round 0 warms up
+                for kind, classes in kinds.items():
+                    if classes is not None:
+                        rtemu.report.rundir.RunDirectory, rtemu.bus.log.FrameLog = classes
+                    out = None if classes is None else os.path.join(tmp, f"{kind}{k}")
+                    emu = Emulation(s if k else with_overrides(s, duration_s=0.02), out=out)
+                    c0 = time.process_time()
+                    summary = emu.run()
+                    if k:
+                        best[kind].append(1e6 * (time.process_time() - c0) / summary["cycles"])
+    finally:
+        rtemu.report.rundir.RunDirectory, rtemu.bus.log.FrameLog = saved
+    return {k: min(v) for k, v in best.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=1.0, help="emulated seconds recorded")
     parser.add_argument("--repeat", type=int, default=5, help="replays per writer (best kept)")
+    parser.add_argument("--engine", type=int, default=0,
+                        help="rounds of whole runs with each kind of writers (0: none)")
     args = parser.parse_args()
     calls, kwargs, cycles = record(args.duration)
     counts: dict[str, int] = {}
     for name, _ in calls:
         counts[name] = counts.get(name, 0) + 1
-    best = {"new": [], "naive": [], "null": []}
+    parts = {"frames.log lines": ("log", "log.flush"), "trace frame spans": ("frame_span",),
+             "jobs.csv rows": ("job",), "trace job spans": ("job_span",)}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         replay(calls, kwargs, tmp / "warm", "new")  # loads the compiled formatter
-        for _ in range(args.repeat):
-            for kind in best:  # alternated: a shared machine's speed drifts within minutes
-                best[kind].append(replay(calls, kwargs, tmp / kind, kind))
-        same = all((tmp / "new" / f).read_bytes() == (tmp / "naive" / f).read_bytes()
-                   for f in FILES)
-    null = min(best["null"])
-    us = {k: 1e6 * (min(v) - null) / cycles for k, v in best.items() if k != "null"}
+        us = _replays(calls, kwargs, cycles, args.repeat, tmp / "all")
+        same = all((tmp / "all" / "new" / f).read_bytes()
+                   == (tmp / "all" / "naive" / f).read_bytes() for f in FILES)
+        each = {}
+        for label, names in parts.items():
+            sub = [c for c in calls if c[0] in (*names, "flush")]
+            each[label] = _replays(sub, kwargs, cycles, args.repeat, tmp / names[0])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"Run-directory writers, the calls of {cycles} paper-1ms cycles "
           f"({counts.get('log', 0) / cycles:.1f} frames.log lines, "
@@ -143,11 +194,22 @@ def main() -> None:
           f"{args.repeat}, load average {load:.1f} on {os.cpu_count()} cores "
           f"(`python bench/bench_writers.py --duration {args.duration:g} "
           f"--repeat {args.repeat}`); output byte-identical: {'yes' if same else 'NO'}\n")
-    print("| writers | CPU us per cycle | ratio to per-record |")
-    print("|---|---|---|")
-    print(f"| per-record formatting (before) | {us['naive']:.1f} | 1.00x |")
-    print(f"| bulk formatting (rtemu) | {us['new']:.1f} | {us['naive'] / us['new']:.2f}x |")
-    print(f"\nThe replay loop itself ({1e6 * null / cycles:.1f} us per cycle) is subtracted.")
+    print("| writers | per-record formatting (before), us per cycle | bulk formatting (rtemu), "
+          "us per cycle | ratio |")
+    print("|---|---|---|---|")
+    for label, u in [("all", us), *each.items()]:
+        print(f"| {label} | {u['naive']:.1f} | {u['new']:.1f} | {u['naive'] / u['new']:.2f}x |")
+    print("\nThe replay loop itself is subtracted; each file alone includes its share of the "
+          "flushes every 100 cycles.")
+    if args.engine:
+        e = _engine(args.duration, args.engine)
+        print(f"\nWhole paper-1ms runs of {args.duration:g} s, best of {args.engine} interleaved "
+              f"rounds (`--engine {args.engine}`), CPU us per cycle:\n")
+        print("| run directory | us per cycle | over no run directory |")
+        print("|---|---|---|")
+        for kind, label in [("rtemu", "rtemu's writers"), ("per-record", "per-record writers"),
+                            ("null", "writers that do nothing"), ("none", "none")]:
+            print(f"| {label} | {e[kind]:.0f} | {e[kind] - e['none']:+.0f} |")
     if not same:
         raise SystemExit("outputs differ")
 

@@ -15,10 +15,9 @@ import numpy as np
 
 from rtemu._numba import njit
 
-#: program operations (pairs ``op, arg`` in a template's program; ``arg`` is a field of the
-#: record, counted from 0 after its template number)
-OP_END = 0
-OP_CONST = 1  #: arg: constant index
+#: operations of a template's program on field ``arg`` of a record (counted from 0 after its
+#: template number), each after a run of constant bytes
+OP_END = 0  #: the template ends (after its last constant bytes)
 OP_INT = 2  #: the integer in decimal (``str(int)``)
 OP_US3 = 3  #: nanoseconds as microseconds, ``f"{ns / 1000:.3f}"``
 OP_DUR = 4  #: fields arg and arg + 1 are start and end: ``f"{(end - start) / 1000:.3f}"``
@@ -34,6 +33,7 @@ SAFE_US3 = 1 << 50
 _INT64_MIN = -(1 << 63)
 #: most bytes one numeric field takes (sign, 19 digits, point)
 _FIELD = 24
+_POW10 = np.array([10**k for k in range(19)], dtype=np.int64)
 #: "00" to "99", the digit pairs
 _PAIRS = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), dtype=np.uint8).copy()
 
@@ -42,9 +42,7 @@ _PAIRS = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), dtype=np.uint8
 def _uint(out, p, v):
     # the decimal digits of v >= 0 at out[p:], two at a time from the right
     n = 1
-    t = v
-    while t >= 10:
-        t //= 10
+    while n < 19 and v >= _POW10[n]:
         n += 1
     q = p + n
     i = q
@@ -102,12 +100,13 @@ def _copy(out, p, src, lo, hi):
 
 
 @njit
-def _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, data, out):
+def _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out):
     """Render the records in ``vals`` into ``out``; return the bytes written, or -1 when a
     value is outside what the integer formatting reproduces exactly (nothing is then valid).
 
     A record is its template number (>= 0) and that template's fields, or ``-1 - k`` for
-    literal text ``k`` followed by ``lit_skip`` ignored values.
+    literal text ``k`` followed by ``lit_skip`` ignored values. A template's program is steps
+    of four: constant bytes ``consts[lo:hi]``, then operation ``op`` on field ``arg``.
     """
     p = 0
     r = 0
@@ -122,15 +121,11 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, dat
             continue
         j = tstart[t]
         while True:
-            op = prog[j]
-            arg = prog[j + 1]
-            j += 2
+            p = _copy(out, p, consts, prog[j], prog[j + 1])
+            op = prog[j + 2]
             if op == OP_END:
                 break
-            if op == OP_CONST:
-                p = _copy(out, p, consts, coff[arg], coff[arg + 1])
-                continue
-            v = vals[r + arg]
+            v = vals[r + prog[j + 3]]
             if op == OP_INT:
                 if v < 0:
                     if v == _INT64_MIN:
@@ -143,17 +138,18 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, dat
                 if op == OP_DUR:
                     if v <= -SAFE_US3 or v >= SAFE_US3:
                         return -1
-                    v = vals[r + arg + 1] - v
+                    v = vals[r + prog[j + 3] + 1] - v
                 if v <= -SAFE_US3 or v >= SAFE_US3:
                     return -1
                 p = _us3(out, p, v)
             elif op == OP_SEC6:
                 p = _sec6(out, p, v)
             else:  # OP_HEX
-                for i in range(v, vals[r + arg + 1]):
+                for i in range(v, vals[r + prog[j + 3] + 1]):
                     c = data[i]
                     out[p] = c - 32 if c >= 97 else c  # hex digits: a-f -> A-F
                     p += 1
+            j += 4
         r += nfields[t]
     return p
 
@@ -167,7 +163,6 @@ class Templates:
 
     def __init__(self) -> None:
         self._consts = bytearray()
-        self._coff = [0]
         self._prog: list[int] = []
         self._tstart: list[int] = []
         #: fields per template (the values that follow its number in a record)
@@ -188,23 +183,21 @@ class Templates:
         """
         self._tstart.append(len(self._prog))
         bound = 0
+        lo = len(self._consts)
         for part in parts:
             if isinstance(part, str):
                 raw = part.encode("utf-8")
-                if not raw:
-                    continue
                 self._consts += raw
-                self._coff.append(len(self._consts))
-                self._prog += (OP_CONST, len(self._coff) - 2)
                 bound += len(raw)
-            else:
-                op, field = part
-                if op not in _READS or field < 0:
-                    raise ValueError(f"parts: bad field {part!r}")
-                self._prog += (op, field)
-                fields = max(fields, field + _READS[op])
-                bound += 0 if op == OP_HEX else _FIELD
-        self._prog += (OP_END, 0)
+                continue
+            op, field = part
+            if op not in _READS or field < 0:
+                raise ValueError(f"parts: bad field {part!r}")
+            self._prog += (lo, len(self._consts), op, field)
+            lo = len(self._consts)
+            fields = max(fields, field + _READS[op])
+            bound += 0 if op == OP_HEX else _FIELD
+        self._prog += (lo, len(self._consts), OP_END, 0)
         self.nfields.append(fields)
         self._bound.append(-(-bound // (1 + fields)))  # bytes per value of a record
         self._arrays = None
@@ -220,9 +213,8 @@ class Templates:
                             np.array(self._tstart, dtype=np.int64),
                             np.array(self.nfields, dtype=np.int64),
                             np.frombuffer(bytes(self._consts), dtype=np.uint8).copy(),
-                            np.array(self._coff, dtype=np.int64),
                             max(self._bound, default=0))
-        prog, tstart, nfields, consts, coff, bound = self._arrays
+        prog, tstart, nfields, consts, bound = self._arrays
         if literals:
             lits = np.frombuffer(b"".join(literals), dtype=np.uint8)
             loff = np.zeros(len(literals) + 1, dtype=np.int64)
@@ -235,7 +227,7 @@ class Templates:
         if len(self._out) < need:
             self._out = np.empty(max(need, 2 * len(self._out)), dtype=np.uint8)
         out = self._out
-        n = _render(vals, lit_skip, prog, tstart, nfields, consts, coff, lits, loff, data, out)
+        n = _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out)
         return None if n < 0 else out[:n].tobytes()
 
 

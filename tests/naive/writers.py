@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rtemu.report.rundir import JOBS, JOBS_HEADER, MISSES, TRACE
+from rtemu.report.rundir import JOBS, JOBS_HEADER, MISSES, TRACE, write_json_atomic
 
 
 class TraceWriter:
@@ -73,6 +73,9 @@ class RunDirectory:
         self._jobs = open(self.out / JOBS, "w", encoding="utf-8", newline="")
         self._jobs.write(JOBS_HEADER + "\n")
         self.trace = TraceWriter(self.out / TRACE, tracks)
+
+    def write_summary(self, summary: dict) -> None:
+        write_json_atomic(self.out / "summary.json", summary)
 
     def miss(self, record: dict) -> None:
         self._misses.write(json.dumps(record, separators=(", ", ": ")) + "\n")
