@@ -10,12 +10,22 @@ from __future__ import annotations
 import heapq
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import can
 import numpy as np
 
+from rtemu.bus._medium_base import (  # re-exported: Delivery, get_medium, open_media, NEVER
+    _MEDIA,
+    _MEDIA_LOCK,
+    NEVER,
+    Delivery,
+    _arbitration_key,
+    get_medium,
+    open_media,
+)
+
+__all__ = ["NEVER", "Delivery", "Medium", "get_medium", "open_media"]
 from rtemu.bus.frame import check_identifier
 from rtemu.bus.stats import FOLD_EVERY, StatsCollector
 from rtemu.errors import BusError, InputError
@@ -25,78 +35,7 @@ if TYPE_CHECKING:
     from rtemu.bus.stats import BusStats
     from rtemu.bus.timing import TimingModel
 
-_MEDIA: dict[str, Medium] = {}
-_MEDIA_LOCK = threading.Lock()
-
 _new_message = can.Message.__new__
-
-#: :attr:`Medium.next_ns` when nothing is queued or in flight (the engine's ``core.NEVER``).
-NEVER = 1 << 62
-
-
-@dataclass(slots=True)
-class Delivery:
-    """One finished frame.
-
-    Attributes
-    ----------
-    msg : can.Message
-        The frame as received (``timestamp`` = ``end_ns / 1e9``); the very object one of the
-        receivers got (the others got copies): read it, do not change it.
-    sender : str
-        Node name of the transmitter.
-    queued_ns, start_ns, end_ns : int
-        When ``send`` queued it, when its last attempt started (SOF) and when it completed
-        (end of intermission).
-    attempts : int
-        Transmission attempts (1 + retransmissions after bit errors).
-    dropped : bool
-        The frame used the medium but no node received it (fault injection).
-    """
-
-    msg: can.Message
-    sender: str
-    queued_ns: int
-    start_ns: int
-    end_ns: int
-    attempts: int
-    dropped: bool
-
-
-def open_media() -> list[Medium]:
-    """Every medium not yet closed (the tests' leak check uses this)."""
-    with _MEDIA_LOCK:
-        return list(_MEDIA.values())
-
-
-def get_medium(channel: str) -> Medium:
-    """Return the open medium registered under ``channel``.
-
-    Raises
-    ------
-    BusError
-        If no medium exists under that channel name (media are never created implicitly).
-    """
-    with _MEDIA_LOCK:
-        medium = _MEDIA.get(channel)
-    if medium is None:
-        known = sorted(_MEDIA) or "none"
-        raise BusError(
-            f"channel: no rtemu medium named {channel!r} (open media: {known}); create one first "
-            f"with rtemu.bus.Medium(timing, channel={channel!r})"
-        )
-    return medium
-
-
-def _arbitration_key(msg: can.Message) -> int:
-    # The arbitration field as an integer, dominant (0) bits winning: base ID, then RTR/SRR,
-    # then IDE, then the ID extension and RTR. A standard frame beats an extended one with the
-    # same base identifier.
-    rtr = 1 if msg.is_remote_frame else 0
-    if msg.is_extended_id:
-        ident = msg.arbitration_id
-        return ((ident >> 18) << 21) | (3 << 19) | ((ident & 0x3FFFF) << 1) | rtr
-    return (msg.arbitration_id << 21) | (rtr << 20)
 
 
 class Medium:
