@@ -4,6 +4,10 @@ byte: any values, any interleaving of records, flushes and literal events, and i
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import can
@@ -19,6 +23,30 @@ from rtemu.report.rundir import BUFFER_VALUES, RunDirectory, TraceWriter
 
 TRACKS = ["host", "dsp1", "bus"]
 I64 = (1 << 63) - 1
+# The `nojit` tests also run, compiled, in the ordinary suite; the driver runs them again with
+# the JIT off (the formatter's kernels as plain Python), with fewer examples.
+NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
+EXAMPLES = 30 if NOJIT else 300
+
+
+@pytest.mark.skipif(NOJIT, reason="this is the driver")
+def test_formatter_kernels_without_jit() -> None:
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    got = subprocess.run(
+        [sys.executable, "-m", "pytest", __file__, "-q", "-m", "nojit", "-p", "no:cacheprovider",
+         "--rootdir", str(Path(__file__).parent.parent)],
+        env=env, capture_output=True, text=True, timeout=300,
+    )
+    assert got.returncode == 0, got.stdout + got.stderr
+    assert "4 passed" in got.stdout, got.stdout
+
+
+@pytest.mark.nojit
+def test_jit_state_is_as_the_environment_says() -> None:
+    import numba
+
+    assert bool(numba.config.DISABLE_JIT) == NOJIT
+    assert hasattr(_format._render, "py_func") != NOJIT
 
 # nanoseconds: edges of the compiled path (0, half microseconds, the exact-integer bound),
 # realistic stamps, and anything int64 holds (huge ones go through Python)
@@ -52,7 +80,8 @@ def _trace_pair(tmp_path):
             naive.TraceWriter(tmp_path / "expected.json", TRACKS))
 
 
-@settings(max_examples=300, deadline=None)
+@pytest.mark.nojit
+@settings(max_examples=EXAMPLES, deadline=None)
 @given(ops=st.lists(trace_ops, max_size=40))
 def test_trace_same_bytes_as_per_record(tmp_path_factory, ops):
     tmp_path = tmp_path_factory.mktemp("trace")
@@ -90,7 +119,8 @@ job_rows = st.tuples(st.sampled_from(["host", "dsp1"]), st.sampled_from(["host",
                      st.tuples(small, small, small, small, small), small)
 
 
-@settings(max_examples=200, deadline=None)
+@pytest.mark.nojit
+@settings(max_examples=EXAMPLES, deadline=None)
 @given(rows=st.lists(st.one_of(job_rows, st.just("flush")), max_size=40))
 def test_jobs_csv_same_bytes_as_per_record(tmp_path_factory, rows):
     tmp_path = tmp_path_factory.mktemp("jobs")
@@ -136,7 +166,8 @@ def messages(draw):
         timestamp=draw(stamps))
 
 
-@settings(max_examples=300, deadline=None)
+@pytest.mark.nojit
+@settings(max_examples=EXAMPLES, deadline=None)
 @given(frames=st.lists(st.one_of(messages(), st.just("flush")), max_size=40),
        flush_every=st.sampled_from([1, 3, 256]))
 def test_candump_same_bytes_as_python_can(tmp_path_factory, frames, flush_every):
