@@ -229,9 +229,11 @@ class Medium:
                 key = _arbitration_key(copy)
             else:
                 key = copy.arbitration_id << 21  # _arbitration_key of a standard data frame
-            heapq.heappush(self._pending, (key, seq, copy, bus, self.now_ns, dur, 1))
-            if self._flight is None:
-                self._update_next()
+            pending = self._pending
+            heapq.heappush(pending, (key, seq, copy, bus, self.now_ns, dur, 1))
+            if self._flight is None:  # _update_next() inlined: the head decides
+                idle, now = self._idle_at, self.now_ns
+                self.next_ns = (idle if idle > now else now) + pending[0][5]
 
     def _update_next(self) -> None:
         # next_completion_ns() into next_ns (call with the lock held)
@@ -311,7 +313,15 @@ class Medium:
                 self._finish(flight)
                 finished += 1 if not flight[3] else 0
             self.now_ns = t_ns
-            self._update_next()
+            # _update_next() inlined
+            flight = self._flight
+            if flight is not None:
+                self.next_ns = flight[2]
+            elif pending:
+                idle = self._idle_at
+                self.next_ns = (idle if idle > t_ns else t_ns) + pending[0][5]
+            else:
+                self.next_ns = NEVER
         return finished
 
     def _start(self, entry: tuple, start: int) -> tuple:
