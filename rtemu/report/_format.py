@@ -154,8 +154,16 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out
     return p
 
 
-_EMPTY_U8 = np.zeros(0, dtype=np.uint8)
+_EMPTY_U8 = np.frombuffer(b"", dtype=np.uint8)  # read-only, as every input array
 _ZERO_OFF = np.zeros(1, dtype=np.int64)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    # one compiled specialisation: the kernels' input arrays are all typed read-only
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
 
 
 class Templates:
@@ -170,7 +178,7 @@ class Templates:
         self._bound: list[int] = []
         self._arrays: tuple | None = None
         # the output buffer, kept between renders: fresh pages cost more than the formatting
-        self._out = _EMPTY_U8
+        self._out = np.zeros(0, dtype=np.uint8)
 
     def __len__(self) -> int:
         return len(self._tstart)
@@ -227,7 +235,8 @@ class Templates:
         if len(self._out) < need:
             self._out = np.empty(max(need, 2 * len(self._out)), dtype=np.uint8)
         out = self._out
-        n = _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out)
+        n = _render(_read_only(vals), lit_skip, prog, tstart, nfields, consts, lits, loff,
+                    _read_only(data), out)
         return None if n < 0 else out[:n].tobytes()
 
 
