@@ -270,7 +270,7 @@ class ControllerNode:
                 del pending[old]
         self.released[i] = cycle
         joint = self.joints[i]
-        now = self.processor.env.now
+        now = self.processor.env._now
         if self.skip[i]:
             # skip-next: this joint's previous job finished late; drop this release to catch up
             self.skip[i] = False

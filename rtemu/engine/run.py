@@ -201,8 +201,16 @@ class Emulation:
                 node_of[bus].poll()
 
     def _bus_event(self) -> None:
-        # the medium's next completion is due (env.run reads medium.next_ns before each event)
-        self._advance_bus(self.env._now)
+        # The medium's next completion is due (env.run reads medium.next_ns before each event):
+        # _advance_bus at that instant, inlined (this runs once per frame).
+        self.medium.advance(self.env._now)
+        ready = self._ready
+        if ready:
+            buses = ready[:]
+            ready.clear()
+            node_of = self._node_of
+            for bus in buses:
+                node_of[bus].poll()
 
     # --- observers ----------------------------------------------------------------------
 
