@@ -336,12 +336,14 @@ class Medium:
 
     def _finish(self, flight: tuple) -> None:
         entry, start, end, failed = flight
-        key, seq, msg, sender, queued, dur, attempts = entry
         if failed:
+            key, seq, msg, sender, queued, dur, attempts = entry
             self._stats.error(start, end)
             heapq.heappush(self._pending, (key, seq, msg, sender, queued, dur, attempts + 1))
             return
-        dropped = bool(self.drop_prob) and self._rng.random() < self.drop_prob
+        msg, sender, queued = entry[2], entry[3], entry[4]
+        drop = self.drop_prob
+        dropped = drop > 0.0 and self._rng.random() < drop
         stamp = end / 1e9
         msg.timestamp = stamp
         if not dropped:
@@ -389,7 +391,7 @@ class Medium:
             self._stats.fold()
             self._stats_pending = self._stats.pending
         if self._listeners:
-            record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)
+            record = Delivery(msg, sender.node_name, queued, start, end, entry[6], dropped)
             for fn in self._listeners:
                 fn(record)
 
