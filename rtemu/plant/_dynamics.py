@@ -78,14 +78,16 @@ def new_work() -> tuple:
 
 @njit
 def _links(q, P, R, pstar):
-    """Fill R[j] = Rz(q_j) Rx(alpha_j) and pstar[j] (O_{j-1} to O_j in frame j)."""
+    """Fill R[j] = Rz(q_j) Rx(alpha_j) and pstar[j] (O_{j-1} to O_j in frame j), j < n links."""
+    n = P.shape[0]
     for j in range(NJ):
-        c, s = math.cos(q[j]), math.sin(q[j])
-        sa, ca, d = P[j, C_SA], P[j, C_CA], P[j, C_D]
-        R[j, 0, 0], R[j, 0, 1], R[j, 0, 2] = c, -s * ca, s * sa
-        R[j, 1, 0], R[j, 1, 1], R[j, 1, 2] = s, c * ca, -c * sa
-        R[j, 2, 0], R[j, 2, 1], R[j, 2, 2] = 0.0, sa, ca
-        pstar[j, 0], pstar[j, 1], pstar[j, 2] = P[j, C_A], d * sa, d * ca
+        if j < n:
+            c, s = math.cos(q[j]), math.sin(q[j])
+            sa, ca, d = P[j, C_SA], P[j, C_CA], P[j, C_D]
+            R[j, 0, 0], R[j, 0, 1], R[j, 0, 2] = c, -s * ca, s * sa
+            R[j, 1, 0], R[j, 1, 1], R[j, 1, 2] = s, c * ca, -c * sa
+            R[j, 2, 0], R[j, 2, 1], R[j, 2, 2] = 0.0, sa, ca
+            pstar[j, 0], pstar[j, 1], pstar[j, 2] = P[j, C_A], d * sa, d * ca
 
 
 @njit
@@ -98,66 +100,71 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
     """Rigid-body + armature joint torques for given link rotations (no friction).
 
     Standard-DH Newton-Euler in link coordinates, as the toolbox's ``rne_python`` /
-    ``frne``: forward pass for velocities and accelerations, backward pass for forces.
+    ``frne``: forward pass for velocities and accelerations, backward pass for forces. The
+    chain has ``n = P.shape[0]`` links (6, or fewer for a merged table, see
+    :func:`merge_distal`); only ``tau[:n]`` is written.
     """
+    n = P.shape[0]
     wx = wy = wz = 0.0
     ax = ay = az = 0.0  # angular acceleration
     vx, vy, vz = 0.0, 0.0, grav  # base acceleration = -gravity (gravity is -z)
     for j in range(NJ):
-        # wd = Rt (wd + z0 qdd + w x z0 qd); w = Rt (w + z0 qd)
-        t0 = ax + wy * qd[j]
-        t1 = ay - wx * qd[j]
-        t2 = az + qdd[j]
-        ax = R[j, 0, 0] * t0 + R[j, 1, 0] * t1 + R[j, 2, 0] * t2
-        ay = R[j, 0, 1] * t0 + R[j, 1, 1] * t1 + R[j, 2, 1] * t2
-        az = R[j, 0, 2] * t0 + R[j, 1, 2] * t1 + R[j, 2, 2] * t2
-        t2 = wz + qd[j]
-        wx, wy, wz = (R[j, 0, 0] * wx + R[j, 1, 0] * wy + R[j, 2, 0] * t2,
-                      R[j, 0, 1] * wx + R[j, 1, 1] * wy + R[j, 2, 1] * t2,
-                      R[j, 0, 2] * wx + R[j, 1, 2] * wy + R[j, 2, 2] * t2)
-        # vd = wd x p* + w x (w x p*) + Rt vd
-        px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
-        c0, c1, c2 = _cross(wx, wy, wz, px, py, pz)
-        e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
-        d0, d1, d2 = _cross(ax, ay, az, px, py, pz)
-        rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
-        rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
-        rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
-        vx, vy, vz = d0 + e0 + rv0, d1 + e1 + rv1, d2 + e2 + rv2
-        # COM acceleration and the link's inertial force and moment
-        rx, ry, rz = P[j, C_RX], P[j, C_RY], P[j, C_RZ]
-        c0, c1, c2 = _cross(wx, wy, wz, rx, ry, rz)
-        e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
-        d0, d1, d2 = _cross(ax, ay, az, rx, ry, rz)
-        m = P[j, C_M]
-        F[j, 0], F[j, 1], F[j, 2] = m * (d0 + e0 + vx), m * (d1 + e1 + vy), m * (d2 + e2 + vz)
-        ix, iy, iz = P[j, C_IXX], P[j, C_IYY], P[j, C_IZZ]
-        ixy, iyz, ixz = P[j, C_IXY], P[j, C_IYZ], P[j, C_IXZ]
-        g0, g1, g2 = _cross(wx, wy, wz, ix * wx + ixy * wy + ixz * wz,
-                            ixy * wx + iy * wy + iyz * wz, ixz * wx + iyz * wy + iz * wz)
-        N[j, 0] = ix * ax + ixy * ay + ixz * az + g0
-        N[j, 1] = ixy * ax + iy * ay + iyz * az + g1
-        N[j, 2] = ixz * ax + iyz * ay + iz * az + g2
+        if j < n:
+            # wd = Rt (wd + z0 qdd + w x z0 qd); w = Rt (w + z0 qd)
+            t0 = ax + wy * qd[j]
+            t1 = ay - wx * qd[j]
+            t2 = az + qdd[j]
+            ax = R[j, 0, 0] * t0 + R[j, 1, 0] * t1 + R[j, 2, 0] * t2
+            ay = R[j, 0, 1] * t0 + R[j, 1, 1] * t1 + R[j, 2, 1] * t2
+            az = R[j, 0, 2] * t0 + R[j, 1, 2] * t1 + R[j, 2, 2] * t2
+            t2 = wz + qd[j]
+            wx, wy, wz = (R[j, 0, 0] * wx + R[j, 1, 0] * wy + R[j, 2, 0] * t2,
+                          R[j, 0, 1] * wx + R[j, 1, 1] * wy + R[j, 2, 1] * t2,
+                          R[j, 0, 2] * wx + R[j, 1, 2] * wy + R[j, 2, 2] * t2)
+            # vd = wd x p* + w x (w x p*) + Rt vd
+            px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
+            c0, c1, c2 = _cross(wx, wy, wz, px, py, pz)
+            e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
+            d0, d1, d2 = _cross(ax, ay, az, px, py, pz)
+            rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
+            rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
+            rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
+            vx, vy, vz = d0 + e0 + rv0, d1 + e1 + rv1, d2 + e2 + rv2
+            # COM acceleration and the link's inertial force and moment
+            rx, ry, rz = P[j, C_RX], P[j, C_RY], P[j, C_RZ]
+            c0, c1, c2 = _cross(wx, wy, wz, rx, ry, rz)
+            e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
+            d0, d1, d2 = _cross(ax, ay, az, rx, ry, rz)
+            m = P[j, C_M]
+            F[j, 0], F[j, 1], F[j, 2] = m * (d0 + e0 + vx), m * (d1 + e1 + vy), m * (d2 + e2 + vz)
+            ix, iy, iz = P[j, C_IXX], P[j, C_IYY], P[j, C_IZZ]
+            ixy, iyz, ixz = P[j, C_IXY], P[j, C_IYZ], P[j, C_IXZ]
+            g0, g1, g2 = _cross(wx, wy, wz, ix * wx + ixy * wy + ixz * wz,
+                                ixy * wx + iy * wy + iyz * wz, ixz * wx + iyz * wy + iz * wz)
+            N[j, 0] = ix * ax + ixy * ay + ixz * az + g0
+            N[j, 1] = ixy * ax + iy * ay + iyz * az + g1
+            N[j, 2] = ixz * ax + iyz * ay + iz * az + g2
     fx = fy = fz = 0.0
     nx = ny = nz = 0.0
     for j in range(NJ - 1, -1, -1):
-        if j < NJ - 1:
-            k = j + 1  # rotate the outer link's force and moment into frame j
-            fx, fy, fz = (R[k, 0, 0] * fx + R[k, 0, 1] * fy + R[k, 0, 2] * fz,
-                          R[k, 1, 0] * fx + R[k, 1, 1] * fy + R[k, 1, 2] * fz,
-                          R[k, 2, 0] * fx + R[k, 2, 1] * fy + R[k, 2, 2] * fz)
-            nx, ny, nz = (R[k, 0, 0] * nx + R[k, 0, 1] * ny + R[k, 0, 2] * nz,
-                          R[k, 1, 0] * nx + R[k, 1, 1] * ny + R[k, 1, 2] * nz,
-                          R[k, 2, 0] * nx + R[k, 2, 1] * ny + R[k, 2, 2] * nz)
-        px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
-        c0, c1, c2 = _cross(px, py, pz, fx, fy, fz)
-        d0, d1, d2 = _cross(px + P[j, C_RX], py + P[j, C_RY], pz + P[j, C_RZ],
-                            F[j, 0], F[j, 1], F[j, 2])
-        nx, ny, nz = nx + c0 + d0 + N[j, 0], ny + c1 + d1 + N[j, 1], nz + c2 + d2 + N[j, 2]
-        fx, fy, fz = fx + F[j, 0], fy + F[j, 1], fz + F[j, 2]
-        # joint axis z_{j-1} in frame j is the last row of R[j]
-        tau[j] = (nx * R[j, 2, 0] + ny * R[j, 2, 1] + nz * R[j, 2, 2]
-                  + P[j, C_ARM] * qdd[j])
+        if j < n:
+            if j < n - 1:
+                k = j + 1  # rotate the outer link's force and moment into frame j
+                fx, fy, fz = (R[k, 0, 0] * fx + R[k, 0, 1] * fy + R[k, 0, 2] * fz,
+                              R[k, 1, 0] * fx + R[k, 1, 1] * fy + R[k, 1, 2] * fz,
+                              R[k, 2, 0] * fx + R[k, 2, 1] * fy + R[k, 2, 2] * fz)
+                nx, ny, nz = (R[k, 0, 0] * nx + R[k, 0, 1] * ny + R[k, 0, 2] * nz,
+                              R[k, 1, 0] * nx + R[k, 1, 1] * ny + R[k, 1, 2] * nz,
+                              R[k, 2, 0] * nx + R[k, 2, 1] * ny + R[k, 2, 2] * nz)
+            px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
+            c0, c1, c2 = _cross(px, py, pz, fx, fy, fz)
+            d0, d1, d2 = _cross(px + P[j, C_RX], py + P[j, C_RY], pz + P[j, C_RZ],
+                                F[j, 0], F[j, 1], F[j, 2])
+            nx, ny, nz = nx + c0 + d0 + N[j, 0], ny + c1 + d1 + N[j, 1], nz + c2 + d2 + N[j, 2]
+            fx, fy, fz = fx + F[j, 0], fy + F[j, 1], fz + F[j, 2]
+            # joint axis z_{j-1} in frame j is the last row of R[j]
+            tau[j] = (nx * R[j, 2, 0] + ny * R[j, 2, 1] + nz * R[j, 2, 2]
+                      + P[j, C_ARM] * qdd[j])
 
 
 @njit
@@ -167,55 +174,62 @@ def _mass_matrix(R, pstar, P, F, N, M, skip):
     Specialised for speed: with qd = 0 every angular velocity is 0, and links before k do not
     move, so the forward pass starts at link k and drops the velocity terms. Columns k with
     ``skip[k] == LOCKED_HELD`` are not computed (they keep old values): a locked joint never
-    moves and nothing reads its column (see :func:`_forward`).
+    moves and nothing reads its column (see :func:`_forward`). Fills ``M[:n, :n]``,
+    ``n = P.shape[0]``.
     """
+    n = P.shape[0]
     for k in range(NJ):
-        if skip[k] == LOCKED_HELD:
-            continue
-        ax = ay = az = 0.0
-        vx = vy = vz = 0.0
-        for j in range(k, NJ):
-            t2 = az + (1.0 if j == k else 0.0)
-            ax, ay, az = (R[j, 0, 0] * ax + R[j, 1, 0] * ay + R[j, 2, 0] * t2,
-                          R[j, 0, 1] * ax + R[j, 1, 1] * ay + R[j, 2, 1] * t2,
-                          R[j, 0, 2] * ax + R[j, 1, 2] * ay + R[j, 2, 2] * t2)
-            d0, d1, d2 = _cross(ax, ay, az, pstar[j, 0], pstar[j, 1], pstar[j, 2])
-            rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
-            rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
-            rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
-            vx, vy, vz = d0 + rv0, d1 + rv1, d2 + rv2
-            d0, d1, d2 = _cross(ax, ay, az, P[j, C_RX], P[j, C_RY], P[j, C_RZ])
-            m = P[j, C_M]
-            F[j, 0], F[j, 1], F[j, 2] = m * (d0 + vx), m * (d1 + vy), m * (d2 + vz)
-            ixy, iyz, ixz = P[j, C_IXY], P[j, C_IYZ], P[j, C_IXZ]
-            N[j, 0] = P[j, C_IXX] * ax + ixy * ay + ixz * az
-            N[j, 1] = ixy * ax + P[j, C_IYY] * ay + iyz * az
-            N[j, 2] = ixz * ax + iyz * ay + P[j, C_IZZ] * az
-        fx = fy = fz = 0.0
-        nx = ny = nz = 0.0
-        for j in range(NJ - 1, -1, -1):
-            if j < NJ - 1:
-                i = j + 1
-                fx, fy, fz = (R[i, 0, 0] * fx + R[i, 0, 1] * fy + R[i, 0, 2] * fz,
-                              R[i, 1, 0] * fx + R[i, 1, 1] * fy + R[i, 1, 2] * fz,
-                              R[i, 2, 0] * fx + R[i, 2, 1] * fy + R[i, 2, 2] * fz)
-                nx, ny, nz = (R[i, 0, 0] * nx + R[i, 0, 1] * ny + R[i, 0, 2] * nz,
-                              R[i, 1, 0] * nx + R[i, 1, 1] * ny + R[i, 1, 2] * nz,
-                              R[i, 2, 0] * nx + R[i, 2, 1] * ny + R[i, 2, 2] * nz)
-            c0, c1, c2 = _cross(pstar[j, 0], pstar[j, 1], pstar[j, 2], fx, fy, fz)
-            nx, ny, nz = nx + c0, ny + c1, nz + c2
-            if j >= k:
-                d0, d1, d2 = _cross(pstar[j, 0] + P[j, C_RX], pstar[j, 1] + P[j, C_RY],
-                                    pstar[j, 2] + P[j, C_RZ], F[j, 0], F[j, 1], F[j, 2])
-                nx, ny, nz = nx + d0 + N[j, 0], ny + d1 + N[j, 1], nz + d2 + N[j, 2]
-                fx, fy, fz = fx + F[j, 0], fy + F[j, 1], fz + F[j, 2]
-            M[j, k] = nx * R[j, 2, 0] + ny * R[j, 2, 1] + nz * R[j, 2, 2]
-        M[k, k] += P[k, C_ARM]
+        if k < n:
+            if skip[k] == LOCKED_HELD:
+                continue
+            ax = ay = az = 0.0
+            vx = vy = vz = 0.0
+            for j in range(k, NJ):
+                if j < n:
+                    t2 = az + (1.0 if j == k else 0.0)
+                    ax, ay, az = (R[j, 0, 0] * ax + R[j, 1, 0] * ay + R[j, 2, 0] * t2,
+                                  R[j, 0, 1] * ax + R[j, 1, 1] * ay + R[j, 2, 1] * t2,
+                                  R[j, 0, 2] * ax + R[j, 1, 2] * ay + R[j, 2, 2] * t2)
+                    d0, d1, d2 = _cross(ax, ay, az, pstar[j, 0], pstar[j, 1], pstar[j, 2])
+                    rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
+                    rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
+                    rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
+                    vx, vy, vz = d0 + rv0, d1 + rv1, d2 + rv2
+                    d0, d1, d2 = _cross(ax, ay, az, P[j, C_RX], P[j, C_RY], P[j, C_RZ])
+                    m = P[j, C_M]
+                    F[j, 0], F[j, 1], F[j, 2] = m * (d0 + vx), m * (d1 + vy), m * (d2 + vz)
+                    ixy, iyz, ixz = P[j, C_IXY], P[j, C_IYZ], P[j, C_IXZ]
+                    N[j, 0] = P[j, C_IXX] * ax + ixy * ay + ixz * az
+                    N[j, 1] = ixy * ax + P[j, C_IYY] * ay + iyz * az
+                    N[j, 2] = ixz * ax + iyz * ay + P[j, C_IZZ] * az
+            fx = fy = fz = 0.0
+            nx = ny = nz = 0.0
+            for j in range(NJ - 1, -1, -1):
+                if j < n:
+                    if j < n - 1:
+                        i = j + 1
+                        fx, fy, fz = (R[i, 0, 0] * fx + R[i, 0, 1] * fy + R[i, 0, 2] * fz,
+                                      R[i, 1, 0] * fx + R[i, 1, 1] * fy + R[i, 1, 2] * fz,
+                                      R[i, 2, 0] * fx + R[i, 2, 1] * fy + R[i, 2, 2] * fz)
+                        nx, ny, nz = (R[i, 0, 0] * nx + R[i, 0, 1] * ny + R[i, 0, 2] * nz,
+                                      R[i, 1, 0] * nx + R[i, 1, 1] * ny + R[i, 1, 2] * nz,
+                                      R[i, 2, 0] * nx + R[i, 2, 1] * ny + R[i, 2, 2] * nz)
+                    c0, c1, c2 = _cross(pstar[j, 0], pstar[j, 1], pstar[j, 2], fx, fy, fz)
+                    nx, ny, nz = nx + c0, ny + c1, nz + c2
+                    if j >= k:
+                        d0, d1, d2 = _cross(pstar[j, 0] + P[j, C_RX], pstar[j, 1] + P[j, C_RY],
+                                            pstar[j, 2] + P[j, C_RZ], F[j, 0], F[j, 1], F[j, 2])
+                        nx, ny, nz = nx + d0 + N[j, 0], ny + d1 + N[j, 1], nz + d2 + N[j, 2]
+                        fx, fy, fz = fx + F[j, 0], fy + F[j, 1], fz + F[j, 2]
+                    M[j, k] = nx * R[j, 2, 0] + ny * R[j, 2, 1] + nz * R[j, 2, 2]
+            M[k, k] += P[k, C_ARM]
     for i in range(NJ):  # symmetrise: the columns agree to rounding, make it exact
-        for k in range(i + 1, NJ):
-            s = 0.5 * (M[i, k] + M[k, i])
-            M[i, k] = s
-            M[k, i] = s
+        if i < n:
+            for k in range(i + 1, NJ):
+                if k < n:
+                    s = 0.5 * (M[i, k] + M[k, i])
+                    M[i, k] = s
+                    M[k, i] = s
 
 
 @njit
@@ -230,39 +244,43 @@ def _friction(P, j, qd_j, dirn):
 
 
 @njit
-def _solve_free(M, b, held, L, x):
-    """Solve M_FF x_F = b_F by Cholesky on the free joints; x = 0 on held joints.
+def _solve_free(M, b, held, L, x, n):
+    """Solve M_FF x_F = b_F by Cholesky on the free joints of the first ``n``; x = 0 on held.
 
-    Works on the full 6x6 index range, treating a held row/column as the identity with a zero
+    Works on the full n x n index range, treating a held row/column as the identity with a zero
     right-hand side: no index gathering and no allocation (this runs 5 times per sub-step).
     """
     for a in range(NJ):
-        if held[a] != 0:
-            for c in range(a + 1):
-                L[a, c] = 0.0
-            L[a, a] = 1.0
-            continue
-        for c in range(a + 1):
-            if held[c] != 0:
-                L[a, c] = 0.0
+        if a < n:
+            if held[a] != 0:
+                for c in range(a + 1):
+                    L[a, c] = 0.0
+                L[a, a] = 1.0
                 continue
-            s = M[a, c]
-            for k in range(c):
-                s -= L[a, k] * L[c, k]
-            if a == c:
-                L[a, a] = math.sqrt(s)
-            else:
-                L[a, c] = s / L[c, c]
+            for c in range(a + 1):
+                if held[c] != 0:
+                    L[a, c] = 0.0
+                    continue
+                s = M[a, c]
+                for k in range(c):
+                    s -= L[a, k] * L[c, k]
+                if a == c:
+                    L[a, a] = math.sqrt(s)
+                else:
+                    L[a, c] = s / L[c, c]
     for a in range(NJ):
-        s = 0.0 if held[a] != 0 else b[a]
-        for k in range(a):
-            s -= L[a, k] * x[k]
-        x[a] = s / L[a, a]
+        if a < n:
+            s = 0.0 if held[a] != 0 else b[a]
+            for k in range(a):
+                s -= L[a, k] * x[k]
+            x[a] = s / L[a, a]
     for a in range(NJ - 1, -1, -1):
-        s = x[a]
-        for k in range(a + 1, NJ):
-            s -= L[k, a] * x[k]
-        x[a] = s / L[a, a]
+        if a < n:
+            s = x[a]
+            for k in range(a + 1, NJ):
+                if k < n:
+                    s -= L[k, a] * x[k]
+            x[a] = s / L[a, a]
 
 
 @njit
@@ -270,8 +288,11 @@ def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
     """Accelerations with the ``held`` joints fixed (qdd = 0) and friction on the free ones.
 
     ``drive`` receives, for each held joint, the net torque (applied minus bias minus coupling)
-    that its brake/stop/stiction must absorb to keep it still; 0 for free joints.
+    that its brake/stop/stiction must absorb to keep it still; 0 for free joints. Only the
+    first ``n = P.shape[0]`` entries of ``qdd`` and ``drive`` are written: a merged table
+    (:func:`merge_distal`) stands for joints n+1..6 locked, whose entries the caller keeps 0.
     """
+    n = P.shape[0]
     _links(q, P, R, pstar)
     for i in range(NJ):
         drive[i] = 0.0  # doubles as the zero qdd of the bias pass; filled at the end
@@ -281,16 +302,19 @@ def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
     # is computed (its brake absorbs anything).
     _mass_matrix(R, pstar, P, F, N, M, held)
     for i in range(NJ):
-        b[i] = tau[i] - h[i]
-        if held[i] == 0:
-            b[i] += _friction(P, i, qd[i], dirn[i])
-    _solve_free(M, b, held, L, qdd)
+        if i < n:
+            b[i] = tau[i] - h[i]
+            if held[i] == 0:
+                b[i] += _friction(P, i, qd[i], dirn[i])
+    _solve_free(M, b, held, L, qdd, n)
     for i in range(NJ):
-        if held[i] != 0 and held[i] != LOCKED_HELD:
-            s = b[i]
-            for k in range(NJ):
-                s -= M[i, k] * qdd[k]
-            drive[i] = s
+        if i < n:
+            if held[i] != 0 and held[i] != LOCKED_HELD:
+                s = b[i]
+                for k in range(NJ):
+                    if k < n:
+                        s -= M[i, k] * qdd[k]
+                drive[i] = s
 
 
 @njit
@@ -319,7 +343,7 @@ def _rne_batch(q, qd, qdd, P, grav_scale, with_friction, tau):
         _links(q[r], P, R, pstar)
         _rne_core(R, pstar, P, qd[r], qdd[r], grav_scale * P[0, C_GRAV], F, N, tau[r])
         if with_friction:
-            for i in range(NJ):
+            for i in range(P.shape[0]):
                 tau[r, i] -= _friction(P, i, qd[r, i], _sign(qd[r, i]))
 
 

@@ -87,32 +87,39 @@ def _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive, have_k1):
     """One classical RK4 step of (q, qd) with the classification frozen.
 
     ``have_k1``: ``qdd`` already holds the first-stage accelerations (from ``_classify``).
+    Only the first ``n = P.shape[0]`` joints are touched: the rest are locked (merged table).
     """
+    n = P.shape[0]
     R, pstar, F, N, M, L, hb, b = W
     qs, vs, kq, kv = S[0], S[1], S[2:6], S[6:10]
     for s in range(4):
         if s == 0 and have_k1:
             for i in range(NJ):
-                kq[0, i] = qd[i]
-                kv[0, i] = qdd[i]
+                if i < n:
+                    kq[0, i] = qd[i]
+                    kv[0, i] = qdd[i]
             continue
         if s == 0:
             for i in range(NJ):
-                qs[i], vs[i] = q[i], qd[i]
+                if i < n:
+                    qs[i], vs[i] = q[i], qd[i]
         else:
             c = 0.5 * h if s < 3 else h
             for i in range(NJ):
-                qs[i] = q[i] + c * kq[s - 1, i]
-                vs[i] = qd[i] + c * kv[s - 1, i]
+                if i < n:
+                    qs[i] = q[i] + c * kq[s - 1, i]
+                    vs[i] = qd[i] + c * kv[s - 1, i]
         _forward(qs, vs, tau, held, dirn, P, R, pstar, F, N, M, L, hb, b, qdd, drive)
         for i in range(NJ):
-            kq[s, i] = vs[i]
-            kv[s, i] = qdd[i]
+            if i < n:
+                kq[s, i] = vs[i]
+                kv[s, i] = qdd[i]
     w = h / 6.0
     for i in range(NJ):
-        if held[i] == 0:
-            q[i] += w * (kq[0, i] + 2.0 * kq[1, i] + 2.0 * kq[2, i] + kq[3, i])
-            qd[i] += w * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
+        if i < n:
+            if held[i] == 0:
+                q[i] += w * (kq[0, i] + 2.0 * kq[1, i] + 2.0 * kq[2, i] + kq[3, i])
+                qd[i] += w * (kv[0, i] + 2.0 * kv[1, i] + 2.0 * kv[2, i] + kv[3, i])
 
 
 @njit
@@ -125,6 +132,10 @@ def _advance(P, D, X, mode, t_now, t_end, substep, in_t, in_j, in_v, in_pos, ev_
     index, time, 0 = lower / 1 = upper) and ``ev_q`` (position). Returns ``(t_reached, in_pos,
     n_events)``; stops early only when the event buffer is nearly full, and the caller calls
     again. (Few arguments on purpose: the dispatch cost of a call grows with each one.)
+
+    ``P`` has one row per simulated link: 6, or ``n < 6`` for a table from
+    :func:`~rtemu.plant.sim.merge_distal`, valid only while joints n+1..6 are ``LOCKED`` (their
+    rows are never read: locked joints skip friction, breakaway and limits).
     """
     q, qd, dirn, tau = X[0], X[1], X[2], X[3]
     n_in, ev_cap = in_t.shape[0], ev_q.shape[0]

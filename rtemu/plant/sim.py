@@ -13,6 +13,23 @@ from typing import NamedTuple
 import numpy as np
 
 from rtemu.errors import InputError
+from rtemu.plant._dynamics import (
+    C_A,
+    C_CA,
+    C_D,
+    C_IXX,
+    C_IXY,
+    C_IXZ,
+    C_IYY,
+    C_IYZ,
+    C_IZZ,
+    C_M,
+    C_RX,
+    C_RZ,
+    C_SA,
+    N_COLS,
+    NJ,
+)
 from rtemu.plant._integrate import LOCKED, MODE_NAMES, SLIP, _advance
 from rtemu.plant.params import N_JOINTS
 from rtemu.plant.robot import Puma560, active_joints_tuple, as_rows, drive_table
@@ -25,6 +42,84 @@ from rtemu.plant.robot import Puma560, active_joints_tuple, as_rows, drive_table
 #: sub-step.
 DEFAULT_SUBSTEP_NS = 200_000
 _EV_CAP = 64
+
+
+def merge_distal(P: np.ndarray, q0, n: int) -> np.ndarray:
+    """Merge links n+1..6, rigidly fixed at ``q0``, into link n: a table for an n-link chain.
+
+    When joints n+1..6 are locked for good (q = q0, qd = qdd = 0), links n..6 move as one rigid
+    body, and the n-link Newton-Euler over the returned table gives the same torques, mass
+    matrix, gravity load and accelerations of joints 1..n as the 6-link one over ``P`` (up to
+    rounding), at about n/6 of the cost. Rows 0..n-2 are ``P``'s; row n-1 keeps link n's
+    kinematics, drive, friction and limit columns and takes the combined body, in frame n
+    (the link coordinates of ``_dynamics._rne_core``). With standard DH,
+    ``A_j = Rz(q_j) Tz(d_j) Tx(a_j) Rx(alpha_j)``, for the links i = n..6:
+
+    - ``T_i = A_{n+1}(q0) ... A_i(q0)`` is frame i in frame n (``T_n`` the identity), with
+      rotation ``R_i`` and origin ``o_i``;
+    - ``c_i = R_i r_i + o_i`` is link i's COM in frame n (``r_i`` = columns ``C_RX..C_RZ``);
+    - ``m = sum m_i`` and ``c = sum m_i c_i / m`` (``c = 0`` when ``m = 0``);
+    - ``I = sum R_i I_i R_i^T + m_i (|d_i|^2 E - d_i d_i^T)``, ``d_i = c_i - c``, about ``c``
+      (parallel axes), where ``I_i`` is link i's full inertia tensor about its own COM in frame
+      i (``C_IXX..C_IZZ`` and the products ``C_IXY, C_IYZ, C_IXZ``; a payload already sits in
+      row 6, see :func:`~rtemu.plant._dynamics.pack`).
+
+    Parameters
+    ----------
+    P : ndarray, shape (6, N_COLS)
+        A table from :func:`~rtemu.plant._dynamics.pack`.
+    q0 : array_like, shape (6,)
+        Joint positions, rad; only those of joints n+1..6 are used.
+    n : int
+        Number of links kept, 1..6 (6 returns a copy of ``P``).
+
+    Returns
+    -------
+    ndarray, shape (n, N_COLS)
+        Read-only, like :attr:`Puma560.packed`, so that the kernels see one array type.
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= NJ:
+        raise InputError(f"n must be a link count 1..{NJ}, got {n!r}")
+    q = np.asarray(q0, dtype=np.float64)
+    if P.shape != (NJ, N_COLS) or q.shape != (NJ,):
+        raise InputError(f"P must have shape {(NJ, N_COLS)} and q0 shape ({NJ},), got "
+                         f"{P.shape} and {q.shape}")
+    out = np.array(P[:n], dtype=np.float64)
+    if n == NJ:  # nothing to merge: the very same numbers
+        out.setflags(write=False)
+        return out
+    rot, org = np.eye(3), np.zeros(3)  # T_i, starting at T_n = identity
+    masses, coms, tensors = [], [], []
+    for i in range(n - 1, NJ):
+        if i >= n:  # T_i = T_{i-1} A_i(q0_i)
+            c, s = math.cos(q[i]), math.sin(q[i])
+            sa, ca = P[i, C_SA], P[i, C_CA]
+            a_rot = np.array([[c, -s * ca, s * sa], [s, c * ca, -c * sa], [0.0, sa, ca]])
+            org = org + rot @ np.array([P[i, C_A] * c, P[i, C_A] * s, P[i, C_D]])
+            rot = rot @ a_rot
+        inertia = np.array([[P[i, C_IXX], P[i, C_IXY], P[i, C_IXZ]],
+                            [P[i, C_IXY], P[i, C_IYY], P[i, C_IYZ]],
+                            [P[i, C_IXZ], P[i, C_IYZ], P[i, C_IZZ]]])
+        masses.append(P[i, C_M])
+        coms.append(rot @ P[i, C_RX:C_RZ + 1] + org)
+        tensors.append(rot @ inertia @ rot.T)
+    m = float(sum(masses))
+    com = sum(mi * ci for mi, ci in zip(masses, coms, strict=True)) / m if m > 0.0 \
+        else np.zeros(3)
+    total = np.zeros((3, 3))
+    for mi, ci, ii in zip(masses, coms, tensors, strict=True):
+        d = ci - com
+        total += ii + mi * (d @ d * np.eye(3) - np.outer(d, d))
+    r = n - 1
+    out[r, C_M] = m
+    out[r, C_RX:C_RZ + 1] = com
+    out[r, C_IXX], out[r, C_IYY], out[r, C_IZZ] = total[0, 0], total[1, 1], total[2, 2]
+    # the tensor is symmetric up to rounding; take the mean of each pair
+    out[r, C_IXY] = 0.5 * (total[0, 1] + total[1, 0])
+    out[r, C_IYZ] = 0.5 * (total[1, 2] + total[2, 1])
+    out[r, C_IXZ] = 0.5 * (total[0, 2] + total[2, 0])
+    out.setflags(write=False)
+    return out
 
 
 class PlantState(NamedTuple):
@@ -74,10 +169,18 @@ class PlantSim:
         voltages are ignored, e.g. ``(1, 2, 3)`` for the major-axes setup.
     t0_ns : int
         Emulated time of ``q0``.
+
+    Notes
+    -----
+    Joints after the last active one are locked for the whole run, so their links are merged
+    into the last active link once, here (:func:`merge_distal`), and the dynamics run over
+    ``max(active_joints)`` links instead of 6: the same motion up to rounding, for about half
+    the cost with ``(1, 2, 3)``. ``_full_model=True`` (for tests and benchmarks) keeps all 6.
     """
 
     def __init__(self, robot: Puma560, q0, *, qd0=None, substep_ns: int = DEFAULT_SUBSTEP_NS,
-                 active_joints=(1, 2, 3, 4, 5, 6), t0_ns: int = 0) -> None:
+                 active_joints=(1, 2, 3, 4, 5, 6), t0_ns: int = 0,
+                 _full_model: bool = False) -> None:
         if not isinstance(robot, Puma560):
             raise InputError(f"robot must be a Puma560, got {type(robot).__name__}")
         if isinstance(substep_ns, bool) or not isinstance(substep_ns, (int, np.integer)) \
@@ -99,7 +202,10 @@ class PlantSim:
         self.robot = robot
         self.substep_ns = int(substep_ns)
         self.active_joints = active
-        self._P = robot.packed
+        #: links the dynamics run over: joints after the last active one are locked for good
+        self._n_links = NJ if _full_model else max(active)
+        self._P = robot.packed if self._n_links == NJ else merge_distal(robot.packed, q[0],
+                                                                         self._n_links)
         self._D = drive_table(robot)
         self._dac_range = float(robot.param("dac_range")[0])
         self._cpr = robot.counts_per_rad
