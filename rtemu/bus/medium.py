@@ -336,12 +336,11 @@ class Medium:
 
     def _finish(self, flight: tuple) -> None:
         entry, start, end, failed = flight
+        key, seq, msg, sender, queued, dur, attempts = entry  # one unpack beats three indexes
         if failed:
-            key, seq, msg, sender, queued, dur, attempts = entry
             self._stats.error(start, end)
             heapq.heappush(self._pending, (key, seq, msg, sender, queued, dur, attempts + 1))
             return
-        msg, sender, queued = entry[2], entry[3], entry[4]
         drop = self.drop_prob
         dropped = drop > 0.0 and self._rng.random() < drop
         stamp = end / 1e9
@@ -391,7 +390,7 @@ class Medium:
             self._stats.fold()
             self._stats_pending = self._stats.pending
         if self._listeners:
-            record = Delivery(msg, sender.node_name, queued, start, end, entry[6], dropped)
+            record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)
             for fn in self._listeners:
                 fn(record)
 
