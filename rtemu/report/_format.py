@@ -220,7 +220,7 @@ class Templates:
             self._arrays = (np.array(self._prog, dtype=np.int64),
                             np.array(self._tstart, dtype=np.int64),
                             np.array(self.nfields, dtype=np.int64),
-                            np.frombuffer(bytes(self._consts), dtype=np.uint8).copy(),
+                            np.frombuffer(bytes(self._consts), dtype=np.uint8),
                             max(self._bound, default=0))
         prog, tstart, nfields, consts, bound = self._arrays
         if literals:
