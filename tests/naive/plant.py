@@ -1,7 +1,8 @@
 """Slow, obviously correct PUMA 560 references: homogeneous transforms and link Jacobians.
 
 Independent of Newton-Euler: M(q) = sum_j m_j Jv_j^T Jv_j + Jw_j^T I_j^world Jw_j + diag(Jm G^2),
-gravity load g(q) = dV/dq = sum_j m_j g Jv_j^T z, energy = 1/2 qd^T M qd + V.
+gravity load g(q) = dV/dq = sum_j m_j g Jv_j^T z, energy = 1/2 qd^T M qd + V; the bodies are the
+links plus the payload (a point mass on link 6).
 """
 
 from __future__ import annotations
@@ -34,37 +35,48 @@ def frames(robot, q) -> list[np.ndarray]:
     return out
 
 
-def com_jacobians(robot, q):
-    """Per link: world COM, Jv (3x6), Jw (3x6), world inertia about the COM."""
+def bodies(robot) -> list[tuple[int, float, np.ndarray, np.ndarray]]:
+    """Rigid bodies as (link j = 0..5, mass, COM in frame j+1, inertia about the COM in frame
+    j+1): the six links, then the payload as a point mass of link 6 when there is one."""
     p = _table(robot)
+    out = [(j, float(p["mass"][j]), p["com"][j], np.diag(p["inertia"][j])) for j in range(6)]
+    m = float(robot.param("payload_kg")[0])
+    if m > 0.0:
+        out.append((5, m, robot.param("payload_com"), np.zeros((3, 3))))
+    return out
+
+
+def com_jacobians(robot, q):
+    """Per body (see :func:`bodies`): world COM, Jv (3x6), Jw (3x6), world inertia about the
+    COM, mass."""
     Ts = frames(robot, q)
     result = []
-    for j in range(6):
+    for j, m, com, inertia_j in bodies(robot):
         Tj = Ts[j + 1]
-        c = Tj[:3, :3] @ p["com"][j] + Tj[:3, 3]
+        c = Tj[:3, :3] @ com + Tj[:3, 3]
         Jv, Jw = np.zeros((3, 6)), np.zeros((3, 6))
         for k in range(j + 1):  # joint k+1 rotates about z of frame k
             z, o = Ts[k][:3, 2], Ts[k][:3, 3]
             Jv[:, k] = np.cross(z, c - o)
             Jw[:, k] = z
         R = Tj[:3, :3]
-        result.append((c, Jv, Jw, R @ np.diag(p["inertia"][j]) @ R.T))
+        result.append((c, Jv, Jw, R @ inertia_j @ R.T, m))
     return result
 
 
 def inertia(robot, q) -> np.ndarray:
     p = _table(robot)
     M = np.diag(p["Jm"] * p["G"] ** 2)
-    for j, (_c, Jv, Jw, I) in enumerate(com_jacobians(robot, q)):
-        M = M + p["mass"][j] * Jv.T @ Jv + Jw.T @ I @ Jw
+    for _c, Jv, Jw, I, m in com_jacobians(robot, q):
+        M = M + m * Jv.T @ Jv + Jw.T @ I @ Jw
     return M
 
 
 def gravity(robot, q) -> np.ndarray:
     p = _table(robot)
     tau = np.zeros(6)
-    for j, (_c, Jv, _Jw, _I) in enumerate(com_jacobians(robot, q)):
-        tau += p["mass"][j] * p["g"] * Jv[2]
+    for _c, Jv, _Jw, _I, m in com_jacobians(robot, q):
+        tau += m * p["g"] * Jv[2]
     return tau
 
 
@@ -72,8 +84,22 @@ def energy(robot, q, qd) -> tuple[float, float]:
     """(total, kinetic) mechanical energy, J."""
     p = _table(robot)
     ke = 0.5 * qd @ inertia(robot, q) @ qd
-    pe = sum(p["mass"][j] * p["g"] * c[2] for j, (c, *_rest) in enumerate(com_jacobians(robot, q)))
+    pe = sum(m * p["g"] * c[2] for c, _Jv, _Jw, _I, m in com_jacobians(robot, q))
     return float(ke + pe), float(ke)
+
+
+def composite(robot, q, k: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """Links k..6 (1-based) and the payload as one body at ``q``, in world coordinates:
+    (mass, COM, inertia about that COM), summed body by body (parallel axes)."""
+    parts = [(m, c, I) for (j, *_), (c, _Jv, _Jw, I, m) in
+             zip(bodies(robot), com_jacobians(robot, q), strict=True) if j + 1 >= k]
+    mass = sum(m for m, _, _ in parts)
+    com = sum(m * c for m, c, _ in parts) / mass
+    total = np.zeros((3, 3))
+    for m, c, I in parts:
+        d = c - com
+        total += I + m * (d @ d * np.eye(3) - np.outer(d, d))
+    return mass, com, total
 
 
 def drive_torque(robot, volts: float, joint: int) -> float:
