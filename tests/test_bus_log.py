@@ -140,3 +140,23 @@ def test_candump_lines_same_as_python_can_writer(tmp_path, rng):
     got = (tmp_path / "got.log").read_text()
     expected = (tmp_path / "expected.log").read_text()
     assert got == expected
+
+
+def test_candump_lines_held_until_written_out_then_all_on_disk(tmp_path):
+    # candump lines are formatted in bulk: held until flush_every frames, flush() or close();
+    # frames_written counts the held ones too
+    path = tmp_path / "held.log"
+    codec = FrameCodec()
+    with Medium(CanTiming(), channel="held") as m:
+        m.log_to(path, flush_every=4)
+        bus = m.bus("a")
+        for k in range(6):
+            bus.send(codec.encode("SYNC", {"cycle": k}))
+            m.advance((k + 1) * 1_000_000)
+        (log,) = m._logs
+        assert log.frames_written == 6
+        assert path.read_text().count("\n") == 4  # written out at 4 frames
+        m.flush()
+        lines = path.read_text().splitlines()
+        assert len(lines) == 6
+        assert lines[5] == "(0.005065) held 010#05 R"

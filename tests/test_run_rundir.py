@@ -1,8 +1,13 @@
-"""The run directory's trace writer: the one-step span writers write what span() writes."""
+"""The run directory's writers: the one-step span writers write what span() writes; flush()
+puts every record so far on disk."""
 
 from __future__ import annotations
 
-from rtemu.report.rundir import TraceWriter
+import json
+
+from naive import writers as naive
+
+from rtemu.report.rundir import RunDirectory, TraceWriter
 
 
 def test_frame_and_job_spans_same_text_as_span(tmp_path, rng):
@@ -28,3 +33,30 @@ def test_frame_and_job_spans_same_text_as_span(tmp_path, rng):
     got.close()
     expected.close()
     assert (tmp_path / "got.json").read_text() == (tmp_path / "expected.json").read_text()
+
+
+def test_flush_puts_every_record_on_disk(tmp_path):
+    # what the engine relies on at each progress step: after flush() the files hold every
+    # record so far, as the per-record writers wrote them
+    got = RunDirectory(tmp_path / "got", tracks=["host", "dsp1", "bus"])
+    expected = naive.RunDirectory(tmp_path / "expected", tracks=["host", "dsp1", "bus"])
+    miss = {"cycle": 3, "node": "dsp1", "task": "j1", "cause": "bus", "lateness_ns": 500}
+    for w in (got, expected):
+        for k in range(30):
+            t = k * 1_000_000
+            w.job("dsp1", "j1", k, 1, t, t + 70_000, t + 90_500, (10, 20, 1), 20_500)
+            w.trace.job_span("dsp1", "j1", t + 70_000, t + 90_500, k, t, (10, 20, 1))
+            w.trace.frame_span("SYNC", "host", t, t + 65_000, t, 1, k == 7)
+            if k == 3:
+                w.miss(miss)
+                w.trace.instant("dsp1", "miss j1 (bus)", t + 90_500, miss)
+        w.flush()
+    for name in ("jobs.csv", "misses.jsonl", "trace.json"):
+        assert (tmp_path / "got" / name).read_bytes() == (tmp_path / "expected" / name).read_bytes()
+    events = json.loads((tmp_path / "got" / "trace.json").read_text() + "\n]")
+    assert [e["ph"] for e in events].count("X") == 60
+    got.close()
+    got.close()  # safe twice
+    got.flush()  # and a flush after close does nothing
+    expected.close()
+    assert json.loads((tmp_path / "got" / "trace.json").read_text()) == events
