@@ -1,12 +1,15 @@
-"""Plant benchmark: forward dynamics per call vs the Robotics Toolbox and pinocchio; 1 s of plant.
+"""Plant benchmark: forward dynamics per call vs the Robotics Toolbox and pinocchio; 1 s of plant;
+the merged plant (locked wrist folded into link 3) vs the same plant over all 6 links.
 
-Run: ``python bench/bench_plant.py`` (needs the bench extra: roboticstoolbox-python, pin).
+Run: ``python bench/bench_plant.py`` (needs the bench extra: roboticstoolbox-python, pin), or
+``python bench/bench_plant.py --merged`` for the merged-plant figure alone (no extra needed).
 Times are process CPU time (``time.process_time``, robust on a shared machine), best of several
 repeats; the ratios against the peers of the same run are what to compare.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
 
@@ -149,7 +152,55 @@ def bench_one_second() -> dict[str, float]:
     return out
 
 
+def bench_merged(seconds: float = 1.0, repeats: int = 7) -> dict[str, float]:
+    """CPU per emulated 1 ms cycle of PlantSim as in paper-1ms (its active joints, sub-step and
+    start), merged (default) vs forced over all 6 links; runs interleaved, best of ``repeats``.
+
+    Per cycle, as the engine's plant node: advance 1 ms, read the encoders, queue one voltage
+    per active joint (``bench_engine.py``'s ``_plant_alone``).
+    """
+    from rtemu.engine import system
+    from rtemu.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario("paper-1ms"), duration_s=seconds)
+    robot, q0, active = system.make_robot(s), system.reference(s)[0], s.plant.active_joints
+    period, cycles = s.period_ns, s.n_cycles
+
+    def run(full: bool) -> float:
+        sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns, active_joints=active,
+                       _full_model=full)
+        c0 = time.process_time()
+        for k in range(1, cycles + 1):
+            sim.advance(k * period)
+            sim.encoders()
+            for i, j in enumerate(active):
+                sim.set_voltage(j, 0.1, k * period + 170_000 + 2_000 * i)
+        return (time.process_time() - c0) / cycles
+
+    run(False), run(True)  # compile / load the cached kernels outside the timing
+    best = {"merged": math.inf, "full": math.inf}
+    for _ in range(repeats):  # interleaved: a busy spell on a shared machine hits both
+        best["merged"] = min(best["merged"], run(False))
+        best["full"] = min(best["full"], run(True))
+    best["links_merged"] = float(PlantSim(robot, q0, active_joints=active)._n_links)
+    return best
+
+
+def _print_merged(m: dict[str, float]) -> None:
+    print("PlantSim per 1 ms cycle, paper-1ms active joints (best of repeats, CPU)")
+    print(f"  merged ({m['links_merged']:.0f} links)            {m['merged'] * 1e6:8.2f} us")
+    print(f"  full (6 links)              {m['full'] * 1e6:8.2f} us")
+    print(f"  merged/full                 {m['merged'] / m['full']:8.2f}")
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--merged", action="store_true",
+                        help="only the merged-plant figure (no peers needed)")
+    args = parser.parse_args()
+    if args.merged:
+        _print_merged(bench_merged())
+        return
     fd = bench_forward_dynamics()
     print("forward dynamics, per call (best of repeats)")
     for k, v in fd.items():
@@ -165,6 +216,7 @@ def main() -> None:
     coarse = sec["python_rk4_pin_aba_1ms_no_inputs"] / sec["plantsim_1ms_no_inputs"]
     print(f"  peer/ours, same steps and inputs         {same:8.1f}")
     print(f"  peer/ours, 1 ms steps, no inputs         {coarse:8.1f}")
+    _print_merged(bench_merged())
 
 
 if __name__ == "__main__":
