@@ -3,6 +3,12 @@
 Kernels take the packed parameter array ``P`` (one row per joint, columns ``C_*``) built by
 :func:`pack`, and preallocated work arrays from :func:`new_work`, so that the plant simulator can
 call them from its own compiled loop without allocating.
+
+The per-evaluation kernels never allocate, so they are compiled without Numba's reference
+counting (``_nrt=False``): with it, every array passed down a call was increfed and decrefed
+(about 70 atomic operations per forward-dynamics evaluation, ~40 % of its time). The link count
+is ``P.shape[0]`` (6, or fewer for a merged table); loops run over the constant ``NJ`` with a
+guarded body, which the compiler unrolls, where a loop over ``n`` cost the 6-link case ~20 %.
 """
 
 from __future__ import annotations
@@ -76,7 +82,7 @@ def new_work() -> tuple:
             np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
 
 
-@njit
+@njit(_nrt=False)
 def _links(q, P, R, pstar):
     """Fill R[j] = Rz(q_j) Rx(alpha_j) and pstar[j] (O_{j-1} to O_j in frame j), j < n links."""
     n = P.shape[0]
@@ -95,7 +101,7 @@ def _cross(ax, ay, az, bx, by, bz):
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@njit
+@njit(_nrt=False)
 def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
     """Rigid-body + armature joint torques for given link rotations (no friction).
 
@@ -167,7 +173,7 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
                       + P[j, C_ARM] * qdd[j])
 
 
-@njit
+@njit(_nrt=False)
 def _mass_matrix(R, pstar, P, F, N, M, skip):
     """M(q) column by column: RNE with qd = 0, qdd = e_k and no gravity (armature included).
 
@@ -232,7 +238,7 @@ def _mass_matrix(R, pstar, P, F, N, M, skip):
                     M[k, i] = s
 
 
-@njit
+@njit(_nrt=False)
 def _friction(P, j, qd_j, dirn):
     """Joint-referred viscous + Coulomb friction torque; Coulomb side chosen by ``dirn``."""
     f = -P[j, C_VISC] * qd_j
@@ -243,7 +249,7 @@ def _friction(P, j, qd_j, dirn):
     return f
 
 
-@njit
+@njit(_nrt=False)
 def _solve_free(M, b, held, L, x, n):
     """Solve M_FF x_F = b_F by Cholesky on the free joints of the first ``n``; x = 0 on held.
 
@@ -283,7 +289,7 @@ def _solve_free(M, b, held, L, x, n):
             x[a] = s / L[a, a]
 
 
-@njit
+@njit(_nrt=False)
 def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
     """Accelerations with the ``held`` joints fixed (qdd = 0) and friction on the free ones.
 

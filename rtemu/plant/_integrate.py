@@ -32,12 +32,13 @@ MODE_NAMES = ("slip", "stuck", "at_lower", "at_upper", "locked")
 _BIG = np.iinfo(np.int64).max
 
 
-@njit
+# The per-step kernels allocate nothing: no reference counting (see ``_dynamics``).
+@njit(_nrt=False)
 def _has_coulomb(P, i):
     return P[i, C_CPOS] != 0.0 or P[i, C_CNEG] != 0.0 or P[i, C_BPOS] > 0.0 or P[i, C_BNEG] > 0.0
 
 
-@njit
+@njit(_nrt=False)
 def _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive):
     """Set ``held`` and ``dirn`` for the coming step, releasing joints that break away.
 
@@ -82,7 +83,7 @@ def _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive):
     return False
 
 
-@njit
+@njit(_nrt=False)
 def _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive, have_k1):
     """One classical RK4 step of (q, qd) with the classification frozen.
 
