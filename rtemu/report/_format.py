@@ -18,11 +18,11 @@ from rtemu._numba import njit
 #: operations of a template's program on field ``arg`` of a record (counted from 0 after its
 #: template number), each after a run of constant bytes
 OP_END = 0  #: the template ends (after its last constant bytes)
-OP_INT = 2  #: the integer in decimal (``str(int)``)
-OP_US3 = 3  #: nanoseconds as microseconds, ``f"{ns / 1000:.3f}"``
-OP_DUR = 4  #: fields arg and arg + 1 are start and end: ``f"{(end - start) / 1000:.3f}"``
-OP_SEC6 = 5  #: microseconds (>= 0) as seconds with 6 decimals
-OP_HEX = 6  #: fields arg, arg + 1 are a range of ``data``, copied upper-cased (hex digits)
+OP_INT = 1  #: the integer in decimal (``str(int)``)
+OP_US3 = 2  #: nanoseconds as microseconds, ``f"{ns / 1000:.3f}"``
+OP_DUR = 3  #: fields arg and arg + 1 are start and end: ``f"{(end - start) / 1000:.3f}"``
+OP_SEC6 = 4  #: microseconds (>= 0) as seconds with 6 decimals
+OP_HEX = 5  #: fields arg, arg + 1 are a range of ``data``, copied upper-cased (hex digits)
 #: how many fields each operation reads from arg on
 _READS = {OP_INT: 1, OP_US3: 1, OP_DUR: 2, OP_SEC6: 1, OP_HEX: 2}
 
@@ -242,7 +242,8 @@ class Templates:
 
 def int_values(flat: list) -> np.ndarray | None:
     """Captured values as int64, or None when one is not an integer (a float formats
-    differently) or does not fit in int64."""
+    differently) or does not fit in int64. (A bool passes as 0 or 1, where an f-string
+    writes ``True``: the writers take integers, and bools only as template keys.)"""
     # struct converts faster than numpy from a list, and refuses what is not an integer
     try:
         raw = struct.pack(f"{len(flat)}q", *flat)
