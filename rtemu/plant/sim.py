@@ -38,8 +38,8 @@ from rtemu.plant.robot import Puma560, active_joints_tuple, as_rows, drive_table
 #: the energy of the frictionless, unforced falling arm to ~2e-14 of its kinetic energy over 2 s
 #: (1 ms would still give ~2e-12); the finer step is for the friction and limit events, which
 #: are resolved to one sub-step: a stop overshoots by about a h^2 / 2 ~ 1e-7 rad, far below one
-#: encoder count (5.8e-5 rad on joint 2). Cost: 5 forward-dynamics evaluations (~2 us each) per
-#: sub-step.
+#: encoder count (5.8e-5 rad on joint 2). Cost: 5 forward-dynamics evaluations (about 1 us each
+#: for 6 links, less for a merged chain) per sub-step.
 DEFAULT_SUBSTEP_NS = 200_000
 _EV_CAP = 64
 
@@ -174,8 +174,9 @@ class PlantSim:
     -----
     Joints after the last active one are locked for the whole run, so their links are merged
     into the last active link once, here (:func:`merge_distal`), and the dynamics run over
-    ``max(active_joints)`` links instead of 6: the same motion up to rounding, for about half
-    the cost with ``(1, 2, 3)``. ``_full_model=True`` (for tests and benchmarks) keeps all 6.
+    ``max(active_joints)`` links instead of 6: the same motion up to rounding (~1e-15 rad over
+    2 s), for about 0.7 of the per-cycle cost with ``(1, 2, 3)`` (``bench/bench_plant.py
+    --merged``). ``_full_model=True`` (for tests and benchmarks) keeps all 6 links.
     """
 
     def __init__(self, robot: Puma560, q0, *, qd0=None, substep_ns: int = DEFAULT_SUBSTEP_NS,
