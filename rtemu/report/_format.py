@@ -147,7 +147,7 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out
             else:  # OP_HEX
                 for i in range(v, vals[r + prog[j + 3] + 1]):
                     c = data[i]
-                    out[p] = c - 32 if c >= 97 else c  # hex digits: a-f -> A-F
+                    out[p] = c - ((c >> 6) << 5)  # hex digits: a-f -> A-F, branch-free
                     p += 1
             j += 4
         r += nfields[t]
