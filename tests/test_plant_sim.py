@@ -218,3 +218,20 @@ def test_encoder_counts_equal_encoders_as_ints(rng) -> None:
         sim = PlantSim(robot, rng.uniform(lo, hi))
         got, expected = sim.encoder_counts(), sim.encoders()
         assert got == expected.tolist() and all(type(c) is int for c in got)
+
+
+@pytest.mark.parametrize("active", [(1, 2, 3), (1, 2, 3, 4, 5, 6)])
+def test_encoder_counts_follow_the_motion(robot, active) -> None:
+    sim = PlantSim(robot, HOME, active_joints=active)
+    moved = set()
+    for k in range(200):
+        for j in active:
+            sim.set_voltage(j, 6.0 * math.sin(0.02 * k + j), k * MS + 300_000)
+        sim.advance((k + 1) * MS)
+        expected = np.floor(sim.state().q * robot.counts_per_rad).astype(np.int64)
+        got = sim.encoders()
+        assert_array_equal(got, expected)
+        assert sim.encoder_counts() == expected.tolist()
+        assert all(type(c) is int for c in sim.encoder_counts())
+        moved |= set(np.flatnonzero(got != robot.rad_to_counts(HOME)).tolist())
+    assert moved == {j - 1 for j in active}  # every active joint changed its count

@@ -11,6 +11,8 @@ on the stop with zero velocity and an event is recorded.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rtemu._numba import njit
@@ -124,21 +126,25 @@ def _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive, have_k1):
 
 
 @njit
-def _advance(P, D, X, mode, t_now, t_end, substep, in_t, in_j, in_v, in_pos, ev_i, ev_q):
+def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
     """Integrate from ``t_now`` to ``t_end`` (ns), applying queued inputs at their instants.
 
-    ``X`` rows are q, qd, dirn (Coulomb side per joint) and the applied joint torque; inputs
-    ``in_*[in_pos:]`` are (instant, joint index, volts). Steps end on the grid of ``substep``
-    multiples, at every input instant and at ``t_end``. Events go to ``ev_i`` rows (joint
-    index, time, 0 = lower / 1 = upper) and ``ev_q`` (position). Returns ``(t_reached, in_pos,
-    n_events)``; stops early only when the event buffer is nearly full, and the caller calls
-    again. (Few arguments on purpose: the dispatch cost of a call grows with each one.)
+    ``X`` rows are q, qd, dirn (Coulomb side per joint) and the applied joint torque; ``J`` rows
+    are the joint modes and the encoder counts, ``floor(q * D[:, 5])``, refreshed on return.
+    Inputs ``in_i[:, in_pos:]`` (instant, joint index) with ``in_v[in_pos:]`` (volts). Steps
+    end on the grid of ``substep`` multiples, at every input instant and at ``t_end``. Events
+    go to ``ev_i`` rows (joint index, time, 0 = lower / 1 = upper) and ``ev_q`` (position).
+    Returns ``(t_reached, in_pos, n_events)``; stops early only when the event buffer is nearly
+    full, and the caller calls again. (Few arguments on purpose: the dispatch cost of a call
+    grows with each one, ~0.1 us per array.)
 
     ``P`` has one row per simulated link: 6, or ``n < 6`` for a table from
     :func:`~rtemu.plant.sim.merge_distal`, valid only while joints n+1..6 are ``LOCKED`` (their
     rows are never read: locked joints skip friction, breakaway and limits).
     """
     q, qd, dirn, tau = X[0], X[1], X[2], X[3]
+    mode = J[0]
+    in_t, in_j = in_i[0], in_i[1]
     n_in, ev_cap = in_t.shape[0], ev_q.shape[0]
     W = (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
          np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
@@ -181,4 +187,6 @@ def _advance(P, D, X, mode, t_now, t_end, substep, in_t, in_j, in_v, in_pos, ev_
                     n_ev += 1
                 mode[i] = new_mode
         t = t_next
+    for i in range(NJ):  # the same product and floor as ``encoders`` in Python
+        J[1, i] = math.floor(q[i] * D[i, 5])
     return t, in_pos, n_ev

@@ -207,18 +207,22 @@ class PlantSim:
         self._n_links = NJ if _full_model else max(active)
         self._P = robot.packed if self._n_links == NJ else merge_distal(robot.packed, q[0],
                                                                          self._n_links)
-        self._D = drive_table(robot)
         self._dac_range = float(robot.param("dac_range")[0])
         self._cpr = robot.counts_per_rad
-        self._cpr_list = [float(c) for c in self._cpr]
-        # rows q, qd, dirn, tau: one array so the compiled call takes few arguments
+        # the drive table plus counts per rad (column 5), for the counts the kernel refreshes
+        self._D = np.ascontiguousarray(np.column_stack([drive_table(robot), self._cpr]))
+        # rows q, qd, dirn, tau and rows mode, encoder counts: few arrays, so the compiled
+        # call takes few arguments
         self._X = np.zeros((4, N_JOINTS))
         self._X[0], self._X[1] = q[0], qd
         self._q, self._qd, self._tau = self._X[0], self._X[1], self._X[3]
-        self._mode = np.full(N_JOINTS, LOCKED, dtype=np.int64)
+        self._J = np.zeros((2, N_JOINTS), dtype=np.int64)
+        self._mode, self._counts = self._J[0], self._J[1]
+        self._mode[:] = LOCKED
         for j in self.active_joints:
             self._mode[j - 1] = SLIP
         self._qd[self._mode == LOCKED] = 0.0
+        self._counts[:] = np.floor(self._q * self._cpr)
         self._volts = [0.0] * N_JOINTS
         self._t = int(t0_ns)
         # input queue: plain lists (appending is the cheapest thing set_voltage can do), turned
@@ -276,14 +280,16 @@ class PlantSim:
         n_due = len(self._pend_t)
         while n_due and self._pend_t[n_due - 1] > t_end:
             n_due -= 1
-        in_t = np.array(self._pend_t[:n_due], dtype=np.int64)
-        in_j = np.array(self._pend_j[:n_due], dtype=np.int64)
-        in_v = np.array(self._pend_v[:n_due], dtype=np.float64)
+        if n_due == len(self._pend_t):  # the usual case: no slicing
+            in_i = np.array((self._pend_t, self._pend_j), dtype=np.int64)
+            in_v = np.array(self._pend_v, dtype=np.float64)
+        else:
+            in_i = np.array((self._pend_t[:n_due], self._pend_j[:n_due]), dtype=np.int64)
+            in_v = np.array(self._pend_v[:n_due], dtype=np.float64)
         pos = 0
         while True:
-            t, pos, n_ev = _advance(self._P, self._D, self._X, self._mode, self._t, t_end,
-                                    self.substep_ns, in_t, in_j, in_v, pos, self._ev_i,
-                                    self._ev_q)
+            t, pos, n_ev = _advance(self._P, self._D, self._X, self._J, self._t, t_end,
+                                    self.substep_ns, in_i, in_v, pos, self._ev_i, self._ev_q)
             self._t = int(t)
             for k in range(n_ev):
                 self.events.append(LimitEvent(int(self._ev_i[0, k]) + 1, int(self._ev_i[1, k]),
@@ -296,13 +302,14 @@ class PlantSim:
 
     # ---- outputs --------------------------------------------------------------------------
     def encoders(self) -> np.ndarray:
-        """Quantised motor-encoder positions at :attr:`time_ns`, int64 counts (floor)."""
-        return np.floor(self._q * self._cpr).astype(np.int64)
+        """Quantised motor-encoder positions at :attr:`time_ns`, int64 counts (floor of
+        ``q * counts_per_rad``, refreshed by each :meth:`advance`)."""
+        return self._counts.copy()
 
     def encoder_counts(self) -> list[int]:
-        """:meth:`encoders` as a list of Python ints (the same floor of the same products;
-        cheaper for a caller that packs them into frames one by one)."""
-        return [math.floor(q * c) for q, c in zip(self._q.tolist(), self._cpr_list, strict=True)]
+        """:meth:`encoders` as a list of Python ints (cheaper for a caller that packs them into
+        frames one by one)."""
+        return self._counts.tolist()
 
     def state(self) -> PlantState:
         """Exact positions and velocities at :attr:`time_ns` (copies)."""
