@@ -108,7 +108,7 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
     Standard-DH Newton-Euler in link coordinates, as the toolbox's ``rne_python`` /
     ``frne``: forward pass for velocities and accelerations, backward pass for forces. The
     chain has ``n = P.shape[0]`` links (6, or fewer for a merged table, see
-    :func:`merge_distal`); only ``tau[:n]`` is written.
+    :func:`~rtemu.plant.sim.merge_distal`); only ``tau[:n]`` is written.
     """
     n = P.shape[0]
     wx = wy = wz = 0.0
@@ -296,7 +296,8 @@ def _forward(q, qd, tau, held, dirn, P, R, pstar, F, N, M, L, h, b, qdd, drive):
     ``drive`` receives, for each held joint, the net torque (applied minus bias minus coupling)
     that its brake/stop/stiction must absorb to keep it still; 0 for free joints. Only the
     first ``n = P.shape[0]`` entries of ``qdd`` and ``drive`` are written: a merged table
-    (:func:`merge_distal`) stands for joints n+1..6 locked, whose entries the caller keeps 0.
+    (:func:`~rtemu.plant.sim.merge_distal`) stands for joints n+1..6 locked, whose entries the
+    caller keeps 0.
     """
     n = P.shape[0]
     _links(q, P, R, pstar)
