@@ -2,7 +2,8 @@
 the merged plant (locked wrist folded into link 3) vs the same plant over all 6 links.
 
 Run: ``python bench/bench_plant.py`` (needs the bench extra: roboticstoolbox-python, pin), or
-``python bench/bench_plant.py --merged`` for the merged-plant figure alone (no extra needed).
+``python bench/bench_plant.py --merged`` for the merged-plant figure alone (no extra needed;
+``--before REV`` adds the PlantSim of an older git revision, e.g. ``bee925a``, to the same run).
 Times are process CPU time (``time.process_time``, robust on a shared machine), best of several
 repeats; the ratios against the peers of the same run are what to compare.
 """
@@ -152,13 +153,39 @@ def bench_one_second() -> dict[str, float]:
     return out
 
 
-def bench_merged(seconds: float = 1.0, repeats: int = 7) -> dict[str, float]:
+def _plant_sim_at(rev: str, tmp: str):
+    """``PlantSim`` of an older commit: its plant kernels and simulator, from ``git show``,
+    imported as a package under ``tmp`` (the rest of rtemu is today's)."""
+    import importlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parent.parent
+    pkg = Path(tmp) / "plant_before"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    for name in ("_dynamics", "_integrate", "sim"):
+        src = subprocess.run(["git", "show", f"{rev}:rtemu/plant/{name}.py"], cwd=repo,
+                             capture_output=True, text=True, check=True).stdout
+        for mod in ("_dynamics", "_integrate"):
+            src = src.replace(f"rtemu.plant.{mod}", f"plant_before.{mod}")
+        (pkg / f"{name}.py").write_text(src)
+    sys.path.insert(0, tmp)
+    return importlib.import_module("plant_before.sim").PlantSim
+
+
+def bench_merged(seconds: float = 1.0, repeats: int = 7, before: str | None = None,
+                 ) -> dict[str, float]:
     """CPU per emulated 1 ms cycle of PlantSim as in paper-1ms (its active joints, sub-step and
-    start), merged (default) vs forced over all 6 links; runs interleaved, best of ``repeats``.
+    start), merged (default) vs forced over all 6 links, and optionally the ``PlantSim`` of
+    commit ``before``; runs interleaved, best of ``repeats``.
 
     Per cycle, as the engine's plant node: advance 1 ms, read the encoders, queue one voltage
     per active joint (``bench_engine.py``'s ``_plant_alone``).
     """
+    import tempfile
+
     from rtemu.engine import system
     from rtemu.scenario import load_scenario, with_overrides
 
@@ -166,9 +193,8 @@ def bench_merged(seconds: float = 1.0, repeats: int = 7) -> dict[str, float]:
     robot, q0, active = system.make_robot(s), system.reference(s)[0], s.plant.active_joints
     period, cycles = s.period_ns, s.n_cycles
 
-    def run(full: bool) -> float:
-        sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns, active_joints=active,
-                       _full_model=full)
+    def run(cls, **kw) -> float:
+        sim = cls(robot, q0, substep_ns=s.plant.substep_ns, active_joints=active, **kw)
         c0 = time.process_time()
         for k in range(1, cycles + 1):
             sim.advance(k * period)
@@ -177,29 +203,43 @@ def bench_merged(seconds: float = 1.0, repeats: int = 7) -> dict[str, float]:
                 sim.set_voltage(j, 0.1, k * period + 170_000 + 2_000 * i)
         return (time.process_time() - c0) / cycles
 
-    run(False), run(True)  # compile / load the cached kernels outside the timing
-    best = {"merged": math.inf, "full": math.inf}
-    for _ in range(repeats):  # interleaved: a busy spell on a shared machine hits both
-        best["merged"] = min(best["merged"], run(False))
-        best["full"] = min(best["full"], run(True))
+    with tempfile.TemporaryDirectory() as tmp:
+        variants = {"merged": lambda: run(PlantSim),
+                    "full": lambda: run(PlantSim, _full_model=True)}
+        if before is not None:
+            old = _plant_sim_at(before, tmp)
+            variants["before"] = lambda: run(old)
+        for fn in variants.values():
+            fn()  # compile / load the cached kernels outside the timing
+        best = dict.fromkeys(variants, math.inf)
+        for _ in range(repeats):  # interleaved: a busy spell on a shared machine hits all
+            for name, fn in variants.items():
+                best[name] = min(best[name], fn())
     best["links_merged"] = float(PlantSim(robot, q0, active_joints=active)._n_links)
     return best
 
 
-def _print_merged(m: dict[str, float]) -> None:
+def _print_merged(m: dict[str, float], before: str | None = None) -> None:
     print("PlantSim per 1 ms cycle, paper-1ms active joints (best of repeats, CPU)")
     print(f"  merged ({m['links_merged']:.0f} links)            {m['merged'] * 1e6:8.2f} us")
     print(f"  full (6 links)              {m['full'] * 1e6:8.2f} us")
+    if "before" in m:
+        print(f"  PlantSim of {before:15s} {m['before'] * 1e6:8.2f} us")
     print(f"  merged/full                 {m['merged'] / m['full']:8.2f}")
+    if "before" in m:
+        print(f"  merged/before               {m['merged'] / m['before']:8.2f}")
+        print(f"  full/before                 {m['full'] / m['before']:8.2f}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--merged", action="store_true",
                         help="only the merged-plant figure (no peers needed)")
+    parser.add_argument("--before", metavar="REV",
+                        help="with --merged: also time the PlantSim of git revision REV")
     args = parser.parse_args()
     if args.merged:
-        _print_merged(bench_merged())
+        _print_merged(bench_merged(before=args.before), args.before)
         return
     fd = bench_forward_dynamics()
     print("forward dynamics, per call (best of repeats)")
