@@ -235,3 +235,24 @@ def test_encoder_counts_follow_the_motion(robot, active) -> None:
         assert all(type(c) is int for c in sim.encoder_counts())
         moved |= set(np.flatnonzero(got != robot.rad_to_counts(HOME)).tolist())
     assert moved == {j - 1 for j in active}  # every active joint changed its count
+
+
+def test_inputs_queued_beyond_the_advance_wait_for_their_instant(robot) -> None:
+    times = [100_000, 900_000, 1_300_000, 2_500_000, 2_500_000, 4_000_000]
+    volts = [2.0, -1.0, 3.0, 0.5, -2.5, 1.0]
+    ahead = PlantSim(robot, HOME)
+    for t, v in zip(times, volts, strict=True):
+        ahead.set_voltage(2, v, t)
+    stepped = PlantSim(robot, HOME)
+    pending = list(zip(times, volts, strict=True))
+    for end in (1 * MS, 2 * MS, 3 * MS, 3 * MS, 5 * MS):  # 3 ms twice: an empty advance
+        ahead.advance(end)
+        while pending and pending[0][0] <= end:
+            t, v = pending.pop(0)
+            stepped.set_voltage(2, v, t)
+        stepped.advance(end)
+        assert_array_equal(ahead.state().q, stepped.state().q)
+        assert_array_equal(ahead.state().qd, stepped.state().qd)
+        assert_array_equal(ahead.joint_torque, stepped.joint_torque)
+    assert ahead.joint_torque[1] == pytest.approx(
+        robot.drive_torque([0, 1.0, 0, 0, 0, 0])[1])  # the last input was applied

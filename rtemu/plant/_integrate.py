@@ -131,12 +131,13 @@ def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
 
     ``X`` rows are q, qd, dirn (Coulomb side per joint) and the applied joint torque; ``J`` rows
     are the joint modes and the encoder counts, ``floor(q * D[:, 5])``, refreshed on return.
-    Inputs ``in_i[:, in_pos:]`` (instant, joint index) with ``in_v[in_pos:]`` (volts). Steps
-    end on the grid of ``substep`` multiples, at every input instant and at ``t_end``. Events
-    go to ``ev_i`` rows (joint index, time, 0 = lower / 1 = upper) and ``ev_q`` (position).
-    Returns ``(t_reached, in_pos, n_events)``; stops early only when the event buffer is nearly
-    full, and the caller calls again. (Few arguments on purpose: the dispatch cost of a call
-    grows with each one, ~0.1 us per array.)
+    Inputs from ``in_pos`` on: ``in_i[2 k]`` instant, ``in_i[2 k + 1]`` joint index and
+    ``in_v[k]`` volts (``array.array`` buffers). Steps end on the grid of ``substep``
+    multiples, at every input instant and at ``t_end``. Events go to ``ev_i`` rows (joint
+    index, time, 0 = lower / 1 = upper) and ``ev_q`` (position). Returns ``(t_reached,
+    in_pos, n_events)``; stops early only when the event buffer is nearly full, and the caller
+    calls again. (Few arguments on purpose: the dispatch cost of a call grows with each one,
+    ~0.1 us per array.)
 
     ``P`` has one row per simulated link: 6, or ``n < 6`` for a table from
     :func:`~rtemu.plant.sim.merge_distal`, valid only while joints n+1..6 are ``LOCKED`` (their
@@ -144,8 +145,7 @@ def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
     """
     q, qd, dirn, tau = X[0], X[1], X[2], X[3]
     mode = J[0]
-    in_t, in_j = in_i[0], in_i[1]
-    n_in, ev_cap = in_t.shape[0], ev_q.shape[0]
+    n_in, ev_cap = len(in_v), ev_q.shape[0]
     W = (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
          np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
     S = np.zeros((10, NJ))
@@ -154,8 +154,8 @@ def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
     n_ev = 0
     t = t_now
     while True:
-        while in_pos < n_in and in_t[in_pos] <= t:
-            j = in_j[in_pos]
+        while in_pos < n_in and in_i[2 * in_pos] <= t:
+            j = in_i[2 * in_pos + 1]
             tau[j] = _drive_torque(D, j, in_v[in_pos])
             in_pos += 1
         if t >= t_end or n_ev > ev_cap - NJ:
@@ -163,8 +163,8 @@ def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
         t_next = (t // substep + 1) * substep
         if t_end < t_next:
             t_next = t_end
-        if in_pos < n_in and in_t[in_pos] < t_next:
-            t_next = in_t[in_pos]
+        if in_pos < n_in and in_i[2 * in_pos] < t_next:
+            t_next = in_i[2 * in_pos]
         h = (t_next - t) * 1e-9
         have_k1 = _classify(q, qd, tau, mode, dirn, held, P, W, qdd, drive)
         _rk4(q, qd, tau, held, dirn, h, P, W, S, qdd, drive, have_k1)

@@ -6,6 +6,7 @@ sub-steps split exactly at every input instant. See ``_integrate`` for the frict
 
 from __future__ import annotations
 
+import array
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -225,11 +226,11 @@ class PlantSim:
         self._counts[:] = np.floor(self._q * self._cpr)
         self._volts = [0.0] * N_JOINTS
         self._t = int(t0_ns)
-        # input queue: plain lists (appending is the cheapest thing set_voltage can do), turned
-        # into arrays once per advance
-        self._pend_t: list[int] = []
-        self._pend_j: list[int] = []
-        self._pend_v: list[float] = []
+        # input queue: (instant, joint index) pairs interleaved, and volts, in array.array
+        # buffers: appending costs what a list append does, and the compiled call reads them
+        # as they are (building numpy arrays from lists cost ~2 us per advance)
+        self._pend_i = array.array("q")
+        self._pend_v = array.array("d")
         self._last_t = self._t
         self._ev_i = np.zeros((3, _EV_CAP), dtype=np.int64)
         self._ev_q = np.zeros(_EV_CAP)
@@ -265,8 +266,8 @@ class PlantSim:
             raise InputError(f"t_ns must be >= {self._last_t} (plant time or the last queued "
                              f"input), got {t_ns!r}")
         self._last_t = int(t_ns)
-        self._pend_t.append(self._last_t)
-        self._pend_j.append(int(joint) - 1)
+        self._pend_i.append(self._last_t)
+        self._pend_i.append(int(joint) - 1)
         self._pend_v.append(v)
         self._volts[joint - 1] = v
 
@@ -277,15 +278,14 @@ class PlantSim:
         t_end = int(t_ns)
         # A locked joint's torque reaches only its brake (held joints never feed back), so
         # the kernel may apply every queued input blindly.
-        n_due = len(self._pend_t)
-        while n_due and self._pend_t[n_due - 1] > t_end:
+        pend_i, pend_v = self._pend_i, self._pend_v
+        n_due = len(pend_v)
+        while n_due and pend_i[2 * n_due - 2] > t_end:
             n_due -= 1
-        if n_due == len(self._pend_t):  # the usual case: no slicing
-            in_i = np.array((self._pend_t, self._pend_j), dtype=np.int64)
-            in_v = np.array(self._pend_v, dtype=np.float64)
+        if n_due == len(pend_v):  # the usual case: no copy
+            in_i, in_v = pend_i, pend_v
         else:
-            in_i = np.array((self._pend_t[:n_due], self._pend_j[:n_due]), dtype=np.int64)
-            in_v = np.array(self._pend_v[:n_due], dtype=np.float64)
+            in_i, in_v = pend_i[:2 * n_due], pend_v[:n_due]
         pos = 0
         while True:
             t, pos, n_ev = _advance(self._P, self._D, self._X, self._J, self._t, t_end,
@@ -297,7 +297,7 @@ class PlantSim:
                                               "lower" if self._ev_i[2, k] == 0 else "upper"))
             if self._t >= t_end:
                 break
-        del self._pend_t[:n_due], self._pend_j[:n_due], self._pend_v[:n_due]
+        del pend_i[:2 * n_due], pend_v[:n_due]
         self._last_t = max(self._last_t, self._t)
 
     # ---- outputs --------------------------------------------------------------------------
