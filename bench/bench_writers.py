@@ -7,8 +7,9 @@ rtemu's writers and into the per-record reference (``tests/naive/writers.py``, t
 rtemu used before), alternately, in the same process, all calls and each file's alone; the
 outputs are checked byte for byte. A replay into writers that do nothing measures the replay
 loop itself, which is subtracted. With ``--engine N``, N rounds of whole paper-1ms runs of
-``--duration`` seconds, interleaved: rtemu's writers, the per-record writers, writers that do
-nothing (what the engine's call sites and the medium's deliveries cost) and no run directory.
+``--engine-duration`` seconds, interleaved: rtemu's writers, the per-record writers, writers
+that do nothing (what the engine's call sites and the medium's deliveries cost) and no run
+directory; each round's excess over the run without a run directory, median over rounds.
 Prints Markdown tables.
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -130,8 +132,9 @@ def _replays(calls: list, kwargs: dict, cycles: int, repeat: int, tmp: Path) -> 
     return {k: 1e6 * (min(v) - null) / cycles for k, v in best.items() if k != "null"}
 
 
-def _engine(duration: float, rounds: int) -> dict[str, float]:
-    """Best CPU us per cycle of whole paper-1ms runs with each kind of writers."""
+def _engine(duration: float, rounds: int) -> dict[str, tuple[float, float]]:
+    """CPU us per cycle of whole paper-1ms runs with each kind of writers: the best, and the
+    median over rounds of the excess over the run without a run directory."""
     from naive import writers as naive
 
     import rtemu.bus.log
@@ -159,7 +162,11 @@ def _engine(duration: float, rounds: int) -> dict[str, float]:
                         best[kind].append(1e6 * (time.process_time() - c0) / summary["cycles"])
     finally:
         rtemu.report.rundir.RunDirectory, rtemu.bus.log.FrameLog = saved
-    return {k: min(v) for k, v in best.items()}
+    # the machine's speed drifts between rounds: the run directory's cost is taken per round,
+    # against the run without one next to it, and the median over rounds is kept
+    extra = {k: statistics.median(a - b for a, b in zip(v, best["none"], strict=True))
+             for k, v in best.items()}
+    return {k: (min(v), extra[k]) for k, v in best.items()}
 
 
 def main() -> None:
@@ -168,6 +175,8 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5, help="replays per writer (best kept)")
     parser.add_argument("--engine", type=int, default=0,
                         help="rounds of whole runs with each kind of writers (0: none)")
+    parser.add_argument("--engine-duration", type=float, default=0.3,
+                        help="emulated seconds per whole run")
     args = parser.parse_args()
     calls, kwargs, cycles = record(args.duration)
     counts: dict[str, int] = {}
@@ -202,14 +211,16 @@ def main() -> None:
     print("\nThe replay loop itself is subtracted; each file alone includes its share of the "
           "flushes every 100 cycles.")
     if args.engine:
-        e = _engine(args.duration, args.engine)
-        print(f"\nWhole paper-1ms runs of {args.duration:g} s, best of {args.engine} interleaved "
-              f"rounds (`--engine {args.engine}`), CPU us per cycle:\n")
-        print("| run directory | us per cycle | over no run directory |")
+        e = _engine(args.engine_duration, args.engine)
+        print(f"\nWhole paper-1ms runs of {args.engine_duration:g} s, {args.engine} interleaved "
+              f"rounds (`--engine {args.engine} --engine-duration {args.engine_duration:g}`), "
+              f"CPU us per cycle:\n")
+        print("| run directory | best | median excess over no run directory in the same "
+              "round |")
         print("|---|---|---|")
         for kind, label in [("rtemu", "rtemu's writers"), ("per-record", "per-record writers"),
                             ("null", "writers that do nothing"), ("none", "none")]:
-            print(f"| {label} | {e[kind]:.0f} | {e[kind] - e['none']:+.0f} |")
+            print(f"| {label} | {e[kind][0]:.0f} | {e[kind][1]:+.0f} |")
     if not same:
         raise SystemExit("outputs differ")
 

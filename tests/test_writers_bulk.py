@@ -235,8 +235,8 @@ def test_held_records_stay_bounded_without_flush(tmp_path):
     for k in range(3 * BUFFER_VALUES // 5):
         trace.frame_span("SYNC", "host", k * 1000, k * 1000 + 65_000, 0, 1, False)
         rundir.job("dsp1", "j1", k, 1, k, k, k, (1, 2, 3), 5)
-        assert len(trace._values) < BUFFER_VALUES
-        assert len(rundir._job_values) < BUFFER_VALUES
+        assert len(trace._values) < 8 * BUFFER_VALUES  # int64 values, packed
+        assert len(rundir._job_values) < 8 * BUFFER_VALUES
     trace.close()
     rundir.close()
     events = json.loads((tmp_path / "t.json").read_text())

@@ -3,37 +3,40 @@
 
 from __future__ import annotations
 
+from array import array
 from pathlib import Path
 
 import can
+import numpy as np
 
 from rtemu.errors import DataFileError, InputError
 
 #: Suffixes rtemu writes (python-can writers); ``.log`` is candump format.
 LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
+#: a held frame's info: template << _PAYLOAD_BITS | payload length (rtemu.report._format's)
+_PAYLOAD_BITS = 20
 
 
-def _candump_text(templates, lines: list, held: list, floor) -> str:
-    """candump lines of held frames (template, timestamp, payload hex digits per frame);
-    ``floor`` is the first frame's stamp (python-can's timestamp rule)."""
-    from rtemu.report._format import candump_records
+def _candump_text(templates, lines: list, info: np.ndarray, stamps: np.ndarray,
+                  payloads: bytes, odd: dict, floor) -> str:
+    """candump lines of held frames: ``info`` (template and payload length), ``stamps``,
+    the payloads back to back, ``odd`` the stamps that were not floats by frame, ``floor``
+    the first frame's stamp (python-can's timestamp rule)."""
+    from rtemu.report._format import PAYLOAD_BITS, candump_records
 
-    stamps, hexes = held[1::3], held[2::3]
-    got = candump_records(held[0::3], stamps, hexes, floor)
-    if got is None:  # a stamp that is not a number (None): every line through Python
-        return "".join(_candump_py(lines, held[i], held[i + 1], held[i + 2], floor)
-                       for i in range(0, len(held), 3))
-    rec, data = got
+    rec = candump_records(info, stamps, floor)
+    for i in odd:
+        rec[i, 0] = -1
     literals = []
     for i in (rec[:, 0] < 0).nonzero()[0].tolist():
-        literals.append(_candump_py(lines, held[3 * i], stamps[i], hexes[i], floor
-                                    ).encode("utf-8"))
+        lo, hi = int(rec[i, 2]), int(rec[i, 3])
+        ts = odd[i] if i in odd else float(stamps[i])
+        literals.append(_candump_py(lines, int(info[i]) >> PAYLOAD_BITS, ts,
+                                    payloads[lo:hi].hex(), floor).encode("utf-8"))
         rec[i, 0] = -len(literals)
     # literal lines keep their record: the renderer skips its other 3 values
-    text = templates.render(rec.ravel(), literals, data, lit_skip=3)
-    if text is None:  # not reached (stamps below 1e6 s, small integers): kept exact anyway
-        return "".join(_candump_py(lines, held[i], held[i + 1], held[i + 2], floor)
-                       for i in range(0, len(held), 3))
+    text = templates.render(rec.ravel(), literals, np.frombuffer(payloads, dtype=np.uint8),
+                            lit_skip=3)
     return text.decode("utf-8")
 
 
@@ -96,8 +99,13 @@ class FrameLog:
         self._plain: dict[int, tuple] = {}
         self._lines: list[tuple[str, str, bool]] = []  # per template: mid, eol, remote
         self._templates = None
-        self._held: list = []  # template, timestamp, payload hex digits per frame held
-        self._held_max = 3 * self._flush_every
+        # frames held, in native arrays (Python objects held until the write-out would be
+        # cold by then): template and payload length, stamp, the payloads back to back, and
+        # the stamps that are not floats (None) by frame
+        self._info = array("q")
+        self._stamps = array("d")
+        self._payloads = bytearray()
+        self._odd: dict[int, object] = {}
         self._floor: float | None = None
 
     def _template_of(self, msg: can.Message) -> int:
@@ -156,9 +164,17 @@ class FrameLog:
                 else:
                     t = self._template_of(msg)
                     self._plain[msg.arbitration_id] = (msg.channel, msg.is_rx, t)
-            held = self._held
-            held += (t, msg.timestamp, msg.data.hex())
-            if len(held) >= self._held_max:
+            info = self._info
+            ts = msg.timestamp
+            if type(ts) is not float:
+                self._odd[len(info)] = ts
+                ts = 0.0
+            data = msg.data
+            payloads = self._payloads
+            payloads += data
+            info.append(t << _PAYLOAD_BITS | len(data))
+            self._stamps.append(ts)
+            if len(info) >= self._flush_every:
                 self._write_out()
                 self._flush()
             return
@@ -171,19 +187,26 @@ class FrameLog:
 
     def _write_out(self) -> None:
         # format the lines held and hand them to the file; cleared only once written
-        held = self._held
-        if not held:
+        info = self._info
+        if not info:
             return
         if self._floor is None:  # python-can: the first frame's stamp is the floor of later ones
-            self._floor = held[1] or 0.0
-        self._file.write(_candump_text(self._templates, self._lines, held, self._floor))
-        self._count += len(held) // 3
-        held.clear()
+            self._floor = self._odd.get(0, self._stamps[0]) or 0.0
+        text = _candump_text(self._templates, self._lines,
+                             np.frombuffer(info.tobytes(), dtype=np.int64),
+                             np.frombuffer(self._stamps.tobytes(), dtype=np.float64),
+                             bytes(self._payloads), self._odd, self._floor)
+        self._file.write(text)
+        self._count += len(info)
+        del info[:]
+        del self._stamps[:]
+        self._payloads.clear()
+        self._odd.clear()
 
     @property
     def frames_written(self) -> int:
         """Frames written so far (held ones included)."""
-        return self._count + len(self._held) // 3
+        return self._count + len(self._info)
 
     def flush(self) -> None:
         """Write out the lines held and push them to the file (text formats)."""

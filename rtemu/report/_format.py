@@ -9,7 +9,6 @@ writes many records.
 from __future__ import annotations
 
 import math
-import struct
 
 import numpy as np
 
@@ -22,7 +21,7 @@ OP_INT = 1  #: the integer in decimal (``str(int)``)
 OP_US3 = 2  #: nanoseconds as microseconds, ``f"{ns / 1000:.3f}"``
 OP_DUR = 3  #: fields arg and arg + 1 are start and end: ``f"{(end - start) / 1000:.3f}"``
 OP_SEC6 = 4  #: microseconds (>= 0) as seconds with 6 decimals
-OP_HEX = 5  #: fields arg, arg + 1 are a range of ``data``, copied upper-cased (hex digits)
+OP_HEX = 5  #: fields arg, arg + 1 are a range of ``data``: its bytes in upper-case hex
 #: how many fields each operation reads from arg on
 _READS = {OP_INT: 1, OP_US3: 1, OP_DUR: 2, OP_SEC6: 1, OP_HEX: 2}
 
@@ -34,6 +33,7 @@ _INT64_MIN = -(1 << 63)
 #: most bytes one numeric field takes (sign, 19 digits, point)
 _FIELD = 24
 _POW10 = np.array([10**k for k in range(19)], dtype=np.int64)
+_HEX = np.frombuffer(b"0123456789ABCDEF", dtype=np.uint8)
 #: "00" to "99", the digit pairs
 _PAIRS = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), dtype=np.uint8).copy()
 
@@ -147,8 +147,9 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out
             else:  # OP_HEX
                 for i in range(v, vals[r + prog[j + 3] + 1]):
                     c = data[i]
-                    out[p] = c - ((c >> 6) << 5)  # hex digits: a-f -> A-F, branch-free
-                    p += 1
+                    out[p] = _HEX[c >> 4]
+                    out[p + 1] = _HEX[c & 15]
+                    p += 2
             j += 4
         r += nfields[t]
     return p
@@ -214,8 +215,8 @@ class Templates:
     def render(self, vals: np.ndarray, literals: list[bytes] = (),
                data: np.ndarray | None = None, lit_skip: int = 0) -> bytes | None:
         """The text of the records in ``vals`` (int64), literal ``k`` for a record ``-1 - k``,
-        hex digits for :data:`OP_HEX` fields from ``data`` (uint8); None when a value is
-        outside the exact integer formatting (format that batch in Python)."""
+        bytes for :data:`OP_HEX` fields from ``data`` (uint8); None when a value is outside
+        the exact integer formatting (format that batch in Python)."""
         if self._arrays is None:
             self._arrays = (np.array(self._prog, dtype=np.int64),
                             np.array(self._tstart, dtype=np.int64),
@@ -231,7 +232,7 @@ class Templates:
             lits, loff = _EMPTY_U8, _ZERO_OFF
         if data is None:
             data = _EMPTY_U8
-        need = len(vals) * bound + len(lits) + len(data)
+        need = len(vals) * bound + len(lits) + 2 * len(data)
         if len(self._out) < need:
             self._out = np.empty(max(need, 2 * len(self._out)), dtype=np.uint8)
         out = self._out
@@ -240,37 +241,18 @@ class Templates:
         return None if n < 0 else out[:n].tobytes()
 
 
-def int_values(flat: list) -> np.ndarray | None:
-    """Captured values as int64, or None when one is not an integer (a float formats
-    differently) or does not fit in int64. (A bool passes as 0 or 1, where an f-string
-    writes ``True``: the writers take integers, and bools only as template keys.)"""
-    # struct converts faster than numpy from a list, and refuses what is not an integer
-    try:
-        raw = struct.pack(f"{len(flat)}q", *flat)
-    except (struct.error, TypeError, OverflowError):
-        return None
-    return np.frombuffer(raw, dtype=np.int64)
-
-
-def float_values(flat: list) -> np.ndarray | None:
-    """Captured numbers as float64 (what ``"%f"`` formats), or None when one is not a number
-    (None, a string)."""
-    try:
-        raw = struct.pack(f"{len(flat)}d", *flat)
-    except (struct.error, TypeError, OverflowError):
-        return None
-    return np.frombuffer(raw, dtype=np.float64)
+#: a held candump frame's ``info``: template << PAYLOAD_BITS | payload length
+PAYLOAD_BITS = 20
 
 
 @njit
-def _candump_records(ids, stamps, floor, data, rec):
+def _candump_records(info, stamps, floor, rec):
     # python-can's stamp rule (the first frame's stamp is the floor of later ones); the
     # stamp in microseconds where integer rounding equals "%f" (which rounds the double's
     # exact value: not within 1e-3 us of a half microsecond, end_ns % 1000 == 500), else
     # the record's number is set to -1 (a line for the Python path); each payload's range
-    # in ``data`` (hex digits separated by commas)
+    # in the bytes held (payloads back to back)
     d = 0
-    nd = data.shape[0]
     for i in range(rec.shape[0]):
         ts = stamps[i]
         if ts < floor:
@@ -279,42 +261,36 @@ def _candump_records(ids, stamps, floor, data, rec):
         ok = ts >= 0.0 and ts < 1e6 and math.copysign(1.0, ts) > 0.0
         if ok:
             ok = abs(us - math.floor(us) - 0.5) > 1e-3
-        rec[i, 0] = ids[i] if ok else -1
+        rec[i, 0] = info[i] >> PAYLOAD_BITS if ok else -1
         rec[i, 1] = math.floor(us + 0.5) if ok else 0
         rec[i, 2] = d
-        while d < nd and data[d] != 44:  # ',': hex digits never hold one
-            d += 1
+        d += info[i] & ((1 << PAYLOAD_BITS) - 1)
         rec[i, 3] = d
-        d += 1
 
 
-def candump_records(ids: list[int], stamps: list, hexes: list[str], floor: float
-                    ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Records (template, microseconds, payload range) of held candump lines and the payload
-    digits (``data``); a record whose line Python must format has template -1. None when a
-    stamp is not a number (None)."""
-    vals = float_values(stamps)
-    if vals is None or isinstance(floor, str):
-        return None
-    data = np.frombuffer(",".join(hexes).encode("ascii"), dtype=np.uint8)
-    rec = np.empty((len(hexes), 4), dtype=np.int64)
-    _candump_records(int_values(ids), vals, float(floor), data, rec)
-    return rec, data
+def candump_records(info: np.ndarray, stamps: np.ndarray, floor: float) -> np.ndarray:
+    """Records (template, microseconds, payload range) of held candump lines from their
+    ``info`` (template and payload length) and stamps; a record whose line Python must
+    format has template -1."""
+    rec = np.empty((len(info), 4), dtype=np.int64)
+    _candump_records(_read_only(info), _read_only(stamps), float(floor), rec)
+    return rec
 
 
-def format_records(templates: Templates, flat: list, literals: list[str], py_record) -> bytes:
-    """The text of captured records (``flat``: each record its template number and fields,
-    or ``-1 - k`` for ``literals[k]``).
+def format_records(templates: Templates, packed: bytes | bytearray, literals: list[str],
+                   py_record) -> bytes:
+    """The text of captured records (``packed``: int64 values, each record its template number
+    and fields, or ``-1 - k`` for ``literals[k]``).
 
-    Integers go through the compiled renderer; a batch holding anything it does not format
-    exactly (a float, a huge value) is formatted record by record with
+    The compiled renderer formats them; a batch holding a value it does not format exactly
+    (nanoseconds beyond :data:`SAFE_US3`) is formatted record by record with
     ``py_record(template, fields)`` (Python formatting, exact for any value).
     """
-    vals = int_values(flat)
-    if vals is not None:
-        text = templates.render(vals, [t.encode("utf-8") for t in literals])
-        if text is not None:
-            return text
+    vals = np.frombuffer(bytes(packed), dtype=np.int64)
+    text = templates.render(vals, [t.encode("utf-8") for t in literals])
+    if text is not None:
+        return text
+    flat = vals.tolist()
     nfields = templates.nfields
     parts = []
     i, n = 0, len(flat)

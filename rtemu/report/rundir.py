@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +22,13 @@ TRACE = "trace.json"
 
 #: captured values a writer holds before it formats them (bounds its memory between flushes)
 BUFFER_VALUES = 32_768
+# Records are packed as int64 when captured: the Python ints themselves, held until the
+# write-out, would be cold in the cache by then and cost more than packing them now.
+_PACK1 = struct.Struct("=q").pack
+_PACK5 = struct.Struct("=5q").pack
+_PACK8 = struct.Struct("=8q").pack
+_PACK9 = struct.Struct("=9q").pack
+_BUFFER_BYTES = 8 * BUFFER_VALUES
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
@@ -63,7 +71,7 @@ class TraceWriter:
         self._jobs: dict[str, dict[str, int]] = {}
         # per template, what the Python path needs: head, sender part, dropped part
         self._texts: list[tuple[str, str | None, str | None]] = []
-        self._values: list = []
+        self._values = bytearray()  # records packed as int64
         self._literals: list[str] = []
 
     @staticmethod
@@ -79,9 +87,9 @@ class TraceWriter:
 
     def _literal(self, text: str) -> None:
         values = self._values
-        values.append(-1 - len(self._literals))
+        values += _PACK1(-1 - len(self._literals))
         self._literals.append(text)
-        if len(values) >= BUFFER_VALUES:
+        if len(values) >= _BUFFER_BYTES:
             self._drain()
 
     def span(self, track: str, name: str, start_ns: int, end_ns: int, args_json: str) -> None:
@@ -111,8 +119,11 @@ class TraceWriter:
         except KeyError:
             t = self._frame_template(name, sender, dropped)
         values = self._values
-        values += (t, start_ns, end_ns, queued_ns, attempts)
-        if len(values) >= BUFFER_VALUES:
+        try:
+            values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
+        except struct.error:  # not integers within int64: this event through Python now
+            return self._literal(self._py_record(t, [start_ns, end_ns, queued_ns, attempts]))
+        if len(values) >= _BUFFER_BYTES:
             self._drain()
 
     def _job_template(self, track: str, task: str) -> int:
@@ -136,8 +147,12 @@ class TraceWriter:
         except KeyError:
             t = self._job_template(track, task)
         values = self._values
-        values += (t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
-        if len(values) >= BUFFER_VALUES:
+        try:
+            values += _PACK8(t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
+        except struct.error:
+            return self._literal(self._py_record(
+                t, [start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2]]))
+        if len(values) >= _BUFFER_BYTES:
             self._drain()
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
@@ -205,7 +220,8 @@ class RunDirectory:
         self._job_templates = Templates()
         self._job_ids: dict[str, dict[str, dict[int | None, int]]] = {}
         self._job_mids: list[str] = []
-        self._job_values: list = []
+        self._job_values = bytearray()  # records packed as int64
+        self._job_literals: list[str] = []
         self.trace = TraceWriter(self.out / TRACE, tracks)
         self._closed = False
 
@@ -237,8 +253,14 @@ class RunDirectory:
         except KeyError:
             t = self._job_template(node, task, joint)
         values = self._job_values
-        values += (t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns)
-        if len(values) >= BUFFER_VALUES:
+        try:
+            values += _PACK9(t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2],
+                             cost_ns)
+        except struct.error:  # not integers within int64: this row through Python now
+            values += _PACK1(-1 - len(self._job_literals))
+            self._job_literals.append(self._job_py_record(
+                t, [cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns]))
+        if len(values) >= _BUFFER_BYTES:
             self._drain_jobs()
 
     def _job_py_record(self, t: int, v: list) -> str:
@@ -249,9 +271,10 @@ class RunDirectory:
         if values:
             from rtemu.report._format import format_records
 
-            self._jobs.write(format_records(self._job_templates, values, [],
+            self._jobs.write(format_records(self._job_templates, values, self._job_literals,
                                             self._job_py_record))
             values.clear()
+            self._job_literals.clear()
 
     def flush(self) -> None:
         """Format what the writers hold and flush every stream (called at progress ticks and
