@@ -39,7 +39,7 @@ from rtemu.plant.robot import Puma560, active_joints_tuple, as_rows, drive_table
 #: the energy of the frictionless, unforced falling arm to ~2e-14 of its kinetic energy over 2 s
 #: (1 ms would still give ~2e-12); the finer step is for the friction and limit events, which
 #: are resolved to one sub-step: a stop overshoots by about a h^2 / 2 ~ 1e-7 rad, far below one
-#: encoder count (5.8e-5 rad on joint 2). Cost: 5 forward-dynamics evaluations (about 1 us each
+#: encoder count (5.8e-5 rad on joint 2). Cost: 5 forward-dynamics evaluations (1-2 us each
 #: for 6 links, less for a merged chain) per sub-step.
 DEFAULT_SUBSTEP_NS = 200_000
 _EV_CAP = 64
