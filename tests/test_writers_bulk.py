@@ -310,3 +310,16 @@ def test_frames_after_close_are_ignored(tmp_path, suffix):
     log.close()
     assert (tmp_path / f"f{suffix}").read_bytes() == text
     assert log.frames_written == 1
+
+
+def test_candump_frames_held_stay_bounded_whatever_flush_every(tmp_path):
+    from rtemu.bus.log import HOLD_FRAMES
+
+    log = FrameLog(tmp_path / "f.log", flush_every=10**9)
+    msg = can.Message(arbitration_id=1, is_extended_id=False, data=[1], timestamp=1.0)
+    for _ in range(HOLD_FRAMES + 10):
+        log(SimpleNamespace(msg=msg, dropped=False))
+        assert len(log._info) < HOLD_FRAMES
+    assert log.frames_written == HOLD_FRAMES + 10
+    log.close()
+    assert (tmp_path / "f.log").read_text().count("\n") == HOLD_FRAMES + 10

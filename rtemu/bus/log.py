@@ -15,6 +15,8 @@ from rtemu.errors import DataFileError, InputError
 LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
 #: a held frame's info: template << _PAYLOAD_BITS | payload length (rtemu.report._format's)
 _PAYLOAD_BITS = 20
+#: most candump frames held before they are written out, whatever ``flush_every`` says
+HOLD_FRAMES = 4096
 
 
 def _candump_text(templates, lines: list, info: np.ndarray, stamps: np.ndarray,
@@ -107,6 +109,8 @@ class FrameLog:
         self._payloads = bytearray()
         self._odd: dict[int, object] = {}
         self._floor: float | None = None
+        self._hold_max = min(self._flush_every, HOLD_FRAMES)
+        self._next_flush = self._flush_every
 
     def _template_of(self, msg: can.Message) -> int:
         key = (msg.channel, msg.arbitration_id, msg.is_extended_id, msg.is_error_frame,
@@ -174,9 +178,11 @@ class FrameLog:
             payloads += data
             info.append(t << _PAYLOAD_BITS | len(data))
             self._stamps.append(ts)
-            if len(info) >= self._flush_every:
+            if len(info) >= self._hold_max:
                 self._write_out()
-                self._flush()
+                if self._count >= self._next_flush:
+                    self._next_flush = self._count + self._flush_every
+                    self._flush()
             return
         if self._closed:
             return
@@ -212,6 +218,7 @@ class FrameLog:
         """Write out the lines held and push them to the file (text formats)."""
         if not self._closed:
             self._write_out()
+            self._next_flush = self._count + self._flush_every
             if self._flush is not None:
                 self._flush()
 
