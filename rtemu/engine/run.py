@@ -186,7 +186,9 @@ class Emulation:
             env.schedule(t + self.period, PRIO_SAMPLE, self._sample)
         if (k + 1) % self.progress_every == 0:
             if self.rundir is not None:
-                self.rundir.flush()  # the logs on disk never lag more than a progress step
+                # the logs on disk never lag more than a progress step (frames.log included)
+                self.medium.flush()
+                self.rundir.flush()
             if self.progress is not None:
                 self.progress(k + 1, self.n_cycles)
 
