@@ -160,3 +160,20 @@ def test_candump_lines_held_until_written_out_then_all_on_disk(tmp_path):
         lines = path.read_text().splitlines()
         assert len(lines) == 6
         assert lines[5] == "(0.005065) held 010#05 R"
+
+
+def test_frame_log_tap_writes_what_the_listener_writes(tmp_path):
+    from rtemu.bus import Delivery
+
+    msgs = [can.Message(arbitration_id=0x100 + i, is_extended_id=i % 3 == 0,
+                        data=bytes([i] * (i % 9)), timestamp=i * 1e-3, channel="rtemu0",
+                        is_rx=True) for i in range(30)]
+    by_call, by_tap = FrameLog(tmp_path / "call.log"), FrameLog(tmp_path / "tap.log")
+    for i, msg in enumerate(msgs):
+        dropped = i % 7 == 3
+        by_call(Delivery(msg, "a", 0, 0, 0, 1, dropped))
+        by_tap.tap(msg, "a", 0, 0, 0, 1, dropped)
+    by_call.close()
+    by_tap.close()
+    got = (tmp_path / "tap.log").read_text()
+    assert got == (tmp_path / "call.log").read_text() and len(got.splitlines()) == 30 - 4

@@ -366,3 +366,23 @@ def test_stats_folded_in_bulk_equal_frame_by_frame(rng):
         if rng.random() < 0.001:
             bulk.fold()
     assert bulk.snapshot(2 * 10**6) == one.snapshot(2 * 10**6)
+
+
+def test_taps_get_what_listeners_get_first_and_without_the_record():
+    # faults on, so dropped frames and retransmissions show up in both
+    with Medium(CanTiming(1_000_000), channel="taps", seed=3, drop_prob=0.3,
+                error_prob=0.2) as m:
+        order: list[str] = []
+        heard: list[tuple] = []
+        tapped: list[tuple] = []
+        m.add_listener(lambda d: (order.append("listener"), heard.append(
+            (d.msg, d.sender, d.queued_ns, d.start_ns, d.end_ns, d.attempts, d.dropped))))
+        m.add_tap(lambda *fields: (order.append("tap"), tapped.append(fields)))
+        a = m.bus("a")
+        for k in range(40):
+            m.advance(k * 300 * US)
+            a.send(_msg(0x10 + k % 5, k % 9))
+        m.advance_until_idle()
+    assert tapped == heard and len(heard) == 40
+    assert any(f[6] for f in heard) and any(f[5] > 1 for f in heard)
+    assert order == ["tap", "listener"] * 40

@@ -60,3 +60,23 @@ def test_flush_puts_every_record_on_disk(tmp_path):
     got.flush()  # and a flush after close does nothing
     expected.close()
     assert json.loads((tmp_path / "got" / "trace.json").read_text()) == events
+
+
+def test_trace_frame_tap_writes_what_frame_span_writes(tmp_path) -> None:
+    import can
+
+    frames = [(0x20, "plant", 3_000, 3_000, 5_520, 1, False), (0x10, "host", 0, 5_520, 6_040, 2,
+              False), (0x7FF, "dsp1", 9, 10_000, 10_999, 1, True)]
+    names = {0x20: "ENC_A", 0x10: "SYNC"}
+    by_span = TraceWriter(tmp_path / "span.json", ["plant", "host", "dsp1", "bus"])
+    by_tap = TraceWriter(tmp_path / "tap.json", ["plant", "host", "dsp1", "bus"])
+    by_tap.bus_names = names
+    for ident, sender, queued, start, end, attempts, dropped in frames:
+        by_span.frame_span(names.get(ident, "?"), sender, start, end, queued, attempts, dropped)
+        msg = can.Message(arbitration_id=ident, is_extended_id=False, data=b"\x01")
+        by_tap.frame_tap(msg, sender, queued, start, end, attempts, dropped)
+    by_span.close()
+    by_tap.close()
+    got, expected = (tmp_path / "tap.json").read_bytes(), (tmp_path / "span.json").read_bytes()
+    assert got == expected and b'"name":"?"' in got
+    json.loads(got)

@@ -153,12 +153,17 @@ class FrameLog:
         return mid, eol
 
     def __call__(self, delivery: object) -> None:
-        if delivery.dropped:
+        """As a medium listener: log ``delivery.msg`` unless it was dropped."""
+        self.tap(delivery.msg, None, 0, 0, 0, 1, delivery.dropped)
+
+    def tap(self, msg: can.Message, sender: object, queued_ns: int, start_ns: int, end_ns: int,
+            attempts: int, dropped: bool) -> None:
+        """As a medium tap (:meth:`rtemu.bus.Medium.add_tap`): log ``msg`` unless dropped."""
+        if dropped:
             return
         if self._holding:
             # the hot path: a template number, the stamp and the payload's digits are held;
             # formatting comes later
-            msg = delivery.msg
             if msg.is_fd or msg.is_remote_frame or msg.is_error_frame or msg.is_extended_id:
                 t = self._template_of(msg)
             else:
@@ -186,7 +191,7 @@ class FrameLog:
             return
         if self._closed:
             return
-        self._writer.on_message_received(delivery.msg)
+        self._writer.on_message_received(msg)
         self._count += 1
         if self._flush is not None and self._count % self._flush_every == 0:
             self._flush()

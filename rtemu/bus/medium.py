@@ -112,6 +112,7 @@ class Medium:
         # are worked out once per identifier and sender and dropped on any change.
         self._routes: dict[tuple, tuple] = {}
         self._listeners: list[Callable[[Delivery], None]] = []
+        self._taps: list[Callable[..., None]] = []
         self._ready: list[RtemuBus] | None = None
         self._closers: list[Callable[[], None]] = []
         self._logs: list = []
@@ -185,6 +186,16 @@ class Medium:
     def add_listener(self, fn: Callable[[Delivery], None]) -> None:
         """Call ``fn(delivery)`` for every frame that finishes (dropped ones included)."""
         self._listeners.append(fn)
+
+    def add_tap(self, fn: Callable[..., None]) -> None:
+        """Call ``fn(msg, sender, queued_ns, start_ns, end_ns, attempts, dropped)`` for every
+        frame that finishes (dropped ones included), before the listeners.
+
+        A listener without the :class:`Delivery` record (``sender`` is the node name): the
+        same fields as positional arguments, for the writers that see every frame (the frame
+        log, the engine's trace), where one object per frame costs more than their work.
+        """
+        self._taps.append(fn)
 
     def watch_ready(self) -> list[RtemuBus]:
         """Start keeping the list of node buses that have frames waiting; return it.
@@ -389,6 +400,11 @@ class Medium:
         if len(stats) >= FOLD_EVERY:
             self._stats.fold()
             self._stats_pending = self._stats.pending
+        taps = self._taps
+        if taps:
+            node = sender.node_name
+            for fn in taps:
+                fn(msg, node, queued, start, end, attempts, dropped)
         if self._listeners:
             record = Delivery(msg, sender.node_name, queued, start, end, attempts, dropped)
             for fn in self._listeners:
@@ -418,7 +434,7 @@ class Medium:
         from rtemu.bus.log import FrameLog
 
         log = FrameLog(path, channel=self.channel, **kwargs)
-        self.add_listener(log)
+        self.add_tap(log.tap)
         self._add_closer(log.close)
         self._logs.append(log)
 

@@ -96,7 +96,9 @@ class Emulation:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
         self._ready = self.medium.watch_ready()
         if self.rundir is not None:
-            self.medium.add_listener(self._on_delivery)
+            # every frame on the trace's bus track, straight from the medium
+            self.rundir.trace.bus_names = dict(codec.names_by_id)
+            self.medium.add_tap(self.rundir.trace.frame_tap)
         self.plant.observers.append(self._on_voltage)
 
         # --- instrumentation ----------------------------------------------------------
@@ -215,13 +217,6 @@ class Emulation:
                 node_of[bus].poll()
 
     # --- observers ----------------------------------------------------------------------
-
-    def _on_delivery(self, d) -> None:
-        # With a run directory, every frame goes on the trace's bus track (the medium keeps the
-        # bus statistics itself, and wakes the receivers through its ready list).
-        self.rundir.trace.frame_span(
-            self.codec.names_by_id.get(d.msg.arbitration_id, "?"), d.sender, d.start_ns,
-            d.end_ns, d.queued_ns, d.attempts, d.dropped)
 
     def _on_voltage(self, t_ns: int, joint: int, cycle: int, volts: float, applied: bool) -> None:
         # The voltage frame as the plant received it (the plant decoded its cycle): check it

@@ -73,6 +73,8 @@ class TraceWriter:
         self._texts: list[tuple[str, str | None, str | None]] = []
         self._values = bytearray()  # records packed as int64
         self._literals: list[str] = []
+        #: Message names by identifier, for :meth:`frame_tap`.
+        self.bus_names: dict[int, str] = {}
 
     @staticmethod
     def _meta(name: str, tid: int, args: dict) -> str:
@@ -114,6 +116,24 @@ class TraceWriter:
         """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
         ``queued_ns``, ``attempts`` and ``dropped`` (integers but ``sender``)."""
         # the hot path: dict look-ups and one list extend per frame, formatting comes later
+        try:
+            t = self._frames[name][sender][dropped]
+        except KeyError:
+            t = self._frame_template(name, sender, dropped)
+        values = self._values
+        try:
+            values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
+        except struct.error:  # not integers within int64: this event through Python now
+            return self._literal(self._py_record(t, [start_ns, end_ns, queued_ns, attempts]))
+        if len(values) >= _BUFFER_BYTES:
+            self._drain()
+
+    def frame_tap(self, msg: Any, sender: str, queued_ns: int, start_ns: int, end_ns: int,
+                  attempts: int, dropped: bool) -> None:
+        """:meth:`frame_span` as a medium tap (:meth:`rtemu.bus.Medium.add_tap`): the span's
+        name is the message name of ``msg.arbitration_id`` in :attr:`bus_names` (``?``)."""
+        # frame_span inlined: this is called for every frame of a run
+        name = self.bus_names.get(msg.arbitration_id, "?")
         try:
             t = self._frames[name][sender][dropped]
         except KeyError:
