@@ -194,20 +194,11 @@ class Emulation:
             if self.progress is not None:
                 self.progress(k + 1, self.n_cycles)
 
-    def _advance_bus(self, t: int) -> None:
-        self.medium.advance(t)
-        ready = self._ready
-        if ready:
-            buses = ready[:]
-            ready.clear()
-            node_of = self._node_of
-            for bus in buses:
-                node_of[bus].poll()
-
-    def _bus_event(self) -> None:
-        # The medium's next completion is due (env.run reads medium.next_ns before each event):
-        # _advance_bus at that instant, inlined (this runs once per frame).
-        self.medium.advance(self.env._now)
+    def _advance_bus(self, t: int | None = None) -> None:
+        # Deliver what completes up to t (default: now) and wake the nodes that got frames.
+        # Called without t by env.run as the medium's event (medium.next_ns is due): once per
+        # frame, so the clock is read here rather than in a wrapper.
+        self.medium.advance(self.env._now if t is None else t)
         ready = self._ready
         if ready:
             buses = ready[:]
@@ -267,7 +258,7 @@ class Emulation:
         try:
             self.env.schedule(0, PRIO_SAMPLE, self._sample)
             self.env.run(until=self.n_cycles * self.period, source=self.medium,
-                         fire=self._bus_event)
+                         fire=self._advance_bus)
             self._advance_bus(self.env.now)
             self.monitor.finalize(self.n_cycles * self.period, self._worst_cost,
                                   self._backlogged)
