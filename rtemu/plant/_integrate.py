@@ -187,6 +187,6 @@ def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
                     n_ev += 1
                 mode[i] = new_mode
         t = t_next
-    for i in range(NJ):  # the same product and floor as ``encoders`` in Python
+    for i in range(NJ):  # the same product and floor as ``Puma560.rad_to_counts``
         J[1, i] = math.floor(q[i] * D[i, 5])
     return t, in_pos, n_ev

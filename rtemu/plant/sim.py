@@ -209,9 +209,9 @@ class PlantSim:
         self._P = robot.packed if self._n_links == NJ else merge_distal(robot.packed, q[0],
                                                                          self._n_links)
         self._dac_range = float(robot.param("dac_range")[0])
-        self._cpr = robot.counts_per_rad
         # the drive table plus counts per rad (column 5), for the counts the kernel refreshes
-        self._D = np.ascontiguousarray(np.column_stack([drive_table(robot), self._cpr]))
+        self._D = np.ascontiguousarray(np.column_stack([drive_table(robot),
+                                                        robot.counts_per_rad]))
         # rows q, qd, dirn, tau and rows mode, encoder counts: few arrays, so the compiled
         # call takes few arguments
         self._X = np.zeros((4, N_JOINTS))
@@ -223,7 +223,7 @@ class PlantSim:
         for j in self.active_joints:
             self._mode[j - 1] = SLIP
         self._qd[self._mode == LOCKED] = 0.0
-        self._counts[:] = np.floor(self._q * self._cpr)
+        self._counts[:] = robot.rad_to_counts(self._q)
         self._volts = [0.0] * N_JOINTS
         self._t = int(t0_ns)
         # input queue: (instant, joint index) pairs interleaved, and volts, in array.array
