@@ -40,6 +40,14 @@ class _Calls:
         self.trace = self
         _Calls.kwargs = {**_Calls.kwargs, **kwargs}
 
+    @property
+    def bus_names(self) -> dict:
+        return _Calls.kwargs.get("bus_names", {})
+
+    @bus_names.setter
+    def bus_names(self, names: dict) -> None:  # the engine names the trace's frames by identifier
+        _Calls.kwargs["bus_names"] = names
+
     def __getattr__(self, name):
         def record(*args):
             _Calls.calls.append((self.prefix + name, args))
@@ -82,12 +90,13 @@ class _Null:
 
     def __init__(self, *args, **kwargs) -> None:
         self.trace = self
+        self.bus_names: dict = {}
 
     def _nothing(self, *args) -> None:
         pass
 
     __call__ = job = frame_span = job_span = instant = miss = flush = close = _nothing
-    write_summary = _nothing
+    tap = frame_tap = write_summary = _nothing
     frames_written = 0
 
 
@@ -109,10 +118,13 @@ def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
     else:
         rundir = log = _Null()
     trace = rundir.trace
-    bound = {"log": log, "log.flush": log.flush, "job": rundir.job, "miss": rundir.miss,
-             "flush": rundir.flush,
-             "frame_span": trace.frame_span, "job_span": trace.job_span,
-             "instant": trace.instant}
+    trace.bus_names = kwargs.get("bus_names", {})
+    # the medium hands every frame to its taps (the log's and the trace's), listeners get a
+    # delivery record
+    bound = {"log": log, "log.tap": log.tap, "log.flush": log.flush, "job": rundir.job,
+             "miss": rundir.miss, "flush": rundir.flush,
+             "frame_span": trace.frame_span, "frame_tap": trace.frame_tap,
+             "job_span": trace.job_span, "instant": trace.instant}
     steps = [(bound[name], args) for name, args in calls]
     c0 = time.process_time()
     for fn, args in steps:
@@ -182,7 +194,8 @@ def main() -> None:
     counts: dict[str, int] = {}
     for name, _ in calls:
         counts[name] = counts.get(name, 0) + 1
-    parts = {"frames.log lines": ("log", "log.flush"), "trace frame spans": ("frame_span",),
+    parts = {"frames.log lines": ("log.tap", "log", "log.flush"),
+             "trace frame spans": ("frame_tap", "frame_span"),
              "jobs.csv rows": ("job",), "trace job spans": ("job_span",)}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -196,8 +209,9 @@ def main() -> None:
             each[label] = _replays(sub, kwargs, cycles, args.repeat, tmp / names[0])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"Run-directory writers, the calls of {cycles} paper-1ms cycles "
-          f"({counts.get('log', 0) / cycles:.1f} frames.log lines, "
-          f"{counts.get('frame_span', 0) / cycles:.1f} frame spans, "
+          f"({(counts.get('log', 0) + counts.get('log.tap', 0)) / cycles:.1f} frames.log lines, "
+          f"{(counts.get('frame_span', 0) + counts.get('frame_tap', 0)) / cycles:.1f} "
+          f"frame spans, "
           f"{counts.get('job', 0) / cycles:.1f} jobs.csv rows, "
           f"{counts.get('job_span', 0) / cycles:.1f} job spans per cycle) replayed, best of "
           f"{args.repeat}, load average {load:.1f} on {os.cpu_count()} cores "

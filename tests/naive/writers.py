@@ -18,6 +18,7 @@ class TraceWriter:
         self._f.write("[\n")
         self._first = True
         self.tid = {name: i + 1 for i, name in enumerate(tracks)}
+        self.bus_names: dict[int, str] = {}
         self._meta("process_name", 0, {"name": "rtemu"})
         for name, tid in self.tid.items():
             self._meta("thread_name", tid, {"name": name})
@@ -42,6 +43,10 @@ class TraceWriter:
         self.span("bus", name, start_ns, end_ns,
                   f'{{"sender":"{sender}","queued_ns":{queued_ns},"attempts":{attempts},'
                   f'"dropped":{"true" if dropped else "false"}}}')
+
+    def frame_tap(self, msg, sender, queued_ns, start_ns, end_ns, attempts, dropped) -> None:
+        self.frame_span(self.bus_names.get(msg.arbitration_id, "?"), sender, start_ns, end_ns,
+                        queued_ns, attempts, dropped)
 
     def job_span(self, track, task, start_ns, end_ns, cycle, release_ns, ops) -> None:
         self.span(track, task, start_ns, end_ns,
@@ -112,9 +117,11 @@ class FrameLog:
         self.frames_written = 0
 
     def __call__(self, delivery) -> None:
-        if delivery.dropped:
+        self.tap(delivery.msg, None, 0, 0, 0, 1, delivery.dropped)
+
+    def tap(self, msg, sender, queued_ns, start_ns, end_ns, attempts, dropped) -> None:
+        if dropped:
             return
-        msg = delivery.msg
         ts = msg.timestamp
         last = self._last_ts
         if last is None:  # python-can: the first frame's stamp is the floor of later ones
