@@ -208,13 +208,16 @@ def drive_table(robot: Puma560) -> np.ndarray:
     return D
 
 
-def active_joints_tuple(active_joints) -> tuple[int, ...]:
-    """Validate a set of joint numbers 1..6 (distinct, non-empty); return them sorted."""
+def active_joints_tuple(active_joints, name: str = "active_joints") -> tuple[int, ...]:
+    """Validate a set of joint numbers 1..6 (distinct, non-empty); return them sorted.
+
+    ``name`` is the argument the error message names.
+    """
     active = tuple(active_joints)
     if not active or len(set(active)) != len(active) or not all(
             isinstance(j, (int, np.integer)) and not isinstance(j, bool) and 1 <= j <= N_JOINTS
             for j in active):
-        raise InputError(f"active_joints must be distinct joint numbers 1..6, got {active!r}")
+        raise InputError(f"{name} must be distinct joint numbers 1..6, got {active!r}")
     return tuple(sorted(int(j) for j in active))
 
 

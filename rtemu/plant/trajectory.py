@@ -18,6 +18,7 @@ import numpy as np
 
 from rtemu.errors import DataFileError, InputError
 from rtemu.plant.params import N_JOINTS
+from rtemu.plant.robot import active_joints_tuple
 
 #: Start (and return) pose: upper arm raised 45 deg, forearm in line with it, wrist at 0.
 HOME = np.array([0.0, math.pi / 4, -math.pi / 2, 0.0, 0.0, 0.0])
@@ -121,7 +122,7 @@ def trajectory(kind: str, *, joints=(1, 2, 3), duration_s: float | None = None,
     q = HOME + s[:, None] * amp
     qd = ds[:, None] * amp
     qdd = dds[:, None] * amp
-    return Trajectory(kind, t_ns, q, qd, qdd, tuple(sorted(int(j) for j in joints)))
+    return Trajectory(kind, t_ns, q, qd, qdd, tuple(int(j) + 1 for j in idx))
 
 
 def trajectory_from_csv(path) -> Trajectory:
@@ -179,9 +180,4 @@ def trajectory_from_csv(path) -> Trajectory:
 
 
 def _joint_index(joints) -> np.ndarray:
-    js = tuple(joints)
-    if not js or len(set(js)) != len(js) or not all(
-            isinstance(j, (int, np.integer)) and not isinstance(j, bool) and 1 <= j <= N_JOINTS
-            for j in js):
-        raise InputError(f"joints must be distinct joint numbers 1..6, got {js!r}")
-    return np.array(sorted(js)) - 1
+    return np.array(active_joints_tuple(joints, "joints")) - 1
