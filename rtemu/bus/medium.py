@@ -38,6 +38,36 @@ if TYPE_CHECKING:
 _new_message = can.Message.__new__
 
 
+def _copy_frame(msg: can.Message, channel: object, timestamp: float,
+                is_rx: bool) -> can.Message:
+    # A new Message with the frame fields of msg, built slot by slot (python-can's
+    # Message.__copy__ goes through the validating constructor, several times slower).
+    out = _new_message(can.Message)
+    out.arbitration_id = msg.arbitration_id
+    out.is_extended_id = msg.is_extended_id
+    out.is_remote_frame = msg.is_remote_frame
+    out.is_error_frame = msg.is_error_frame
+    out.dlc = msg.dlc
+    out.data = bytearray(msg.data)
+    out.is_fd = msg.is_fd
+    out.bitrate_switch = msg.bitrate_switch
+    out.error_state_indicator = msg.error_state_indicator
+    out.channel = channel
+    out.timestamp = timestamp
+    out.is_rx = is_rx
+    return out
+
+
+def _put(bus: RtemuBus, msg: can.Message, ready: list | None) -> None:
+    # into a node's receive queue; listed as ready when its queue was empty; a reader
+    # waiting in recv(timeout > 0) is woken
+    if ready is not None and not bus._queue:
+        ready.append(bus)
+    bus._queue.append(msg)
+    if bus._waiting:
+        bus._wake()
+
+
 class Medium:
     """A shared CAN (or backplane) medium driven by emulated time.
 
@@ -219,35 +249,17 @@ class Medium:
         dur = self._frame_ns(msg)  # validates the payload for this timing model
         if not 0 <= msg.arbitration_id <= (0x1FFFFFFF if msg.is_extended_id else 0x7FF):
             check_identifier(msg)
-        copy = _new_message(can.Message)
-        copy.arbitration_id = msg.arbitration_id
-        copy.is_extended_id = msg.is_extended_id
-        copy.is_remote_frame = msg.is_remote_frame
-        copy.is_error_frame = msg.is_error_frame
-        copy.dlc = msg.dlc
-        copy.data = bytearray(msg.data)
-        copy.is_fd = msg.is_fd
-        copy.bitrate_switch = msg.bitrate_switch
-        copy.error_state_indicator = msg.error_state_indicator
-        copy.channel = self.channel
-        copy.timestamp = 0.0
-        copy.is_rx = True
+        copy = _copy_frame(msg, self.channel, 0.0, True)
         with self._lock:
             seq = self._seq = self._seq + 1
-            if self._fifo:
-                key = seq
-            elif copy.is_extended_id or copy.is_remote_frame:
-                key = _arbitration_key(copy)
-            else:
-                key = copy.arbitration_id << 21  # _arbitration_key of a standard data frame
-            pending = self._pending
-            heapq.heappush(pending, (key, seq, copy, bus, self.now_ns, dur, 1))
-            if self._flight is None:  # _update_next() inlined: the head decides
-                idle, now = self._idle_at, self.now_ns
-                self.next_ns = (idle if idle > now else now) + pending[0][5]
+            key = seq if self._fifo else _arbitration_key(copy)
+            heapq.heappush(self._pending, (key, seq, copy, bus, self.now_ns, dur, 1))
+            if self._flight is None:  # idle: the new frame may be the next winner
+                self._update_next()
 
     def _update_next(self) -> None:
-        # next_completion_ns() into next_ns (call with the lock held)
+        # next_ns from the state (call with the lock held, after every change of the frame in
+        # flight, the queue or the clock that can move it)
         flight = self._flight
         if flight is not None:
             self.next_ns = flight[2]
@@ -267,15 +279,8 @@ class Medium:
     def next_completion_ns(self) -> int | None:
         """When the frame in flight, or else the frame that wins the next arbitration, completes
         if nothing else is queued (a later bit error may postpone it); None when idle."""
-        flight = self._flight  # one attribute read: a snapshot with or without the lock
-        if flight is not None:
-            return flight[2]
-        with self._lock:
-            if self._flight is not None:
-                return self._flight[2]
-            if not self._pending:
-                return None
-            return max(self._idle_at, self.now_ns) + self._pending[0][5]
+        due = self.next_ns  # kept current by every send and advance
+        return None if due == NEVER else due
 
     def advance(self, t_ns: int) -> int:
         """Move emulated time to ``t_ns`` and deliver every frame that completes up to it.
@@ -298,7 +303,6 @@ class Medium:
                 return 0
             finished = 0
             pending = self._pending
-            faults = self.error_prob
             while True:
                 flight = self._flight
                 if flight is None:
@@ -311,10 +315,7 @@ class Medium:
                     if start > t_ns or (start == t_ns and head[5] > 0):
                         break
                     heapq.heappop(pending)
-                    if faults:
-                        flight = self._start(head, start)
-                    else:  # _start without a fault draw
-                        flight = self._flight = (head, start, start + head[5], False)
+                    flight = self._start(head, start)
                 if flight[2] > t_ns:
                     break
                 self._flight = None
@@ -324,15 +325,7 @@ class Medium:
                 self._finish(flight)
                 finished += 1 if not flight[3] else 0
             self.now_ns = t_ns
-            # _update_next() inlined
-            flight = self._flight
-            if flight is not None:
-                self.next_ns = flight[2]
-            elif pending:
-                idle = self._idle_at
-                self.next_ns = (idle if idle > t_ns else t_ns) + pending[0][5]
-            else:
-                self.next_ns = NEVER
+            self._update_next()
         return finished
 
     def _start(self, entry: tuple, start: int) -> tuple:
@@ -357,44 +350,18 @@ class Medium:
         stamp = end / 1e9
         msg.timestamp = stamp
         if not dropped:
-            # Every receiver gets its own Message (as from a real driver). Attributes are read
-            # once and the copies built slot by slot: this loop is the medium's hot path.
-            ident, ext = msg.arbitration_id, msg.is_extended_id
-            route = self._routes.get((ident, ext, sender))
+            route = self._routes.get((msg.arbitration_id, msg.is_extended_id, sender))
             if route is None:
                 route = self._receivers(msg, sender)
             copies, taker = route
             ready = self._ready
-            if copies:
-                remote, err, dlc, data = (msg.is_remote_frame, msg.is_error_frame, msg.dlc,
-                                          msg.data)
-                fd, brs, esi = msg.is_fd, msg.bitrate_switch, msg.error_state_indicator
-                channel = msg.channel
+            channel = msg.channel
+            # every receiver gets its own Message (as from a real driver); the taker the
+            # medium's snapshot itself
             for bus, is_rx in copies:
-                out = _new_message(can.Message)
-                out.arbitration_id = ident
-                out.is_extended_id = ext
-                out.is_remote_frame = remote
-                out.is_error_frame = err
-                out.dlc = dlc
-                out.data = bytearray(data)
-                out.is_fd = fd
-                out.bitrate_switch = brs
-                out.error_state_indicator = esi
-                out.channel = channel
-                out.timestamp = stamp
-                out.is_rx = is_rx
-                if ready is not None and not bus._queue:
-                    ready.append(bus)
-                bus._queue.append(out)
-                if bus._waiting:
-                    bus._wake()
+                _put(bus, _copy_frame(msg, channel, stamp, is_rx), ready)
             if taker is not None:
-                if ready is not None and not taker._queue:
-                    ready.append(taker)
-                taker._queue.append(msg)
-                if taker._waiting:
-                    taker._wake()
+                _put(taker, msg, ready)
         stats = self._stats_pending
         stats.append((msg.arbitration_id, queued, start, end, dropped))
         if len(stats) >= FOLD_EVERY:
