@@ -106,12 +106,18 @@ def test_joint_limit_stops_the_joint_and_records_one_event(robot) -> None:
     assert sim.state().q[1] > lower and len(sim.events) == 1
 
 
+def _queued(robot, times: list[int], volts: list[float]) -> PlantSim:
+    """A plant at HOME with joint 2's voltages queued, all at once, at their instants."""
+    sim = PlantSim(robot, HOME)
+    for t, v in zip(times, volts, strict=True):
+        sim.set_voltage(2, v, t)
+    return sim
+
+
 def test_inputs_split_steps_exactly_at_their_instants(robot) -> None:
     times = [0, 130_001, 250_000, 777_777, 1_000_000, 1_400_000]
     volts = [1.0, -2.0, 3.5, 0.2, -1.0, 2.0]
-    queued = PlantSim(robot, HOME)
-    for t, v in zip(times, volts, strict=True):
-        queued.set_voltage(2, v, t)
+    queued = _queued(robot, times, volts)
     queued.advance(2 * MS)
     stepped = PlantSim(robot, HOME)
     for t, v in zip(times, volts, strict=True):
@@ -121,9 +127,7 @@ def test_inputs_split_steps_exactly_at_their_instants(robot) -> None:
     assert_array_equal(queued.state().q, stepped.state().q)
     assert_array_equal(queued.state().qd, stepped.state().qd)
     # ... and a changed instant changes the result (the split is real)
-    moved = PlantSim(robot, HOME)
-    for t, v in zip(times, volts, strict=True):
-        moved.set_voltage(2, v, t + (1000 if t == 250_000 else 0))
+    moved = _queued(robot, [t + (1000 if t == 250_000 else 0) for t in times], volts)
     moved.advance(2 * MS)
     assert moved.state().q[1] != queued.state().q[1]
 
@@ -240,9 +244,7 @@ def test_encoder_counts_follow_the_motion(robot, active) -> None:
 def test_inputs_queued_beyond_the_advance_wait_for_their_instant(robot) -> None:
     times = [100_000, 900_000, 1_300_000, 2_500_000, 2_500_000, 4_000_000]
     volts = [2.0, -1.0, 3.0, 0.5, -2.5, 1.0]
-    ahead = PlantSim(robot, HOME)
-    for t, v in zip(times, volts, strict=True):
-        ahead.set_voltage(2, v, t)
+    ahead = _queued(robot, times, volts)
     stepped = PlantSim(robot, HOME)
     pending = list(zip(times, volts, strict=True))
     for end in (1 * MS, 2 * MS, 3 * MS, 3 * MS, 5 * MS):  # 3 ms twice: an empty advance
