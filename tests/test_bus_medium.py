@@ -352,20 +352,21 @@ def test_ready_list_names_each_bus_with_frames_once(medium):
 
 
 def test_stats_folded_in_bulk_equal_frame_by_frame(rng):
-    # the medium appends records and folds them in bulk; the per-frame path is the reference
+    # the medium appends records and folds them in bulk; a frame-by-frame sum is the reference
     from rtemu.bus.stats import StatsCollector
 
-    one, bulk = StatsCollector(1000), StatsCollector(1000)
+    bulk = StatsCollector(1000)
+    records = []
     for _ in range(5000):
         queued = int(rng.integers(0, 10**6))
         start = queued + int(rng.integers(0, 3000))
         end = start + int(rng.integers(0, 2500))  # some cross one or two window edges
         rec = (int(rng.integers(0, 8)), queued, start, end, bool(rng.random() < 0.1))
-        one.frame(*rec)
+        records.append(rec)
         bulk.pending.append(rec)
         if rng.random() < 0.001:
             bulk.fold()
-    assert bulk.snapshot(2 * 10**6) == one.snapshot(2 * 10**6)
+    assert bulk.snapshot(2 * 10**6) == naive.bus_stats(records, 1000, 2 * 10**6)
 
 
 def test_taps_get_what_listeners_get_first_and_without_the_record():

@@ -76,10 +76,9 @@ class BusStats:
 class StatsCollector:
     """Accumulates what :class:`BusStats` reports.
 
-    Either one :meth:`frame` call per finished frame, or (the medium's hot path) one tuple
-    ``(ident, queued, start, end, dropped)`` appended to :attr:`pending` per frame, which
-    :meth:`fold` turns into the same figures in bulk: sums and maxima do not depend on the
-    order, so both ways give identical statistics.
+    The medium appends one tuple ``(ident, queued, start, end, dropped)`` to :attr:`pending`
+    per finished frame; :meth:`fold` turns them into the figures in bulk (sums and maxima, so
+    the order does not matter), and :meth:`snapshot` folds first.
     """
 
     def __init__(self, window_ns: int) -> None:
@@ -154,31 +153,6 @@ class StatsCollector:
             busy[i] = busy.get(i, 0) + stop - start
             start = stop
             i += 1
-
-    def frame(self, ident: int, queued: int, start: int, end: int, dropped: bool) -> None:
-        self.frames += 1
-        w = self.window_ns
-        i = start // w
-        if end <= (i + 1) * w:  # _busy's usual case inlined: this runs for every frame
-            self.busy_ns += end - start
-            busy = self.busy
-            busy[i] = busy.get(i, 0) + end - start
-        else:
-            self._busy(start, end)
-        q = start - queued
-        if q > self.worst_q:
-            self.worst_q = q
-        rec = self.per_id.get(ident)
-        if rec is None:
-            rec = self.per_id[ident] = [0, 0, 0, 0]
-        rec[0] += 1
-        if dropped:
-            rec[1] += 1
-            self.dropped += 1
-        if q > rec[2]:
-            rec[2] = q
-        if end - queued > rec[3]:
-            rec[3] = end - queued
 
     def error(self, start: int, end: int) -> None:
         self.errors += 1

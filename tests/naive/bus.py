@@ -96,3 +96,34 @@ def simulate_schedule(frames: list[tuple[int, int, int]]) -> list[tuple[int, int
         out.append((best[0], t, t + best[2]))
         t += best[2]
     return out
+
+
+def bus_stats(records: list[tuple[int, int, int, int, bool]], window_ns: int, now_ns: int):
+    """BusStats of finished frames ``(ident, queued, start, end, dropped)``, frame by frame:
+    busy time split at every window edge, per-identifier counts and worst delays."""
+    from rtemu.bus.stats import BusStats, IdStats
+
+    busy: dict[int, int] = {}
+    per_id: dict[int, list[int]] = {}
+    worst_q = dropped_total = busy_ns = 0
+    for ident, queued, start, end, dropped in records:
+        busy_ns += end - start
+        t = start
+        while t < end:
+            w = t // window_ns
+            stop = min(end, (w + 1) * window_ns)
+            busy[w] = busy.get(w, 0) + stop - t
+            t = stop
+        worst_q = max(worst_q, start - queued)
+        rec = per_id.setdefault(ident, [0, 0, 0, 0])
+        rec[0] += 1
+        rec[1] += int(dropped)
+        dropped_total += int(dropped)
+        rec[2] = max(rec[2], start - queued)
+        rec[3] = max(rec[3], end - queued)
+    n_windows = max(busy, default=-1) + 1
+    return BusStats(
+        elapsed_ns=now_ns, frames=len(records), dropped=dropped_total, error_frames=0,
+        busy_ns=busy_ns, load=busy_ns / now_ns if now_ns > 0 else 0.0, window_ns=window_ns,
+        window_load=[busy.get(i, 0) / window_ns for i in range(n_windows)],
+        worst_queuing_ns=worst_q, per_id={k: IdStats(*v) for k, v in sorted(per_id.items())})
