@@ -3,10 +3,11 @@
 Run as ``python bench/bench_writers.py [--duration S] [--repeat N] [--engine N]``. The writer
 calls of a real paper-1ms run (about 8 frames and 4 jobs per 1 ms cycle: frames.log lines,
 jobs.csv rows, trace spans, the flush every 100 cycles) are recorded once, then replayed into
-rtemu's writers and into the per-record reference (``tests/naive/writers.py``, the formatting
-rtemu used before), alternately, in the same process, all calls and each file's alone; the
-outputs are checked byte for byte. A replay into writers that do nothing measures the replay
-loop itself, which is subtracted. With ``--engine N``, N rounds of whole paper-1ms runs of
+rtemu's writers and into the per-record reference (``tests/naive/writers.py``: for trace.json
+and jobs.csv the formatting rtemu used before, for frames.log python-can's own candump writer),
+alternately, in the same process, all calls and each file's alone; the outputs are checked byte
+for byte. A replay into writers that do nothing measures the replay loop itself, which is
+subtracted. With ``--engine N``, N rounds of whole paper-1ms runs of
 ``--engine-duration`` seconds, interleaved: rtemu's writers, the per-record writers, writers
 that do nothing (what the engine's call sites and the medium's deliveries cost) and no run
 directory; each round's excess over the run without a run directory, median over rounds.

@@ -1,6 +1,6 @@
-"""Slow references for the run-directory writers: the per-record formatting rtemu used before
-its writers formatted in bulk (one f-string and one write per record). The candump text is
-python-can's ``CanutilsLogWriter``'s, which the tests use as a reference too."""
+"""Slow references for the run-directory writers: trace.json and jobs.csv as rtemu formatted
+them before its writers formatted in bulk (one f-string and one write per record); frames.log
+through python-can's own ``CanutilsLogWriter``, one frame at a time."""
 
 from __future__ import annotations
 
@@ -103,67 +103,26 @@ class RunDirectory:
 
 
 class FrameLog:
-    """A medium listener writing each delivered frame as a candump line, formatted and written
-    per frame (the constant head per identifier cached: rtemu's writer before bulk
-    formatting; python-can's ``CanutilsLogWriter`` text, which the tests also compare with)."""
+    """A medium listener (and tap) handing each delivered frame to python-can's
+    ``CanutilsLogWriter``, which formats and writes it at once: the text rtemu's bulk candump
+    writer must reproduce, built independently of it."""
 
     def __init__(self, path: Path, *, channel: str = "rtemu0") -> None:
         import can
 
         self._writer = can.CanutilsLogWriter(str(path), channel=channel)
-        self._file = self._writer.file
-        self._heads: dict[tuple, tuple[str, str]] = {}
-        self._last_ts: float | None = None
         self.frames_written = 0
 
     def __call__(self, delivery) -> None:
         self.tap(delivery.msg, None, 0, 0, 0, 1, delivery.dropped)
 
     def tap(self, msg, sender, queued_ns, start_ns, end_ns, attempts, dropped) -> None:
-        if dropped:
-            return
-        ts = msg.timestamp
-        last = self._last_ts
-        if last is None:  # python-can: the first frame's stamp is the floor of later ones
-            last = self._last_ts = ts or 0.0
-        if ts is None or ts < last:
-            ts = last
-        key = (msg.channel, msg.arbitration_id, msg.is_extended_id, msg.is_error_frame,
-               msg.is_rx, msg.is_remote_frame, msg.is_fd, msg.bitrate_switch,
-               msg.error_state_indicator)
-        head = self._heads.get(key)
-        if head is None:
-            head = self._heads[key] = self._head(msg)
-        mid, eol = head
-        if msg.is_remote_frame:
-            self._file.write(f"({ts:f}) {mid}")
-        else:
-            self._file.write(f"({ts:f}) {mid}{msg.data.hex().upper()}{eol}")
-        self.frames_written += 1
-
-    def _head(self, msg) -> tuple[str, str]:
-        from can.io.canutils import CAN_ERR_BUSERROR, CAN_ERR_FLAG, CANFD_BRS, CANFD_ESI
-
-        channel = msg.channel if msg.channel is not None else self._writer.channel
-        if isinstance(channel, int) or (isinstance(channel, str) and channel.isdigit()):
-            channel = f"can{channel}"
-        if msg.is_error_frame:
-            mid = f"{channel} {CAN_ERR_FLAG | CAN_ERR_BUSERROR:08X}#"
-            eol = "\n"
-        else:
-            width = 8 if msg.is_extended_id else 3
-            mid = f"{channel} {msg.arbitration_id:0{width}X}#"
-            eol = " R\n" if msg.is_rx else " T\n"
-        if msg.is_remote_frame:
-            mid += f"R{eol}"
-        elif msg.is_fd:
-            flags = ((CANFD_BRS if msg.bitrate_switch else 0)
-                     | (CANFD_ESI if msg.error_state_indicator else 0))
-            mid += f"#{flags:X}"
-        return mid, eol
+        if not dropped:
+            self._writer.on_message_received(msg)
+            self.frames_written += 1
 
     def flush(self) -> None:
-        self._file.flush()
+        self._writer.file.flush()
 
     def close(self) -> None:
         self._writer.stop()
