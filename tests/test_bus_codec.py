@@ -7,6 +7,7 @@ import cantools
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from naive import bus as naive
 
 from rtemu.bus import FrameCodec
 from rtemu.bus.codec import load_dbc
@@ -110,7 +111,7 @@ def test_unrolled_encode_same_bytes_as_signal_table(case):
 def test_unrolled_decode_same_values_and_order_as_signal_table(message, payload):
     plan = CODEC._plan(message.name)
     got = plan.dec_fn(bytearray(payload))
-    expected = FrameCodec._table_decode(plan, payload)
+    expected = naive.table_decode(plan, payload)
     assert list(got.items()) == list(expected.items())  # exact floats, same key order
     assert [type(v) for v in got.values()] == [type(v) for v in expected.values()]
 

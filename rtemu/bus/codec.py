@@ -17,7 +17,6 @@ from typing import Any
 import can
 
 from rtemu.bus._codegen import (
-    _FLOAT,
     _IDENTITY,
     _LINEAR,
     _METHOD,
@@ -199,23 +198,6 @@ class FrameCodec:
                 raw = int.from_bytes(struct.pack(a, value), "little")
             word |= (raw & mask) << start
         return word.to_bytes(plan.length, "little")
-
-    @staticmethod
-    def _table_decode(plan: _Plan, data: bytes) -> dict[str, float]:
-        # the fast path's definition, signal table by signal table (the unrolled plan.dec_fn
-        # computes the same; the tests compare the two)
-        word = int.from_bytes(data[: plan.length], "little")
-        out = {}
-        for sname, start, mask, sign, mode, scale, offset, fmt in plan.dec:
-            raw = (word >> start) & mask
-            if mode == _FLOAT:
-                width = 4 if fmt == "<f" else 8
-                out[sname] = struct.unpack(fmt, raw.to_bytes(width, "little"))[0] * scale + offset
-                continue
-            if raw & sign:
-                raw -= sign << 1
-            out[sname] = raw if mode == _IDENTITY else raw * scale + offset
-        return out
 
     def fast_decoder(self, name: str) -> Any:
         """``fn(data) -> signals``, the fast path of :meth:`decode` for message ``name``, or None

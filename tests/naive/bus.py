@@ -127,3 +127,24 @@ def bus_stats(records: list[tuple[int, int, int, int, bool]], window_ns: int, no
         busy_ns=busy_ns, load=busy_ns / now_ns if now_ns > 0 else 0.0, window_ns=window_ns,
         window_load=[busy.get(i, 0) / window_ns for i in range(n_windows)],
         worst_queuing_ns=worst_q, per_id={k: IdStats(*v) for k, v in sorted(per_id.items())})
+
+
+def table_decode(plan, data: bytes) -> dict[str, float]:
+    """The codec's fast decode path, signal table by signal table (``plan`` is a
+    ``rtemu.bus._codegen._Plan``): the definition the unrolled ``plan.dec_fn`` must agree with."""
+    import struct
+
+    from rtemu.bus._codegen import _FLOAT, _IDENTITY
+
+    word = int.from_bytes(data[: plan.length], "little")
+    out = {}
+    for sname, start, mask, sign, mode, scale, offset, fmt in plan.dec:
+        raw = (word >> start) & mask
+        if mode == _FLOAT:
+            width = 4 if fmt == "<f" else 8
+            out[sname] = struct.unpack(fmt, raw.to_bytes(width, "little"))[0] * scale + offset
+            continue
+        if raw & sign:
+            raw -= sign << 1
+        out[sname] = raw if mode == _IDENTITY else raw * scale + offset
+    return out
