@@ -121,13 +121,14 @@ def identify_tracks(
     """
     from rtemu.ident import identify, make_structure
 
+    # one structure per kind for every track and joint (a bad kind fails before any run)
+    built = {kind: make_structure(kind, na=n, nb=n, nc=n, m=m) for kind in structures}
     out = {}
     for name, rec in tracks.items():
         for c, joint in enumerate(rec.joints):
             u = np.ascontiguousarray(rec.u[:, c], dtype=np.float64)
             y = np.ascontiguousarray(rec.q[:, c], dtype=np.float64)
-            for kind in structures:
-                st = make_structure(kind, na=n, nb=n, nc=n, m=m)
+            for kind, st in built.items():
                 res = identify(st, u, y, forgetting=forgetting, p0=p0)
                 out[(name, joint, kind)] = IdentTrace(
                     trajectory=name, joint=joint, structure=kind, t_s=rec.t_s,
