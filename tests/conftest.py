@@ -2,11 +2,28 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 from collections.abc import Iterator
+from pathlib import Path
 
 import numpy as np
 import pytest
+
+#: True in the subprocess :func:`run_nojit` starts (the JIT off)
+NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
+
+
+def run_nojit(test_file: str) -> subprocess.CompletedProcess:
+    """Run the tests marked `nojit` of ``test_file`` in a subprocess with NUMBA_DISABLE_JIT=1,
+    so the compiled kernels run as plain Python (tracebacks and coverage reach their bodies)."""
+    return subprocess.run(
+        [sys.executable, "-m", "pytest", test_file, "-q", "-m", "nojit", "-p", "no:cacheprovider",
+         "--rootdir", str(Path(__file__).parent.parent)],
+        env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, capture_output=True, text=True,
+        timeout=300,
+    )
 
 
 @pytest.fixture

@@ -3,30 +3,20 @@ reach their bodies. A driver test re-runs the `nojit` tests of this file in a su
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import NOJIT, run_nojit
 from naive.rls import CountedRls, batch_ls, regressor_matrix, simulate
 
 from rtemu.ident import Rls, identify, make_structure, ops_per_update
 
 # The `nojit` tests also run, compiled, in the ordinary suite; the driver runs them again
 # with the JIT off.
-NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
 
 
 @pytest.mark.skipif(NOJIT, reason="this is the driver")
 def test_kernels_without_jit() -> None:
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    got = subprocess.run(
-        [sys.executable, "-m", "pytest", __file__, "-q", "-m", "nojit", "-p", "no:cacheprovider",
-         "--rootdir", str(Path(__file__).parent.parent)],
-        env=env, capture_output=True, text=True, timeout=300,
-    )
+    got = run_nojit(__file__)
     assert got.returncode == 0, got.stdout + got.stderr
     assert "5 passed" in got.stdout, got.stdout
 

@@ -4,15 +4,12 @@ byte: any values, any interleaving of records, flushes and literal events, and i
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
-from pathlib import Path
 from types import SimpleNamespace
 
 import can
 import numpy as np
 import pytest
+from conftest import NOJIT, run_nojit
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import writers as naive
@@ -25,18 +22,12 @@ TRACKS = ["host", "dsp1", "bus"]
 I64 = (1 << 63) - 1
 # The `nojit` tests also run, compiled, in the ordinary suite; the driver runs them again with
 # the JIT off (the formatter's kernels as plain Python), with fewer examples.
-NOJIT = os.environ.get("NUMBA_DISABLE_JIT") == "1"
 EXAMPLES = 30 if NOJIT else 300
 
 
 @pytest.mark.skipif(NOJIT, reason="this is the driver")
 def test_formatter_kernels_without_jit() -> None:
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    got = subprocess.run(
-        [sys.executable, "-m", "pytest", __file__, "-q", "-m", "nojit", "-p", "no:cacheprovider",
-         "--rootdir", str(Path(__file__).parent.parent)],
-        env=env, capture_output=True, text=True, timeout=300,
-    )
+    got = run_nojit(__file__)
     assert got.returncode == 0, got.stdout + got.stderr
     assert "4 passed" in got.stdout, got.stdout
 
