@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 from rtemu.paper.claims import ClaimResult, CostRow, evaluate, startup_share
@@ -125,8 +125,3 @@ def diagnostics(data: PaperData) -> dict[str, str]:
         "predictions miss each joint's absolute position; where this share is near 100 %, "
         "the loss comparisons reflect the start-up more than the models."
     )}
-
-
-def with_forgetting(settings: ExperimentSettings, mu: float) -> ExperimentSettings:
-    """The same settings with another forgetting factor."""
-    return replace(settings, forgetting=mu)
