@@ -153,18 +153,25 @@ def _key(v):
     return type(v), struct.pack("<d", v) if isinstance(v, float) else v
 
 
+def _encode_both_ways(codec, message, draw, values_of, *, valid_mux=False):
+    # (encoder's outcome, encode's outcome) for signals and values drawn for message;
+    # valid_mux sets a multiplexed message's selector to match the signals drawn
+    names = _signals_for(message, draw)
+    by_name = {s.name: s for s in message.signals}
+    values = [draw(values_of(by_name[n]), label=n) for n in names]
+    if valid_mux and _muxed(message):
+        values[names.index("sel")] = 0 if "x" in names else 1
+    got = _outcome(lambda: codec.encoder(message.name, names)(*values))
+    expected = _outcome(lambda: codec.encode(message.name, dict(zip(names, values, strict=True))))
+    return got, expected
+
+
 @settings(max_examples=500, deadline=None)
 @given(st.sampled_from(CASES), st.booleans(), st.data())
 def test_encoder_gives_encode_message_attribute_by_attribute(codecs, case, fast, data):
     db, message = case
-    codec = codecs[(db, fast)]
-    names = _signals_for(message, data.draw)
-    by_name = {s.name: s for s in message.signals}
-    values = [data.draw(_in_range(by_name[n]), label=n) for n in names]
-    if _muxed(message):
-        values[names.index("sel")] = 0 if "x" in names else 1
-    got = _outcome(lambda: codec.encoder(message.name, names)(*values))
-    expected = _outcome(lambda: codec.encode(message.name, dict(zip(names, values, strict=True))))
+    got, expected = _encode_both_ways(codecs[(db, fast)], message, data.draw, _in_range,
+                                      valid_mux=True)
     assert got[0] == expected[0] == "ok", (got, expected)
     _same_message(got[1], expected[1])
 
@@ -173,12 +180,8 @@ def test_encoder_gives_encode_message_attribute_by_attribute(codecs, case, fast,
 @given(st.sampled_from(CASES), st.booleans(), st.data())
 def test_encoder_raises_what_encode_raises(codecs, case, fast, data):
     db, message = case
-    codec = codecs[(db, fast)]
-    names = _signals_for(message, data.draw)
-    by_name = {s.name: s for s in message.signals}
-    values = [data.draw(st.one_of(_in_range(by_name[n]), WILD), label=n) for n in names]
-    got = _outcome(lambda: codec.encoder(message.name, names)(*values))
-    expected = _outcome(lambda: codec.encode(message.name, dict(zip(names, values, strict=True))))
+    got, expected = _encode_both_ways(codecs[(db, fast)], message, data.draw,
+                                      lambda sig: st.one_of(_in_range(sig), WILD))
     if expected[0] == "ok":
         assert got[0] == "ok", got
         _same_message(got[1], expected[1])
