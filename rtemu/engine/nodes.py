@@ -59,7 +59,6 @@ class PlantNode:
         self.hold = policy == "hold"
         self.cycle = 0
         self.dropped_late = 0
-        self.applied = 0
         #: Observers of every voltage frame received: fn(t_ns, joint, cycle, volts, applied).
         self.observers: list[Callable[[int, int, int, float, bool], None]] = []
         # per voltage identifier: (joint, tuple decoder of (cycle, dac), counter modulus)
@@ -109,7 +108,6 @@ class PlantNode:
         apply = not (late and self.hold)
         if apply:
             self.sim.set_voltage(joint, volts, t_ns)
-            self.applied += 1
         else:
             self.dropped_late += 1
         for fn in self.observers:
