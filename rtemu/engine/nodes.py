@@ -361,20 +361,16 @@ class HostNode(ControllerNode):
         Frame handling of the host job (SYNC and the setpoint frames).
     setpoints_extra_ns : int
         Frame handling of one more set of setpoint frames (cycle 0 sends two sets).
-    remote_joints : tuple of int
-        Joints on the boards, whose setpoints go out as frames.
     all_joints : tuple of int
         Every active joint, in the column order of ``host_job``'s result.
     """
 
     def __init__(self, name: str, bus, processor: Processor, codec: Codec, *, host_job,
-                 host_extra_ns: int, setpoints_extra_ns: int, remote_joints: tuple[int, ...],
-                 all_joints, **kw) -> None:
+                 host_extra_ns: int, setpoints_extra_ns: int, all_joints, **kw) -> None:
         super().__init__(name, bus, processor, codec, board=0, **kw)
         self.host_job = host_job
         self.host_extra_ns = host_extra_ns
         self.setpoints_extra_ns = setpoints_extra_ns
-        self.remote = remote_joints
         self.all_joints = tuple(all_joints)
         self.status: dict[int, dict] = {}
 

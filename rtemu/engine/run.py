@@ -156,7 +156,6 @@ class Emulation:
                     system.receive_ids(codec, s, spec.joints, host=True)))
                 node = HostNode(spec.name, bus, proc, codec, host_job=host_job,
                                 host_extra_ns=host_extra, setpoints_extra_ns=sp_set,
-                                remote_joints=remote,
                                 all_joints=s.plant.active_joints, **common)
                 self.host = node
             else:
