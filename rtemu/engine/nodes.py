@@ -372,7 +372,6 @@ class HostNode(ControllerNode):
         self.host_extra_ns = host_extra_ns
         self.setpoints_extra_ns = setpoints_extra_ns
         self.all_joints = tuple(all_joints)
-        self.status: dict[int, dict] = {}
 
     def release(self, cycle: int, t_ns: int) -> None:
         """The host's timer at t_k: SYNC out, then the setpoint job."""
@@ -406,10 +405,8 @@ class HostNode(ControllerNode):
                     send(setpoint_msg(k, joint, q, 0.0))
 
     def take(self, msg) -> None:
-        """Host frames: board status, and the encoders of its own joints."""
-        name = self.codec.names_by_id.get(msg.arbitration_id, "")
-        if name.startswith("STATUS_DSP"):
-            self.status[int(name[10:])] = self.codec.decode(msg)[2]
-            return
-        if self.joints:
+        """Host frames: the encoders of its own joints; the boards' status frames are taken off
+        the bus and not decoded (nothing in the emulated host acts on them)."""
+        if self.joints and not self.codec.names_by_id.get(msg.arbitration_id,
+                                                          "").startswith("STATUS_DSP"):
             super().take(msg)
