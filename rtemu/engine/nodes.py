@@ -228,10 +228,7 @@ class ControllerNode:
         codec = self.codec
         name, kind, values = codec.decode(msg)
         if kind == "encoder":
-            # nearest_cycle inlined (every encoder frame)
-            modulus, ref = codec.modulus[name], self.cycle
-            half = modulus // 2
-            cycle = ref + ((int(values["cycle"]) - ref + half) % modulus) - half
+            cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
             if cycle > self.cycle:
                 self.cycle = cycle
             for i, sig in self._enc_sigs:
