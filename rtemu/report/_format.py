@@ -177,6 +177,7 @@ class Templates:
         #: fields per template (the values that follow its number in a record)
         self.nfields: list[int] = []
         self._bound: list[int] = []
+        self._parts: list[list] = []  # as registered, for the Python formatting (text())
         self._arrays: tuple | None = None
         # the output buffer, kept between renders: fresh pages cost more than the formatting
         self._out = np.zeros(0, dtype=np.uint8)
@@ -207,10 +208,31 @@ class Templates:
             fields = max(fields, field + _READS[op])
             bound += 0 if op == OP_HEX else _FIELD
         self._prog += (lo, len(self._consts), OP_END, 0)
+        self._parts.append(list(parts))
         self.nfields.append(fields)
         self._bound.append(-(-bound // (1 + fields)))  # bytes per value of a record
         self._arrays = None
         return len(self._tstart) - 1
+
+    def text(self, t: int, fields: list) -> str:
+        """Record ``fields`` of template ``t`` formatted in Python: exact for any value (and
+        ``str()`` of what is not an integer), for what the compiled path does not take.
+        Only :data:`OP_INT`, :data:`OP_US3` and :data:`OP_DUR` fields."""
+        out = []
+        for part in self._parts[t]:
+            if isinstance(part, str):
+                out.append(part)
+                continue
+            op, k = part
+            if op == OP_INT:
+                out.append(f"{fields[k]}")
+            elif op == OP_US3:
+                out.append(f"{fields[k] / 1000:.3f}")
+            elif op == OP_DUR:
+                out.append(f"{(fields[k + 1] - fields[k]) / 1000:.3f}")
+            else:
+                raise ValueError(f"template {t}: no Python formatting for operation {op}")
+        return "".join(out)
 
     def render(self, vals: np.ndarray, literals: list[bytes] = (),
                data: np.ndarray | None = None, lit_skip: int = 0) -> bytes | None:
@@ -277,14 +299,13 @@ def candump_records(info: np.ndarray, stamps: np.ndarray, floor: float) -> np.nd
     return rec
 
 
-def format_records(templates: Templates, packed: bytes | bytearray, literals: list[str],
-                   py_record) -> bytes:
+def format_records(templates: Templates, packed: bytes | bytearray, literals: list[str]) -> bytes:
     """The text of captured records (``packed``: int64 values, each record its template number
     and fields, or ``-1 - k`` for ``literals[k]``).
 
     The compiled renderer formats them; a batch holding a value it does not format exactly
     (nanoseconds beyond :data:`SAFE_US3`) is formatted record by record with
-    ``py_record(template, fields)`` (Python formatting, exact for any value).
+    :meth:`Templates.text` (Python formatting, exact for any value).
     """
     vals = np.frombuffer(bytes(packed), dtype=np.int64)
     text = templates.render(vals, [t.encode("utf-8") for t in literals])
@@ -301,6 +322,6 @@ def format_records(templates: Templates, packed: bytes | bytearray, literals: li
             i += 1
         else:
             k = nfields[t]
-            parts.append(py_record(t, flat[i + 1:i + 1 + k]))
+            parts.append(templates.text(t, flat[i + 1:i + 1 + k]))
             i += 1 + k
     return "".join(parts).encode("utf-8")

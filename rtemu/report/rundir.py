@@ -42,6 +42,44 @@ def write_json_atomic(path: Path, data: Any) -> None:
     os.replace(tmp, path)
 
 
+class _Records:
+    """The records of one output file as captured: its templates, the records packed as int64
+    (a template number and its fields, or ``-1 - k`` for literal text ``k``) and the literal
+    texts, formatted in bulk and handed to the file by :meth:`drain`."""
+
+    def __init__(self, f) -> None:
+        from rtemu.report._format import Templates
+
+        self._f = f
+        self.templates = Templates()
+        # the writers append to this one bytearray on their hot paths (never rebound)
+        self.values = bytearray()
+        self._literals: list[str] = []
+
+    def literal(self, text: str) -> None:
+        """Capture ``text`` as it is, in call order."""
+        values = self.values
+        values += _PACK1(-1 - len(self._literals))
+        self._literals.append(text)
+        if len(values) >= _BUFFER_BYTES:
+            self.drain()
+
+    def python(self, t: int, fields: list) -> None:
+        """Capture a record of template ``t`` whose fields are not all int64, formatted in
+        Python now (as the per-record writers did)."""
+        self.literal(self.templates.text(t, fields))
+
+    def drain(self) -> None:
+        """Format what is held and hand it to the file; cleared only once written."""
+        values = self.values
+        if values:
+            from rtemu.report._format import format_records
+
+            self._f.write(format_records(self.templates, values, self._literals))
+            values.clear()
+            self._literals.clear()
+
+
 class TraceWriter:
     """Chrome trace event format (JSON array form), one track per processor and one for the bus.
 
@@ -54,8 +92,6 @@ class TraceWriter:
     """
 
     def __init__(self, path: Path, tracks: list[str]) -> None:
-        from rtemu.report._format import Templates
-
         self._f = open(path, "wb")
         self.tid = {name: i + 1 for i, name in enumerate(tracks)}
         meta = [self._meta("process_name", 0, {"name": "rtemu"})]
@@ -63,16 +99,13 @@ class TraceWriter:
             meta.append(self._meta("thread_name", tid, {"name": name}))
             meta.append(self._meta("thread_sort_index", tid, {"sort_index": tid}))
         self._f.write(("[\n" + ",\n".join(meta)).encode("utf-8"))
-        self._templates = Templates()
+        self._records = _Records(self._f)
+        self._values = self._records.values  # the hot paths append to it directly
         self._heads: dict[tuple[str, str], str] = {}
         # template numbers by name, sender and dropped (frames), by track then task (jobs):
         # nested dicts, cheaper per call than a tuple key
         self._frames: dict[str, dict[str, dict[bool, int]]] = {}
         self._jobs: dict[str, dict[str, int]] = {}
-        # per template, what the Python path needs: head, sender part, dropped part
-        self._texts: list[tuple[str, str | None, str | None]] = []
-        self._values = bytearray()  # records packed as int64
-        self._literals: list[str] = []
         #: Message names by identifier, for :meth:`frame_tap`.
         self.bus_names: dict[int, str] = {}
 
@@ -87,17 +120,10 @@ class TraceWriter:
                 f',\n{{"name":{json.dumps(name)},"ph":"X","pid":1,"tid":{self.tid[track]},"ts":')
         return head
 
-    def _literal(self, text: str) -> None:
-        values = self._values
-        values += _PACK1(-1 - len(self._literals))
-        self._literals.append(text)
-        if len(values) >= _BUFFER_BYTES:
-            self._drain()
-
     def span(self, track: str, name: str, start_ns: int, end_ns: int, args_json: str) -> None:
         """A complete event on ``track``; ``args_json`` is a ready JSON object text."""
-        self._literal(f'{self._head(track, name)}{start_ns / 1000:.3f},'
-                      f'"dur":{(end_ns - start_ns) / 1000:.3f},"args":{args_json}}}')
+        self._records.literal(f'{self._head(track, name)}{start_ns / 1000:.3f},'
+                              f'"dur":{(end_ns - start_ns) / 1000:.3f},"args":{args_json}}}')
 
     def _frame_template(self, name: str, sender: str, dropped: bool) -> int:
         from rtemu.report._format import OP_DUR, OP_INT, OP_US3
@@ -105,9 +131,9 @@ class TraceWriter:
         head = self._head("bus", name)
         pre = f',"args":{{"sender":"{sender}","queued_ns":'
         post = f',"dropped":{"true" if dropped else "false"}}}}}'
-        t = self._templates.add([head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), pre, (OP_INT, 2),
-                                 ',"attempts":', (OP_INT, 3), post])
-        self._texts.append((head, pre, post))
+        t = self._records.templates.add([
+            head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), pre, (OP_INT, 2), ',"attempts":',
+            (OP_INT, 3), post])
         self._frames.setdefault(name, {}).setdefault(sender, {})[dropped] = t
         return t
 
@@ -124,9 +150,9 @@ class TraceWriter:
         try:
             values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
         except struct.error:  # not integers within int64: this event through Python now
-            return self._literal(self._py_record(t, [start_ns, end_ns, queued_ns, attempts]))
+            return self._records.python(t, [start_ns, end_ns, queued_ns, attempts])
         if len(values) >= _BUFFER_BYTES:
-            self._drain()
+            self._records.drain()
 
     def frame_tap(self, msg: Any, sender: str, queued_ns: int, start_ns: int, end_ns: int,
                   attempts: int, dropped: bool) -> None:
@@ -142,19 +168,18 @@ class TraceWriter:
         try:
             values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
         except struct.error:  # not integers within int64: this event through Python now
-            return self._literal(self._py_record(t, [start_ns, end_ns, queued_ns, attempts]))
+            return self._records.python(t, [start_ns, end_ns, queued_ns, attempts])
         if len(values) >= _BUFFER_BYTES:
-            self._drain()
+            self._records.drain()
 
     def _job_template(self, track: str, task: str) -> int:
         from rtemu.report._format import OP_DUR, OP_INT, OP_US3
 
         head = self._head(track, task)
-        t = self._templates.add([
+        t = self._records.templates.add([
             head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), ',"args":{"cycle":', (OP_INT, 2),
             ',"release_ns":', (OP_INT, 3), ',"mul":', (OP_INT, 4), ',"add":', (OP_INT, 5),
             ',"div":', (OP_INT, 6), "}}"])
-        self._texts.append((head, None, None))
         self._jobs.setdefault(track, {})[task] = t
         return t
 
@@ -170,49 +195,29 @@ class TraceWriter:
         try:
             values += _PACK8(t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
         except struct.error:
-            return self._literal(self._py_record(
-                t, [start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2]]))
+            return self._records.python(
+                t, [start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2]])
         if len(values) >= _BUFFER_BYTES:
-            self._drain()
+            self._records.drain()
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
         """An instant event (a deadline miss) on ``track``."""
-        self._literal(",\n" + json.dumps({
+        self._records.literal(",\n" + json.dumps({
             "name": name, "ph": "i", "s": "t", "pid": 1, "tid": self.tid[track],
             "ts": round(t_ns / 1000, 3), "args": args,
         }, separators=(",", ":")))
 
-    def _py_record(self, t: int, v: list) -> str:
-        # the per-record formatting, for batches the compiled path does not take
-        head, pre, post = self._texts[t]
-        times = f'{head}{v[0] / 1000:.3f},"dur":{(v[1] - v[0]) / 1000:.3f}'
-        if pre is not None:
-            return f'{times}{pre}{v[2]},"attempts":{v[3]}{post}'
-        return (f'{times},"args":{{"cycle":{v[2]},"release_ns":{v[3]},"mul":{v[4]},'
-                f'"add":{v[5]},"div":{v[6]}}}}}')
-
-    def _drain(self) -> None:
-        # format what is held and hand it to the file; cleared only once written
-        values = self._values
-        if values:
-            from rtemu.report._format import format_records
-
-            self._f.write(format_records(self._templates, values, self._literals,
-                                         self._py_record))
-            values.clear()
-            self._literals.clear()
-
     def flush(self) -> None:
         """Format the events held and push them to the file."""
         if not self._f.closed:
-            self._drain()
+            self._records.drain()
             self._f.flush()
 
     def close(self) -> None:
         """Write the events held, close the JSON array and the file."""
         if not self._f.closed:
             try:
-                self._drain()
+                self._records.drain()
                 self._f.write(b"\n]\n")
             finally:
                 self._f.close()
@@ -230,18 +235,14 @@ class RunDirectory:
     """
 
     def __init__(self, out: Path, *, tracks: list[str]) -> None:
-        from rtemu.report._format import Templates
-
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self._misses = open(self.out / MISSES, "w", encoding="utf-8")
         self._jobs = open(self.out / JOBS, "wb")
         self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
-        self._job_templates = Templates()
+        self._job_records = _Records(self._jobs)
         self._job_ids: dict[str, dict[str, dict[int | None, int]]] = {}
-        self._job_mids: list[str] = []
-        self._job_values = bytearray()  # records packed as int64
-        self._job_literals: list[str] = []
+        self._job_values = self._job_records.values  # the hot path appends to it directly
         self.trace = TraceWriter(self.out / TRACE, tracks)
         self._closed = False
 
@@ -260,8 +261,7 @@ class RunDirectory:
         parts: list = [(OP_INT, 0), mid]
         for field in range(1, 8):
             parts += [(OP_INT, field), "," if field < 7 else "\n"]
-        t = self._job_templates.add(parts)
-        self._job_mids.append(mid)
+        t = self._job_records.templates.add(parts)
         self._job_ids.setdefault(node, {}).setdefault(task, {})[joint] = t
         return t
 
@@ -277,24 +277,10 @@ class RunDirectory:
             values += _PACK9(t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2],
                              cost_ns)
         except struct.error:  # not integers within int64: this row through Python now
-            values += _PACK1(-1 - len(self._job_literals))
-            self._job_literals.append(self._job_py_record(
-                t, [cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns]))
+            return self._job_records.python(
+                t, [cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns])
         if len(values) >= _BUFFER_BYTES:
-            self._drain_jobs()
-
-    def _job_py_record(self, t: int, v: list) -> str:
-        return f"{v[0]}{self._job_mids[t]}{v[1]},{v[2]},{v[3]},{v[4]},{v[5]},{v[6]},{v[7]}\n"
-
-    def _drain_jobs(self) -> None:
-        values = self._job_values
-        if values:
-            from rtemu.report._format import format_records
-
-            self._jobs.write(format_records(self._job_templates, values, self._job_literals,
-                                            self._job_py_record))
-            values.clear()
-            self._job_literals.clear()
+            self._job_records.drain()
 
     def flush(self) -> None:
         """Format what the writers hold and flush every stream (called at progress ticks and
@@ -302,7 +288,7 @@ class RunDirectory:
         if self._closed:
             return
         self._misses.flush()
-        self._drain_jobs()
+        self._job_records.drain()
         self._jobs.flush()
         self.trace.flush()
 
@@ -315,7 +301,7 @@ class RunDirectory:
         try:
             self._misses.close()
             try:
-                self._drain_jobs()
+                self._job_records.drain()
             finally:
                 self._jobs.close()
         finally:
