@@ -26,7 +26,7 @@ N_STATES = 2000
 @njit(cache=False)
 def _fd_loop(q, qd, tau, P, reps):
     """Forward dynamics (toolbox semantics) over all rows, ``reps`` times, from compiled code."""
-    W = dyn.new_work_njit()
+    W = dyn.new_work()
     R, pstar, F, N, M, L, h, b = W
     held = np.zeros(6, dtype=np.int64)
     dirn, qdd, drive = np.zeros(6), np.zeros(6), np.zeros(6)

@@ -76,12 +76,6 @@ def pack(table: dict, payload_kg: float = 0.0, payload_com=(0.0, 0.0, 0.0)) -> n
     return P
 
 
-def new_work() -> tuple:
-    """Work arrays for the kernels: (R, pstar, F, N, M, L, h, b)."""
-    return (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
-            np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
-
-
 @njit(_nrt=False)
 def _links(q, P, R, pstar):
     """Fill R[j] = Rz(q_j) Rx(alpha_j) and pstar[j] (O_{j-1} to O_j in frame j), j < n links."""
@@ -376,7 +370,7 @@ def _drive_torque(D, j, v):
 
 
 @njit
-def new_work_njit():
-    """:func:`new_work` for compiled callers."""
+def new_work():
+    """Work arrays for the kernels: (R, pstar, F, N, M, L, h, b); callable from compiled code."""
     return (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
             np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))

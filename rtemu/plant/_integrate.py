@@ -27,6 +27,7 @@ from rtemu.plant._dynamics import (
     NJ,
     _drive_torque,
     _forward,
+    new_work,
 )
 
 SLIP, STUCK, AT_LOWER, AT_UPPER, LOCKED = 0, 1, 2, 3, 4
@@ -146,8 +147,7 @@ def _advance(P, D, X, J, t_now, t_end, substep, in_i, in_v, in_pos, ev_i, ev_q):
     q, qd, dirn, tau = X[0], X[1], X[2], X[3]
     mode = J[0]
     n_in, ev_cap = len(in_v), ev_q.shape[0]
-    W = (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
-         np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
+    W = new_work()
     S = np.zeros((10, NJ))
     held = np.zeros(NJ, dtype=np.int64)
     qdd, drive = np.zeros(NJ), np.zeros(NJ)
