@@ -76,6 +76,13 @@ def pack(table: dict, payload_kg: float = 0.0, payload_com=(0.0, 0.0, 0.0)) -> n
     return P
 
 
+@njit
+def new_work():
+    """Work arrays for the kernels: (R, pstar, F, N, M, L, h, b); callable from compiled code."""
+    return (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
+            np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
+
+
 @njit(_nrt=False)
 def _links(q, P, R, pstar):
     """Fill R[j] = Rz(q_j) Rx(alpha_j) and pstar[j] (O_{j-1} to O_j in frame j), j < n links."""
@@ -326,9 +333,8 @@ def _sign(x):
 @njit
 def _fd_batch(q, qd, tau, P, held, qdd):
     """Toolbox-style forward dynamics over rows: friction sign from qd; ``held`` joints locked."""
-    R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
-    F, N, M, L = np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, NJ)), np.zeros((NJ, NJ))
-    h, b, drive, dirn = np.zeros(NJ), np.zeros(NJ), np.zeros(NJ), np.zeros(NJ)
+    R, pstar, F, N, M, L, h, b = new_work()
+    drive, dirn = np.zeros(NJ), np.zeros(NJ)
     for r in range(q.shape[0]):
         for i in range(NJ):
             dirn[i] = _sign(qd[r, i])
@@ -367,10 +373,3 @@ def _drive_torque(D, j, v):
     code = min(max(code, D[j, 1]), D[j, 2])
     vs = min(max(code * D[j, 0], -D[j, 3]), D[j, 3])
     return D[j, 4] * vs
-
-
-@njit
-def new_work():
-    """Work arrays for the kernels: (R, pstar, F, N, M, L, h, b); callable from compiled code."""
-    return (np.zeros((NJ, 3, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)), np.zeros((NJ, 3)),
-            np.zeros((NJ, NJ)), np.zeros((NJ, NJ)), np.zeros(NJ), np.zeros(NJ))
