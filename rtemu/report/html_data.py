@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from rtemu.errors import DataFileError
+from rtemu.report.rundir import read_misses, read_summary
 
 #: Files a run directory must hold for a report (the design's "Outputs of a run").
 REQUIRED_FILES: tuple[str, ...] = (
@@ -77,24 +78,6 @@ def check_run_dir(path: Path) -> None:
             f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
             f"(a run directory holds {', '.join(REQUIRED_FILES)})"
         )
-
-
-def _read_json(path: Path) -> object:
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise DataFileError(f"{path}: not valid JSON ({exc})") from None
-
-
-def _read_misses(path: Path) -> list[dict]:
-    out = []
-    for n, line in enumerate(path.read_text().splitlines(), start=1):
-        if line.strip():
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise DataFileError(f"{path}: line {n} is not JSON ({exc})") from None
-    return out
 
 
 def _int(text: str) -> int:
@@ -193,7 +176,7 @@ def load_run(path: Path) -> RunData:
     """Read and check a run directory; raise :class:`DataFileError` naming what is wrong."""
     path = Path(path)
     check_run_dir(path)
-    summary = _read_json(path / "summary.json")
+    summary = read_summary(path)
     if not isinstance(summary, dict):
         raise DataFileError(f"{path / 'summary.json'}: expected a JSON object")
     absent = [k for k in SUMMARY_KEYS if k not in summary]
@@ -207,7 +190,7 @@ def load_run(path: Path) -> RunData:
     return RunData(
         path=path,
         summary=summary,
-        misses=_read_misses(path / "misses.jsonl"),
+        misses=read_misses(path),
         jobs=jobs,
         bus_frames=_read_bus_frames(path / "trace.json"),
         period_ns=_period_ns(summary, jobs),
