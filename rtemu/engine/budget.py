@@ -18,7 +18,7 @@ import can
 
 from firmware_model import OpCount
 from rtemu.engine import system
-from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY, encoder_message
+from rtemu.engine.frames import encoder_message, needed_messages
 from rtemu.scenario import Scenario
 
 #: Worst-case ops of the PD law per joint and sample (rtemu.control.pd: 3 mul, 4 add, and
@@ -129,18 +129,6 @@ def joint_job_ops(s: Scenario, joint: int) -> OpCount:
     return ops
 
 
-def _messages(s: Scenario, codec) -> list[tuple[str, int]]:
-    """(message, period in cycles) of everything a run sends."""
-    out = [("SYNC", 1)]
-    out += [(n, 1) for n in sorted({encoder_message(j) for j in s.plant.active_joints})]
-    out += [(f"VOLT_J{j}", 1) for j in s.plant.active_joints]
-    out += [(f"SP_J{j}", 1) for j in s.plant.active_joints]
-    out += [(f"STATUS_DSP{i + 1}", STATUS_EVERY) for i in range(len(s.boards))]
-    out += [("HB_HOST", HEARTBEAT_EVERY), ("HB_PLANT", HEARTBEAT_EVERY)]
-    out += [(f"HB_DSP{i + 1}", HEARTBEAT_EVERY) for i in range(len(s.boards))]
-    return out
-
-
 def static_budget(s: Scenario) -> Budget:
     """The static budget of ``s`` (see the module docstring)."""
     from rtemu.engine.frames import Codec, frame_bytes_of
@@ -150,7 +138,7 @@ def static_budget(s: Scenario) -> Budget:
     period, deadline = s.period_ns, s.deadline_ns
     reasons: list[str] = []
     timing = system.worst_timing(s)
-    msgs = _messages(s, codec)
+    msgs = needed_messages(s)
     length = {n: frame_bytes_of(codec, n) for n, _ in msgs}
     ident = {n: codec.frame_id(n) for n, _ in msgs}
     c_of = {n: int(timing.frame_ns(can.Message(arbitration_id=ident[n], is_extended_id=False,

@@ -28,15 +28,18 @@ def encoder_message(joint: int) -> str:
     return "ENC_A" if joint <= 3 else "ENC_B"
 
 
-def needed_messages(s: Scenario) -> list[str]:
-    """Every message a run of ``s`` sends, in identifier-independent order."""
+def needed_messages(s: Scenario) -> list[tuple[str, int]]:
+    """Every message a run of ``s`` sends, with its period in cycles, in identifier-independent
+    order."""
     joints = s.plant.active_joints
-    names = ["SYNC"]
-    names += sorted({encoder_message(j) for j in joints})
-    names += [f"VOLT_J{j}" for j in joints] + [f"SP_J{j}" for j in joints]
-    names += [f"STATUS_DSP{i + 1}" for i in range(len(s.boards))]
-    names += ["HB_HOST", "HB_PLANT"] + [f"HB_DSP{i + 1}" for i in range(len(s.boards))]
-    return names
+    boards = range(1, len(s.boards) + 1)
+    out = [("SYNC", 1)]
+    out += [(n, 1) for n in sorted({encoder_message(j) for j in joints})]
+    out += [(f"VOLT_J{j}", 1) for j in joints] + [(f"SP_J{j}", 1) for j in joints]
+    out += [(f"STATUS_DSP{i}", STATUS_EVERY) for i in boards]
+    out += [("HB_HOST", HEARTBEAT_EVERY), ("HB_PLANT", HEARTBEAT_EVERY)]
+    out += [(f"HB_DSP{i}", HEARTBEAT_EVERY) for i in boards]
+    return out
 
 
 def check_dbc(s: Scenario) -> None:
@@ -49,7 +52,7 @@ def check_dbc(s: Scenario) -> None:
         raise ScenarioError(f"{s.path}: bus.dbc: expected a valid frame database, found "
                             f"{str(s.bus.dbc)!r} ({exc})") from None
     have = {m.name for m in db.messages}
-    missing = [n for n in needed_messages(s) if n not in have]
+    missing = [n for n, _ in needed_messages(s) if n not in have]
     if missing:
         raise ScenarioError(
             f"{s.path}: bus.dbc: expected a frame database defining {', '.join(missing)} "
