@@ -32,7 +32,6 @@ from rtemu.plant._dynamics import (
 
 SLIP, STUCK, AT_LOWER, AT_UPPER, LOCKED = 0, 1, 2, 3, 4
 MODE_NAMES = ("slip", "stuck", "at_lower", "at_upper", "locked")
-_BIG = np.iinfo(np.int64).max
 
 
 # The per-step kernels allocate nothing: no reference counting (see ``_dynamics``).
