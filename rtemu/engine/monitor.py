@@ -121,28 +121,11 @@ class DeadlineMonitor:
         if self._pending.pop((cycle, joint), None) is not None:
             self.skipped += 1
 
-    def job_finished(
-        self,
-        *,
-        cycle: int,
-        node: str,
-        task: str,
-        joint: int | None,
-        cycle_start_ns: int,
-        release_ns: int,
-        start_ns: int,
-        finish_ns: int,
-        cost_ns: int,
-        deadline_ns: int,
-    ) -> bool:
-        """Check a finished job; record and return True when it missed its deadline."""
-        return self.check_job(cycle, node, task, joint, cycle_start_ns, release_ns, start_ns,
-                              finish_ns, cost_ns, deadline_ns)
-
     def check_job(self, cycle: int, node: str, task: str, joint: int | None,
                   cycle_start_ns: int, release_ns: int, start_ns: int, finish_ns: int,
                   cost_ns: int, deadline_ns: int) -> bool:
-        """:meth:`job_finished` with positional arguments (the processor's per-job call)."""
+        """Check a finished job; record and return True when it missed its deadline (positional
+        arguments: the processor calls this for every job)."""
         entry = self._pending.get((cycle, joint)) if joint is not None else None
         late = finish_ns > deadline_ns
         if entry is not None:
