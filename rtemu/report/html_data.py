@@ -155,9 +155,8 @@ def _read_bus_frames(path: Path) -> list[Span]:
 
 
 def _period_ns(summary: dict, jobs: Jobs) -> int:
-    for key in ("period_ns",):
-        if isinstance(summary.get(key), int) and summary[key] > 0:
-            return int(summary[key])
+    if isinstance(summary.get("period_ns"), int) and summary["period_ns"] > 0:
+        return int(summary["period_ns"])
     # Otherwise the release spacing of consecutive cycles of one task.
     if len(jobs.cycle) > 1:
         order = np.lexsort((jobs.cycle, jobs.task, jobs.node))
@@ -183,10 +182,7 @@ def load_run(path: Path) -> RunData:
     if absent:
         raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
     jobs = _read_jobs(path / "jobs.csv")
-    extra = {}
-    for name in ("joints.csv",):
-        if (path / name).is_file():
-            extra[name] = path / name
+    extra = {"joints.csv": path / "joints.csv"} if (path / "joints.csv").is_file() else {}
     return RunData(
         path=path,
         summary=summary,
