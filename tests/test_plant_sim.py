@@ -176,6 +176,7 @@ def test_encoders_are_quantised_positions(robot) -> None:
     (lambda r: PlantSim(r, np.zeros(5)), "q0"),
     (lambda r: PlantSim(r, [0, 0, np.nan, 0, 0, 0]), "q0 must be finite"),
     (lambda r: PlantSim(r, [0, 5, 0, 0, 0, 0]), "joint limits"),
+    (lambda r: PlantSim(r, HOME, qd0=np.zeros((2, 6))), r"qd0 must have shape \(6,\)"),
     (lambda r: PlantSim(r, HOME, active_joints=(0, 2)), "active_joints"),
     (lambda r: PlantSim(r, HOME, active_joints=()), "active_joints"),
     (lambda r: PlantSim("puma", HOME), "Puma560"),

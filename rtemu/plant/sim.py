@@ -198,9 +198,12 @@ class PlantSim:
         if np.any(q[0] < lo) or np.any(q[0] > hi):
             raise InputError(f"q0 must lie within the joint limits [{lo.tolist()}, "
                              f"{hi.tolist()}], got {q[0].tolist()}")
-        qd = np.zeros(N_JOINTS) if qd0 is None else as_rows(qd0, "qd0")[0][0].copy()
-        if qd.shape != (N_JOINTS,):
-            raise InputError(f"qd0 must have shape (6,), got {np.shape(qd0)}")
+        qd = np.zeros(N_JOINTS)
+        if qd0 is not None:
+            rows, single = as_rows(qd0, "qd0")
+            if not single:  # a batch (n, 6) would pass as_rows; its first row is no qd0
+                raise InputError(f"qd0 must have shape (6,), got {np.shape(qd0)}")
+            qd = rows[0].copy()
         self.robot = robot
         self.substep_ns = int(substep_ns)
         self.active_joints = active
