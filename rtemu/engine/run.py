@@ -49,7 +49,7 @@ class Emulation:
     def __init__(self, scenario: Scenario, *, out: Path | None = None,
                  progress: Callable[[int, int], None] | None = None, progress_every: int = 100,
                  env: Environment | None = None) -> None:
-        from rtemu.bus.medium import Medium
+        from rtemu.bus.medium import Medium, open_media
         from rtemu.engine.work import _host_setpoints, _track_error
         from rtemu.plant import PlantSim
         from rtemu.report.rundir import RunDirectory
@@ -68,7 +68,7 @@ class Emulation:
         self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period)
 
         # --- plant --------------------------------------------------------------------
-        robot = self.robot = system.make_robot(s)
+        robot = system.make_robot(s)
         self.ref_q = system.reference(s)
         q0 = self.ref_q[0].copy()
         self.sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns,
@@ -76,8 +76,6 @@ class Emulation:
 
         # --- bus ----------------------------------------------------------------------
         channel = "rtemu0"
-        from rtemu.bus.medium import open_media
-
         taken = {m.channel for m in open_media()}
         while channel in taken:
             channel = f"rtemu{next(_channels) + 1}"
@@ -165,8 +163,8 @@ class Emulation:
             self.controllers.append(node)
         # whom to wake when the medium put frames in a node bus's queue
         self._node_of = {node.bus: node for node in (self.plant, *self.controllers)}
-        self.owner = {j: n.name for n in self.controllers for j in n.joints}
-        self._expects = [(j, self.owner[j], f"j{j}") for j in s.plant.active_joints]
+        owner = {j: n.name for n in self.controllers for j in n.joints}
+        self._expects = [(j, owner[j], f"j{j}") for j in s.plant.active_joints]
 
     # --- the loop ---------------------------------------------------------------------
 
