@@ -21,7 +21,7 @@ import tempfile
 import time
 
 
-def _emulate(name: str, duration: float, out: str | None) -> tuple[float, dict]:
+def _emulate(name: str, duration: float, out: str | None) -> tuple[float, float, dict]:
     from rtemu.engine.run import Emulation
     from rtemu.scenario import load_scenario, with_overrides
 
@@ -45,7 +45,7 @@ def _plant_alone(name: str, duration: float) -> float:
     c0 = time.process_time()
     for k in range(1, s.n_cycles + 1):
         sim.advance(k * period)
-        sim.encoders()
+        sim.encoder_counts()  # what the plant node reads each cycle
         for i, j in enumerate(s.plant.active_joints):
             sim.set_voltage(j, 0.1, k * period + 170_000 + 2_000 * i)
     return time.process_time() - c0
