@@ -33,20 +33,20 @@ def build_summary(emu: Emulation) -> dict[str, Any]:
                 for task, st in proc.stats.items()
             },
         }
+    bus = {"timing": s.bus.timing, "load_mean": 0.0, "load_max": 0.0,
+           "worst_frame_latency_ns": 0, "worst_queuing_ns": 0, "frames": 0, "dropped": 0,
+           "error_frames": 0}
     st = emu.bus_stats
-    loads = st.window_load[:n] if st is not None else []
-    bus = {
-        "timing": s.bus.timing,
-        "load_mean": (sum(loads) / n) if n and st is not None else 0.0,
-        "load_max": max(loads, default=0.0),
-        "worst_frame_latency_ns": max((i.worst_response_ns for i in st.per_id.values()),
-                                      default=0) if st is not None else 0,
-        "worst_queuing_ns": st.worst_queuing_ns if st is not None else 0,
-        "frames": st.frames if st is not None else 0,
-        "dropped": st.dropped if st is not None else 0,
-        "error_frames": st.error_frames if st is not None else 0,
-        "late_voltages_dropped_by_plant": int(emu.plant.dropped_late),
-    }
+    if st is not None:  # the medium's statistics, taken when the run ended
+        loads = st.window_load[:n]
+        bus.update(
+            load_mean=(sum(loads) / n) if n else 0.0,
+            load_max=max(loads, default=0.0),
+            worst_frame_latency_ns=max((i.worst_response_ns for i in st.per_id.values()),
+                                       default=0),
+            worst_queuing_ns=st.worst_queuing_ns, frames=st.frames, dropped=st.dropped,
+            error_frames=st.error_frames)
+    bus["late_voltages_dropped_by_plant"] = int(emu.plant.dropped_late)
     joints = {}
     for node in emu.controllers:
         work = node.work
