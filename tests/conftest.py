@@ -26,6 +26,16 @@ def run_nojit(test_file: str) -> subprocess.CompletedProcess:
     )
 
 
+def nojit_python(code: str) -> str:
+    """Run ``code`` in a fresh interpreter with NUMBA_DISABLE_JIT=1 (the kernels as plain
+    Python) from the project root; return what it printed."""
+    return subprocess.run(
+        [sys.executable, "-c", code], env={**os.environ, "NUMBA_DISABLE_JIT": "1"},
+        cwd=Path(__file__).parent.parent, capture_output=True, text=True, check=True,
+        timeout=300,
+    ).stdout
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     """A seeded generator: every random test is reproducible."""

@@ -2,13 +2,9 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import nojit_python
 from naive.control import (
     CountedStpp,
     closed_loop,
@@ -350,13 +346,10 @@ def test_kernel_bodies_run_without_jit():
         "assert c.ops_last == c.ops_per_step('adaptive'), c.ops_last\n"
         "print(repr(u))\n"
     )
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    root = Path(__file__).resolve().parents[1]
-    out = subprocess.run([sys.executable, "-c", code], env=env, cwd=root, capture_output=True,
-                         text=True, check=True)
+    out = nojit_python(code)
     ctl = make(wn=60.0, zeta=1.0, warmup=0, release_after=1, u_max=1e6)  # the defaults
     expected = [ctl.step(THETA, 0.0, 0.1, 0.0) for _ in range(3)]
-    assert_allclose(eval(out.stdout), expected, rtol=1e-12)
+    assert_allclose(eval(out), expected, rtol=1e-12)
 
 
 BAD_CONSTRUCT = [

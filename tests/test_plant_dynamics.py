@@ -245,9 +245,7 @@ def test_encoder_conversion_round_trips(robot, rng) -> None:
 @pytest.mark.nojit
 def test_kernels_run_as_plain_python() -> None:
     """NUMBA_DISABLE_JIT=1 in a subprocess: tracebacks and coverage reach the kernel bodies."""
-    import os
-    import subprocess
-    import sys
+    from conftest import nojit_python
 
     code = (
         "import numpy as np\n"
@@ -258,9 +256,7 @@ def test_kernels_run_as_plain_python() -> None:
         "s.advance(2_000_000)\n"
         "print(repr(float(r.gravity(QZ)[1])), repr(float(s.state().q[1])))\n"
     )
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         check=True, timeout=120).stdout.split()
+    out = nojit_python(code).split()
     sim = PlantSim(Puma560(), QN)
     sim.set_voltage(2, 1.0, 100_000)
     sim.advance(2_000_000)
