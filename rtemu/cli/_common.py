@@ -28,15 +28,24 @@ def nonnegative_int(text: str) -> int:
     return value
 
 
-def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]]) -> str:
-    """Format rows as a plain-text table with right-aligned numeric columns."""
+def format_table(headers: Sequence[str], rows: Sequence[Sequence[object]], *,
+                 left: set[int] | None = None) -> str:
+    """Format rows as a plain-text table.
+
+    Numeric columns are right-aligned and the others left-aligned, unless ``left`` names the
+    left-aligned columns (then every other column is right-aligned).
+    """
     cells = [[str(h) for h in headers]] + [[_cell(v) for v in row] for row in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    numeric = [bool(rows) and all(_is_number(row[i]) for row in rows) for i in range(len(headers))]
+    if left is None:
+        right = [bool(rows) and all(_is_number(row[i]) for row in rows)
+                 for i in range(len(headers))]
+    else:
+        right = [i not in left for i in range(len(headers))]
     lines = []
     for n, row in enumerate(cells):
         parts = [
-            c.rjust(w) if numeric[i] else c.ljust(w)
+            c.rjust(w) if right[i] else c.ljust(w)
             for i, (c, w) in enumerate(zip(row, widths, strict=True))
         ]
         lines.append("  ".join(parts).rstrip())

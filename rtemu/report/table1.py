@@ -257,16 +257,11 @@ def _format_law(report: Table1Report) -> str:
 
 
 def _table(headers: list[str], rows: list[list[object]], *, left: set[int]) -> str:
-    """Plain-text table; columns in ``left`` left-aligned, the others right-aligned."""
-    cells = [headers] + [[str(v) for v in row] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    lines = []
-    for n, row in enumerate(cells):
-        lines.append("  ".join(c.ljust(w) if i in left else c.rjust(w)
-                               for i, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip())
-        if n == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    """Plain-text table of the values as ``str`` gives them; columns in ``left``
+    left-aligned, the others right-aligned."""
+    from rtemu.cli._common import format_table
+
+    return format_table(headers, [[str(v) for v in row] for row in rows], left=left)
 
 
 def _opt(value: int | None) -> object:
