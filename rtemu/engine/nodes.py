@@ -190,6 +190,8 @@ class ControllerNode:
         self._rx[codec.frame_id("SYNC")] = (_SYNC, codec.decoder("SYNC", ["cycle"]),
                                             codec.modulus["SYNC"], None)
         self._tasks = [f"j{j}" for j in joints]
+        # a board's last joint job also carries its status and heartbeat frames (-1: none)
+        self._status_row = n - 1 if board else -1
         self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
 
     # --- inputs -------------------------------------------------------------------------
@@ -274,7 +276,7 @@ class ControllerNode:
         self.monitor.released(cycle, joint, now)
         t_k = cycle * self.period_ns
         extra = self.job_extra_ns
-        if i == len(self.joints) - 1 and self.board:
+        if i == self._status_row:
             if cycle % STATUS_EVERY == 0:
                 extra += self.status_extra_ns
             if cycle % HEARTBEAT_EVERY == 0:
@@ -332,7 +334,7 @@ class ControllerNode:
             self.guard_log.append((job.cycle, job.joint, bool(work.active[i])))
         send = self.bus.send
         send(self.codec.voltage_msg(job.cycle, job.joint, float(work.u[i])))
-        if i == len(self.joints) - 1 and self.board:
+        if i == self._status_row:
             if job.cycle % STATUS_EVERY == 0:
                 n = work.updates
                 loss = [float(np.sqrt(work.loss[r] / max(n[r], 1))) for r in range(work.n)]
