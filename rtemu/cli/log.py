@@ -6,6 +6,7 @@ import argparse
 from collections import Counter
 
 from rtemu.cli._common import format_table, nonnegative_int
+from rtemu.engine.monitor import CAUSES
 from rtemu.errors import InputError
 
 
@@ -24,7 +25,7 @@ def add_subparser(subparsers) -> None:
     misses.add_argument("run_dir", metavar="RUN_DIR")
     misses.add_argument("--node", help="only this node")
     misses.add_argument("--task", help="only this task")
-    misses.add_argument("--cause", choices=("compute", "bus", "blocked", "lost"))
+    misses.add_argument("--cause", choices=CAUSES)
     misses.add_argument("--cycles", metavar="A:B", type=_cycles,
                         help="only cycles A <= k < B (either side may be empty)")
     misses.add_argument("--limit", metavar="K", type=nonnegative_int, default=50,
@@ -44,8 +45,6 @@ def _cycles(text: str) -> tuple[int | None, int | None]:
             f"expected A:B (integers, either may be empty), got {text!r}"
         ) from None
     return a, b
-
-
 
 
 def filter_misses(records: list[dict], *, node: str | None = None, task: str | None = None,
