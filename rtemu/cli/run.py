@@ -37,8 +37,6 @@ def add_subparser(subparsers) -> None:
     parser.set_defaults(func=_do_run, command="run")
 
 
-
-
 class _Progress:
     """A one-line progress display on stderr for runs longer than a second of wall time."""
 
