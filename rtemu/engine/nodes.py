@@ -324,8 +324,7 @@ class ControllerNode:
     def _finish(self, job: Job) -> None:
         i = self.row[job.joint]
         work = self.work
-        late = job.finish_ns > job.deadline_ns
-        if late:
+        if job.missed:  # the processor's deadline check (finish after deadline)
             self.misses += 1
             self.overrun[i] = True
             if self.skip_next:
