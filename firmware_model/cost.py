@@ -7,6 +7,7 @@ at load; :meth:`ProcessorModel.cost_ns` is then a handful of integer multiplies.
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Mapping
@@ -245,6 +246,18 @@ def load_processor(name_or_path: str | Path, *, clock_mhz: float | None = None) 
     else:
         clock = None if clock_mhz is None else _clock_arg(clock_mhz)
     path = profile_path(text, "processors", caller="load_processor", what="processor profile")
+    try:
+        stat = path.stat()
+    except OSError:  # read_toml says what is wrong with the path
+        return _parse(path, read_toml(path), clock)
+    return _load(path, stat.st_mtime_ns, stat.st_size, clock)
+
+
+@functools.lru_cache(maxsize=64)
+def _load(path: Path, mtime_ns: int, size: int, clock: Fraction | None) -> ProcessorModel:
+    # One parse per file version and clock: a run asks for each node's profile several times
+    # (scenario check, engine, static budget). Keyed on the file's mtime and size, so an
+    # edited profile is read again; models are never modified after construction.
     return _parse(path, read_toml(path), clock)
 
 

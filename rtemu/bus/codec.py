@@ -9,6 +9,7 @@ positional per-message functions for hot loops, identical to encode/decode
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -32,13 +33,14 @@ _new_message = can.Message.__new__
 def load_dbc(path: str | Path | None = None) -> Any:
     """Load a DBC file with cantools (the shipped ``rtemu.dbc`` when ``path`` is None).
 
+    The database is parsed once per file version (path, modification time, size) and shared
+    by every caller: treat it as read-only.
+
     Raises
     ------
     DbcError
         If the file is missing or cantools cannot parse it.
     """
-    import cantools
-
     if path is None:
         from rtemu.resources import dbc_path
 
@@ -46,6 +48,16 @@ def load_dbc(path: str | Path | None = None) -> Any:
     path = Path(path)
     if not path.is_file():
         raise DbcError(f"dbc_path: frame database {str(path)!r} does not exist")
+    stat = path.stat()
+    return _load_dbc(path, stat.st_mtime_ns, stat.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _load_dbc(path: Path, mtime_ns: int, size: int) -> Any:
+    # one parse per file version: a run needs the database for the scenario check, the engine's
+    # codec and the static budget
+    import cantools
+
     try:
         return cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises ParseError, UnsupportedDatabaseFormatError, ...
