@@ -8,8 +8,8 @@ import sys
 from pathlib import Path
 
 from rtemu.cli._common import format_table, positive_float
+from rtemu.scenario import STUFFING  # the scenario's modes (standard library only)
 
-STUFFING = ("worst", "exact", "none")
 LAYOUTS = ("3joint", "6joint")  # literal so that --help imports nothing; see rtemu.bus.layouts
 
 
