@@ -158,19 +158,8 @@ class TraceWriter:
                   attempts: int, dropped: bool) -> None:
         """:meth:`frame_span` as a medium tap (:meth:`rtemu.bus.Medium.add_tap`): the span's
         name is the message name of ``msg.arbitration_id`` in :attr:`bus_names` (``?``)."""
-        # frame_span inlined: this is called for every frame of a run
-        name = self.bus_names.get(msg.arbitration_id, "?")
-        try:
-            t = self._frames[name][sender][dropped]
-        except KeyError:
-            t = self._frame_template(name, sender, dropped)
-        values = self._values
-        try:
-            values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
-        except struct.error:  # not integers within int64: this event through Python now
-            return self._records.python(t, [start_ns, end_ns, queued_ns, attempts])
-        if len(values) >= _BUFFER_BYTES:
-            self._records.drain()
+        self.frame_span(self.bus_names.get(msg.arbitration_id, "?"), sender, start_ns, end_ns,
+                        queued_ns, attempts, dropped)
 
     def _job_template(self, track: str, task: str) -> int:
         from rtemu.report._format import OP_DUR, OP_INT, OP_US3
