@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import can
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from naive import bus as naive
 
 from rtemu.bus import BackplaneTiming, CanFdTiming, CanTiming, Delivery, IdealTiming, Medium
+from rtemu.bus.medium import NEVER
 from rtemu.bus.timing import ERROR_FRAME_BITS
 from rtemu.errors import BusError, InputError
 
@@ -162,6 +165,42 @@ def test_backplane_is_fifo():
         got = [(x.arbitration_id, round(x.timestamp * 1e9)) for x in _drain(rx)]
         assert got == [(0x300, 1440), (0x100, 2880)]
 
+
+
+_FIFO_OPS = st.lists(st.tuples(
+    st.integers(0, 8).map(lambda w: 360 * w),   # time step (in words: frames end on steps)
+    st.sampled_from(["send", "send", "flush"]),
+    st.integers(0, 2),                          # node
+    st.integers(0, 8)), max_size=25)           # payload length
+
+
+@given(_FIFO_OPS)
+@settings(max_examples=150, deadline=None)
+def test_planned_fifo_matches_stepped_reference(steps):
+    # backplane frames are planned when queued (no arbitration heap): the same starts and ends
+    # as a first-come-first-served bus stepped ns by ns, flushes included
+    timing = BackplaneTiming(word16_ns=360, frame_overhead_ns=720)
+    with Medium(timing, channel="plan") as m:
+        nodes = [m.bus(f"n{i}") for i in range(3)]
+        got = []
+        m.add_listener(lambda d: got.append((d.msg.arbitration_id, d.sender, d.start_ns,
+                                             d.end_ns)))
+        t, ops = 0, []
+        for k, (dt, kind, node, n) in enumerate(steps):
+            t += dt
+            m.advance(t)
+            if kind == "send":
+                msg = _msg(k, n)
+                ops.append((t, "send", f"n{node}", k, timing.frame_ns(msg)))
+                nodes[node].send(msg)
+            else:
+                ops.append((t, "flush", f"n{node}"))
+                nodes[node].flush_tx_buffer()
+            assert m.next_ns == min((e for *_, e in naive.fifo_schedule(ops, t + 20_000)
+                                     if e > t), default=NEVER)
+        horizon = t + 20_000
+        m.advance(horizon)
+    assert got == naive.fifo_schedule(ops, horizon)
 
 def test_ideal_delivers_at_queue_time():
     with Medium(IdealTiming(), channel="ideal") as m:

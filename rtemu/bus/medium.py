@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import heapq
 import threading
+from collections import deque
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -122,7 +123,7 @@ class Medium:
         self.channel = channel
         self.seed = seed
         self.drop_prob = float(drop_prob)
-        self.error_prob = float(error_prob)
+        self._error_prob = float(error_prob)
         self.now_ns = 0
         self._rng = np.random.default_rng(seed)
         self._fifo = timing.arbitration == "fifo"
@@ -132,6 +133,13 @@ class Medium:
         self._seq = 0
         self._flight: tuple | None = None  # (entry, start_ns, end_ns, failed)
         self._idle_at = 0
+        # First come, first served and no bit errors: every frame's transmission is known when
+        # it is queued (it starts when the frame queued before it ends, or at once), so the
+        # frames are planned at send time, (end, start, msg, sender_bus, queued_ns, dur) in
+        # order, instead of going through the arbitration heap (None: arbitration by
+        # identifier, or errors that retransmit).
+        self._plan: deque[tuple] | None = deque() if self._fifo and not error_prob else None
+        self._tail = 0  # end of the last planned frame (or of the last one finished)
         #: When the frame in flight, or else the next winner, completes (``next_completion_ns``
         #: as an attribute, :data:`NEVER` when idle), kept current by every send and advance:
         #: the engine reads it once per event instead of scheduling an event per frame.
@@ -156,6 +164,12 @@ class Medium:
                     f"channel: a medium named {channel!r} is already open; close it first"
                 )
             _MEDIA[channel] = self
+
+    @property
+    def error_prob(self) -> float:
+        """Probability that a transmission attempt is destroyed by a bit error (fixed at
+        construction: without errors, first-come-first-served frames are planned when sent)."""
+        return self._error_prob
 
     # --- nodes ---------------------------------------------------------------------------
 
@@ -251,6 +265,16 @@ class Medium:
             check_identifier(msg)
         copy = _copy_frame(msg, self.channel, 0.0, True)
         with self._lock:
+            plan = self._plan
+            if plan is not None:
+                now = self.now_ns
+                tail = self._tail
+                end = (tail if tail > now else now) + dur
+                plan.append((end, end - dur, copy, bus, now, dur))
+                self._tail = end
+                if len(plan) == 1:
+                    self.next_ns = end
+                return
             seq = self._seq = self._seq + 1
             key = seq if self._fifo else _arbitration_key(copy)
             heapq.heappush(self._pending, (key, seq, copy, bus, self.now_ns, dur, 1))
@@ -272,9 +296,27 @@ class Medium:
 
     def _flush_node(self, bus: RtemuBus) -> None:
         with self._lock:
-            self._pending = [e for e in self._pending if e[3] is not bus]
-            heapq.heapify(self._pending)
-            self._update_next()
+            if self._plan is None:
+                self._pending = [e for e in self._pending if e[3] is not bus]
+                heapq.heapify(self._pending)
+                self._update_next()
+                return
+            # the frame in transmission (started before now) stays; the later ones move up
+            now = self.now_ns
+            tail = self._idle_at
+            plan = deque()
+            for entry in self._plan:
+                end, start, msg, sender, queued, dur = entry
+                if start < now:
+                    plan.append(entry)
+                    tail = end
+                elif sender is not bus:
+                    end = (tail if tail > now else now) + dur
+                    plan.append((end, end - dur, msg, sender, queued, dur))
+                    tail = end
+            self._plan = plan
+            self._tail = tail
+            self.next_ns = plan[0][0] if plan else NEVER
 
     def next_completion_ns(self) -> int | None:
         """When the frame in flight, or else the frame that wins the next arbitration, completes
@@ -292,6 +334,20 @@ class Medium:
         if self._closed:
             raise BusError(f"medium {self.channel!r} is closed")
         with self._lock:
+            plan = self._plan
+            if plan is not None:  # planned frames: deliver those that end by t_ns, in order
+                if not plan or plan[0][0] > t_ns:
+                    self.now_ns = t_ns  # only the clock moves (most calls)
+                    return 0
+                finished = 0
+                while plan and plan[0][0] <= t_ns:
+                    end, start, msg, sender, queued, _ = plan.popleft()
+                    self._idle_at = self.now_ns = end
+                    self._deliver(msg, sender, queued, start, end, 1)
+                    finished += 1
+                self.now_ns = t_ns
+                self.next_ns = plan[0][0] if plan else NEVER
+                return finished
             # nothing can finish or start before t_ns: only the clock moves (most calls)
             flight = self._flight
             if flight is not None:
@@ -331,7 +387,7 @@ class Medium:
     def _start(self, entry: tuple, start: int) -> tuple:
         dur = entry[5]
         failed = False
-        if self.error_prob and self._rng.random() < self.error_prob:
+        if self._error_prob and self._rng.random() < self._error_prob:
             failed = True
             dur = self.timing.error_ns(entry[2], float(self._rng.random()))
         flight = (entry, start, start + dur, failed)
@@ -345,6 +401,11 @@ class Medium:
             self._stats.error(start, end)
             heapq.heappush(self._pending, (key, seq, msg, sender, queued, dur, attempts + 1))
             return
+        self._deliver(msg, sender, queued, start, end, attempts)
+
+    def _deliver(self, msg: can.Message, sender: RtemuBus, queued: int, start: int, end: int,
+                 attempts: int) -> None:
+        # a frame completed: to its receivers (unless dropped), the statistics, taps, listeners
         drop = self.drop_prob
         dropped = drop > 0.0 and self._rng.random() < drop
         stamp = end / 1e9

@@ -98,6 +98,35 @@ def simulate_schedule(frames: list[tuple[int, int, int]]) -> list[tuple[int, int
     return out
 
 
+
+def fifo_schedule(ops: list[tuple], horizon_ns: int) -> list[tuple[int, str, int, int]]:
+    """First come, first served, stepped one nanosecond at a time.
+
+    ``ops`` in time order: ``(t, "send", node, ident, dur_ns)`` (dur_ns > 0) or
+    ``(t, "flush", node)``, which discards the node's frames that have not started. At each
+    instant: the frame on the bus completes, the operations of the instant apply, then an idle
+    bus starts the first frame in line. Returns ``(ident, node, start_ns, end_ns)`` per frame.
+    """
+    queue: list[tuple] = []
+    flight = None
+    out = []
+    i = 0
+    for t in range(horizon_ns + 1):
+        if flight is not None and flight[3] == t:
+            out.append(flight)
+            flight = None
+        while i < len(ops) and ops[i][0] == t:
+            op = ops[i]
+            if op[1] == "send":
+                queue.append((op[3], op[2], op[4]))
+            else:
+                queue = [f for f in queue if f[1] != op[2]]
+            i += 1
+        if flight is None and queue:
+            ident, node, dur = queue.pop(0)
+            flight = (ident, node, t, t + dur)
+    return out
+
 def bus_stats(records: list[tuple[int, int, int, int, bool]], window_ns: int, now_ns: int):
     """BusStats of finished frames ``(ident, queued, start, end, dropped)``, frame by frame:
     busy time split at every window edge, per-identifier counts and worst delays."""
