@@ -181,8 +181,10 @@ class ControllerNode:
             groups.setdefault(encoder_message(j), []).append(i)
         for name, rows in groups.items():
             sigs = ["cycle", *[f"enc_{joints[i]}" for i in rows]]
+            # rows as (row, index of its count in the decoded tuple)
             self._rx[codec.frame_id(name)] = (_ENC, codec.decoder(name, sigs),
-                                              codec.modulus[name], rows)
+                                              codec.modulus[name],
+                                              tuple((i, n) for n, i in enumerate(rows, 1)))
         for i, j in enumerate(joints):
             name = f"SP_J{j}"
             self._rx[codec.frame_id(name)] = (_SP, codec.decoder(name, ["cycle", "q_ref", "ff"]),
@@ -200,7 +202,7 @@ class ControllerNode:
         """Take in the frames that arrived; release the joint jobs whose inputs are complete."""
         recv = self.bus.recv
         rx = self._rx
-        while (msg := recv(timeout=0)) is not None:
+        while (msg := recv(0)) is not None:
             entry = None if msg.is_extended_id else rx.get(msg.arbitration_id)
             values = entry[1](msg.data) if entry is not None else None
             if values is None:  # another frame (status, a joint not ours) or a short payload
@@ -214,14 +216,16 @@ class ControllerNode:
             if kind == _ENC:
                 if cycle > ref:
                     self.cycle = cycle
-                enc_cycle, enc_counts = self.enc_cycle, self.enc_counts
-                for i, count in zip(rows, values[1:], strict=True):
-                    enc_cycle[i] = cycle
-                    enc_counts[i] = count
+                for i, n in rows:
+                    self.enc_cycle[i] = cycle
+                    self.enc_counts[i] = values[n]
                     self._try_release(i, cycle)
             elif kind == _SP:
-                self.sp[rows][cycle] = (float(values[1]), float(values[2]))
-                self._try_release(rows, self.enc_cycle[rows])
+                # _set_sp inlined; (q_ref, ff) as decoded: they go into the kernel's float64
+                # arrays as they are
+                self.sp[rows][cycle] = values[1:]
+                if cycle == self.enc_cycle[rows]:
+                    self._try_release(rows, cycle)
             elif cycle > ref:
                 self.cycle = cycle
 
@@ -243,20 +247,24 @@ class ControllerNode:
             i = self.row.get(codec.sp_joint[name])
             if i is not None:
                 cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
-                self.sp[i][cycle] = (float(values["q_ref"]), float(values["ff"]))
-                self._try_release(i, self.enc_cycle[i])
+                self._set_sp(i, cycle, (float(values["q_ref"]), float(values["ff"])))
         elif kind == "sync":
             cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
             self.cycle = max(self.cycle, cycle)
 
     def local_setpoint(self, joint: int, cycle: int, q_ref: float, ff: float) -> None:
         """A setpoint computed on this node (the host's own joints): no frame needed."""
-        i = self.row[joint]
-        self.sp[i][cycle] = (q_ref, ff)
-        self._try_release(i, self.enc_cycle[i])
+        self._set_sp(self.row[joint], cycle, (q_ref, ff))
+
+    def _set_sp(self, i: int, cycle: int, sp: tuple[float, float]) -> None:
+        self.sp[i][cycle] = sp
+        if cycle == self.enc_cycle[i]:  # else its encoder frame is still to come
+            self._try_release(i, cycle)
 
     def _try_release(self, i: int, cycle: int) -> None:
-        if cycle < 0 or self.enc_cycle[i] != cycle or self.released[i] >= cycle:
+        # Release row i's job of ``cycle``, the cycle of its latest encoder frame (every
+        # caller's), when its setpoint is in and it was not released yet.
+        if cycle < 0 or self.released[i] >= cycle:
             return
         pending = self.sp[i]
         sp = pending.pop(cycle, None)
