@@ -12,6 +12,10 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from rtemu.engine.processor import Job
 
 CAUSES = ("compute", "bus", "blocked", "lost")
 
@@ -121,26 +125,28 @@ class DeadlineMonitor:
         if self._pending.pop((cycle, joint), None) is not None:
             self.skipped += 1
 
-    def check_job(self, cycle: int, node: str, task: str, joint: int | None,
-                  cycle_start_ns: int, release_ns: int, start_ns: int, finish_ns: int,
-                  cost_ns: int, deadline_ns: int) -> bool:
-        """Check a finished job; record and return True when it missed its deadline (positional
-        arguments: the processor calls this for every job)."""
-        entry = self._pending.get((cycle, joint)) if joint is not None else None
+    def check_job(self, node: str, job: Job) -> bool:
+        """Check a finished job of ``node``; record and return True when it missed its deadline.
+
+        ``job`` is a :class:`~rtemu.engine.processor.Job` with its start and finish set.
+        """
+        finish_ns, deadline_ns, joint = job.finish_ns, job.deadline_ns, job.joint
         late = finish_ns > deadline_ns
-        if entry is not None:
-            entry[4] |= _FINISHED | (_COUNTED if late else 0)
+        if joint is not None:
+            entry = self._pending.get((job.cycle, joint))
+            if entry is not None:
+                entry[4] |= _FINISHED | (_COUNTED if late else 0)
         if not late:
             return False
         cause = classify(
-            cycle_start_ns=cycle_start_ns,
-            release_ns=release_ns,
-            start_ns=start_ns,
-            cost_ns=cost_ns,
+            cycle_start_ns=job.cycle_start_ns,
+            release_ns=job.release_ns,
+            start_ns=job.start_ns,
+            cost_ns=job.cost_ns,
             deadline_ns=deadline_ns,
         )
         self._record(
-            Miss(cycle, node, task, joint, release_ns, deadline_ns, finish_ns,
+            Miss(job.cycle, node, job.task, joint, job.release_ns, deadline_ns, finish_ns,
                  finish_ns - deadline_ns, cause)
         )
         return True

@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
 
@@ -44,6 +43,12 @@ class Job:
         node's bus interface).
     data : tuple
         The job's inputs as captured at its release (the node's business).
+
+    Notes
+    -----
+    The processor sets ``start_ns``, ``ops``, ``cost_ns`` and ``finish_ns`` when the job
+    starts and ``missed`` when it finishes; they are unset before (not assigned by the
+    constructor, which runs for every job).
     """
 
     cycle: int
@@ -56,11 +61,11 @@ class Job:
     on_finish: Callable[[Job], None]
     extra_ns: int = 0
     data: tuple = ()
-    start_ns: int = -1
-    finish_ns: int = -1
-    cost_ns: int = 0
-    ops: tuple[int, ...] = field(default=())
-    missed: bool = False
+    start_ns: int = field(init=False)
+    finish_ns: int = field(init=False)
+    cost_ns: int = field(init=False)
+    ops: tuple[int, ...] = field(init=False)
+    missed: bool = field(init=False)
 
 
 @dataclass(slots=True)
@@ -124,6 +129,9 @@ class Processor:
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
         # the cost model runs once per distinct count, not once per job.
         self._costs: dict[tuple[int, ...], int] = {}
+        # the job running (one at a time): its finish event is this bound method, made once
+        self._running: Job | None = None
+        self._finish_event = self._finish
 
     def submit(self, job: Job) -> None:
         """Release ``job`` now; it starts when every job submitted before it has finished."""
@@ -154,10 +162,12 @@ class Processor:
             cost = self.cost_ns(ops)
         cost += job.extra_ns
         job.cost_ns = cost
-        job.finish_ns = now + cost
-        env.schedule(now + cost, PRIO_FINISH, partial(self._finish, job))
+        job.finish_ns = finish = now + cost
+        self._running = job
+        env.schedule(finish, PRIO_FINISH, self._finish_event)
 
-    def _finish(self, job: Job) -> None:
+    def _finish(self) -> None:
+        job = self._running
         start, finish, release, cost = job.start_ns, job.finish_ns, job.release_ns, job.cost_ns
         response = finish - release
         stats = self.stats.get(job.task)
@@ -174,11 +184,8 @@ class Processor:
             self._busy[k] += finish - start  # _account_busy's usual case: one window
         else:
             self._account_busy(start, finish)
-        job.missed = self.monitor.check_job(
-            job.cycle, self.node, job.task, job.joint, job.cycle_start_ns, release, start,
-            finish, cost, job.deadline_ns,
-        )
-        if job.missed:
+        job.missed = missed = self.monitor.check_job(self.node, job)
+        if missed:
             stats.misses += 1
         if self._on_job is not None:
             self._on_job(self.node, job)
