@@ -5,8 +5,9 @@ calls of a real paper-1ms run (about 8 frames and 4 jobs per 1 ms cycle: frames.
 jobs.csv rows, trace spans, the flush every 100 cycles) are recorded once, then replayed into
 rtemu's writers and into the per-record reference (``tests/naive/writers.py``: for trace.json
 and jobs.csv the formatting rtemu used before, for frames.log python-can's own candump writer),
-alternately, in the same process, all calls and each file's alone; the outputs are checked byte
-for byte. A replay into writers that do nothing measures the replay loop itself, which is
+alternately, in the same process, all calls and each kind alone (a job's jobs.csv row and trace
+span are one ``job_done`` call, as the engine makes it); the outputs are checked byte for byte.
+A replay into writers that do nothing measures the replay loop itself, which is
 subtracted. With ``--engine N``, N rounds of whole paper-1ms runs of
 ``--engine-duration`` seconds, interleaved: rtemu's writers, the per-record writers, writers
 that do nothing (what the engine's call sites and the medium's deliveries cost) and no run
@@ -83,7 +84,21 @@ def record(duration: float) -> tuple[list, dict, int]:
     finally:
         rtemu.report.rundir.RunDirectory, rtemu.bus.log.FrameLog = saved
     calls = [c for c in _Calls.calls if c[0] not in ("write_summary", "close", "log.close")]
-    return calls, _Calls.kwargs, summary["cycles"]
+    return _job_done(calls), _Calls.kwargs, summary["cycles"]
+
+
+def _job_done(calls: list) -> list:
+    """``calls`` with each job's row and span (``job`` then ``job_span`` of the same job, as an
+    engine that does not call ``job_done`` records them) as the one ``job_done`` call."""
+    out: list = []
+    for name, args in calls:
+        if name == "job_span" and out and out[-1][0] == "job":
+            node, task, cycle, _, release, start, finish, ops, _ = out[-1][1]
+            if args == (node, task, start, finish, cycle, release, ops):
+                out[-1] = ("job_done", out[-1][1])
+                continue
+        out.append((name, args))
+    return out
 
 
 class _Null:
@@ -96,7 +111,7 @@ class _Null:
     def _nothing(self, *args) -> None:
         pass
 
-    __call__ = job = frame_span = job_span = instant = miss = flush = close = _nothing
+    __call__ = job = job_done = frame_span = job_span = instant = miss = flush = close = _nothing
     tap = frame_tap = write_summary = _nothing
     frames_written = 0
 
@@ -123,7 +138,7 @@ def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
     # the medium hands every frame to its taps (the log's and the trace's), listeners get a
     # delivery record
     bound = {"log": log, "log.tap": log.tap, "log.flush": log.flush, "job": rundir.job,
-             "miss": rundir.miss, "flush": rundir.flush,
+             "job_done": rundir.job_done, "miss": rundir.miss, "flush": rundir.flush,
              "frame_span": trace.frame_span, "frame_tap": trace.frame_tap,
              "job_span": trace.job_span, "instant": trace.instant}
     steps = [(bound[name], args) for name, args in calls]
@@ -197,7 +212,7 @@ def main() -> None:
         counts[name] = counts.get(name, 0) + 1
     parts = {"frames.log lines": ("log.tap", "log", "log.flush"),
              "trace frame spans": ("frame_tap", "frame_span"),
-             "jobs.csv rows": ("job",), "trace job spans": ("job_span",)}
+             "jobs (jobs.csv rows and trace spans)": ("job_done", "job", "job_span")}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         replay(calls, kwargs, tmp / "warm", "new")  # loads the compiled formatter
@@ -213,8 +228,9 @@ def main() -> None:
           f"({(counts.get('log', 0) + counts.get('log.tap', 0)) / cycles:.1f} frames.log lines, "
           f"{(counts.get('frame_span', 0) + counts.get('frame_tap', 0)) / cycles:.1f} "
           f"frame spans, "
-          f"{counts.get('job', 0) / cycles:.1f} jobs.csv rows, "
-          f"{counts.get('job_span', 0) / cycles:.1f} job spans per cycle) replayed, best of "
+          f"{(counts.get('job_done', 0) + counts.get('job', 0)) / cycles:.1f} jobs.csv rows, "
+          f"{(counts.get('job_done', 0) + counts.get('job_span', 0)) / cycles:.1f} job spans "
+          f"per cycle) replayed, best of "
           f"{args.repeat}, load average {load:.1f} on {os.cpu_count()} cores "
           f"(`python bench/bench_writers.py --duration {args.duration:g} "
           f"--repeat {args.repeat}`); output byte-identical: {'yes' if same else 'NO'}\n")

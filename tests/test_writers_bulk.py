@@ -105,6 +105,28 @@ def test_trace_values_that_are_not_int64_take_the_python_path(tmp_path, field, v
     assert (tmp_path / "got.json").read_bytes() == (tmp_path / "expected.json").read_bytes()
 
 
+@pytest.mark.parametrize(("field", "value"), [
+    ("cycle", 1.5), ("release_ns", 2.0), ("start_ns", 1 << 63), ("finish_ns", -(1 << 63) - 1),
+    ("cost_ns", np.int64(7)), ("cost_ns", 0.5), ("ops", (1, 2.5, 3, 4, 5)), ("ops", (1, 2, 3)),
+])
+def test_job_values_that_are_not_int64_take_the_python_path(tmp_path, field, value):
+    # one value off the packed path sends that job through Python in both files, in order
+    got = RunDirectory(tmp_path / "got", tracks=TRACKS)
+    expected = naive.RunDirectory(tmp_path / "expected", tracks=TRACKS)
+    job = {"node": "dsp1", "task": "j1", "cycle": 3, "joint": 1, "release_ns": 0,
+           "start_ns": 1000, "finish_ns": 2500, "ops": (1, 2, 3, 4, 5), "cost_ns": 1500,
+           field: value}
+    for w in (got, expected):
+        w.job_done(**{**job, "cycle": 2})
+        w.job_done(**job)
+        w.job(**job)
+        w.trace.frame_span("SYNC", "host", 0, 65_000, 0, 1, False)
+        w.job_done(**{**job, "cycle": 4})
+        w.close()
+    for name in ("jobs.csv", "trace.json"):
+        assert (tmp_path / "got" / name).read_bytes() == (tmp_path / "expected" / name).read_bytes()
+
+
 job_rows = st.tuples(st.sampled_from(["host", "dsp1"]), st.sampled_from(["host", "j1"]), small,
                      st.sampled_from([None, 0, 1, 6]), ns, ns, ns,
                      st.tuples(small, small, small, small, small), small)
@@ -112,8 +134,10 @@ job_rows = st.tuples(st.sampled_from(["host", "dsp1"]), st.sampled_from(["host",
 
 @pytest.mark.nojit
 @settings(max_examples=EXAMPLES, deadline=None)
-@given(rows=st.lists(st.one_of(job_rows, st.just("flush")), max_size=40))
+@given(rows=st.lists(st.one_of(st.tuples(st.sampled_from(["job", "job_done"]), job_rows),
+                               st.just("flush")), max_size=40))
 def test_jobs_csv_same_bytes_as_per_record(tmp_path_factory, rows):
+    # job_done (jobs.csv and the trace, one capture) writes what job and job_span write
     tmp_path = tmp_path_factory.mktemp("jobs")
     got = RunDirectory(tmp_path / "got", tracks=TRACKS)
     expected = naive.RunDirectory(tmp_path / "expected", tracks=TRACKS)
@@ -122,7 +146,7 @@ def test_jobs_csv_same_bytes_as_per_record(tmp_path_factory, rows):
             if row == "flush":
                 w.flush()
             else:
-                w.job(*row)
+                getattr(w, row[0])(*row[1])
     got.close()
     expected.close()
     for name in ("jobs.csv", "trace.json", "misses.jsonl"):
@@ -227,7 +251,7 @@ def test_held_records_stay_bounded_without_flush(tmp_path):
         trace.frame_span("SYNC", "host", k * 1000, k * 1000 + 65_000, 0, 1, False)
         rundir.job("dsp1", "j1", k, 1, k, k, k, (1, 2, 3), 5)
         assert len(trace._values) < 8 * BUFFER_VALUES  # int64 values, packed
-        assert len(rundir._job_values) < 8 * BUFFER_VALUES
+        assert len(rundir._job_records.values) < 8 * BUFFER_VALUES
     trace.close()
     rundir.close()
     events = json.loads((tmp_path / "t.json").read_text())
@@ -310,7 +334,7 @@ def test_candump_frames_held_stay_bounded_whatever_flush_every(tmp_path):
     msg = can.Message(arbitration_id=1, is_extended_id=False, data=[1], timestamp=1.0)
     for _ in range(HOLD_FRAMES + 10):
         log(SimpleNamespace(msg=msg, dropped=False))
-        assert len(log._info) < HOLD_FRAMES
+        assert log.frames_written - log._count < HOLD_FRAMES  # held, not yet written
     assert log.frames_written == HOLD_FRAMES + 10
     log.close()
     assert (tmp_path / "f.log").read_text().count("\n") == HOLD_FRAMES + 10

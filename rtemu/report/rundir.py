@@ -25,9 +25,9 @@ BUFFER_VALUES = 32_768
 # Records are packed as int64 when captured: the Python ints themselves, held until the
 # write-out, would be cold in the cache by then and cost more than packing them now.
 _PACK1 = struct.Struct("=q").pack
+_UNPACK1 = struct.Struct("=q").unpack
 _PACK5 = struct.Struct("=5q").pack
 _PACK8 = struct.Struct("=8q").pack
-_PACK9 = struct.Struct("=9q").pack
 _BUFFER_BYTES = 8 * BUFFER_VALUES
 
 
@@ -80,6 +80,26 @@ class _Records:
             self._literals.clear()
 
 
+def _job_rows(sinks: tuple, cycle: int, release_ns: int, start_ns: int, finish_ns: int,
+              ops: tuple[int, ...], cost_ns: int) -> None:
+    """Capture one job in each of ``sinks`` (pairs of a file's records and the job's template
+    number there, packed): the row ``cycle, release_ns, start_ns, finish_ns, mul, add, div,
+    cost_ns`` is packed once and follows the template number in every file."""
+    try:
+        row = _PACK8(cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns)
+    except struct.error:  # not integers within int64: this job through Python now
+        fields = [cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns]
+        for records, head in sinks:
+            records.python(_UNPACK1(head)[0], fields)
+        return
+    for records, head in sinks:
+        values = records.values
+        values += head
+        values += row
+        if len(values) >= _BUFFER_BYTES:
+            records.drain()
+
+
 class TraceWriter:
     """Chrome trace event format (JSON array form), one track per processor and one for the bus.
 
@@ -102,12 +122,23 @@ class TraceWriter:
         self._records = _Records(self._f)
         self._values = self._records.values  # the hot paths append to it directly
         self._heads: dict[tuple[str, str], str] = {}
-        # template numbers by name, sender and dropped (frames), by track then task (jobs):
-        # nested dicts, cheaper per call than a tuple key
+        # template numbers by name (frame_span) or identifier (frame_tap), sender and dropped;
+        # job sinks by track then task: nested dicts, cheaper per call than a tuple key
         self._frames: dict[str, dict[str, dict[bool, int]]] = {}
-        self._jobs: dict[str, dict[str, int]] = {}
-        #: Message names by identifier, for :meth:`frame_tap`.
-        self.bus_names: dict[int, str] = {}
+        self._tap_ids: dict[int, dict[str, dict[bool, int]]] = {}
+        self._jobs: dict[str, dict[str, tuple]] = {}
+        self._bus_names: dict[int, str] = {}
+
+    @property
+    def bus_names(self) -> dict[int, str]:
+        """Message names by identifier, for :meth:`frame_tap` (assign a new dict to rename:
+        frame_tap keeps each identifier's template once it has named it)."""
+        return self._bus_names
+
+    @bus_names.setter
+    def bus_names(self, names: dict[int, str]) -> None:
+        self._bus_names = names
+        self._tap_ids = {}
 
     @staticmethod
     def _meta(name: str, tid: int, args: dict) -> str:
@@ -141,11 +172,34 @@ class TraceWriter:
                    attempts: int, dropped: bool) -> None:
         """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
         ``queued_ns``, ``attempts`` and ``dropped`` (integers but ``sender``)."""
-        # the hot path: dict look-ups and one list extend per frame, formatting comes later
         try:
             t = self._frames[name][sender][dropped]
         except KeyError:
             t = self._frame_template(name, sender, dropped)
+        self._frame(t, start_ns, end_ns, queued_ns, attempts)
+
+    def frame_tap(self, msg: Any, sender: str, queued_ns: int, start_ns: int, end_ns: int,
+                  attempts: int, dropped: bool) -> None:
+        """:meth:`frame_span` as a medium tap (:meth:`rtemu.bus.Medium.add_tap`): the span's
+        name is the message name of ``msg.arbitration_id`` in :attr:`bus_names` (``?``)."""
+        # the hot path: the template by identifier, named once
+        try:
+            t = self._tap_ids[msg.arbitration_id][sender][dropped]
+        except KeyError:
+            t = self._tap_template(msg.arbitration_id, sender, dropped)
+        self._frame(t, start_ns, end_ns, queued_ns, attempts)
+
+    def _tap_template(self, ident: int, sender: str, dropped: bool) -> int:
+        name = self._bus_names.get(ident, "?")
+        try:
+            t = self._frames[name][sender][dropped]
+        except KeyError:
+            t = self._frame_template(name, sender, dropped)
+        self._tap_ids.setdefault(ident, {}).setdefault(sender, {})[dropped] = t
+        return t
+
+    def _frame(self, t: int, start_ns: int, end_ns: int, queued_ns: int, attempts: int) -> None:
+        # one packed record per frame, formatting comes later
         values = self._values
         try:
             values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
@@ -154,40 +208,29 @@ class TraceWriter:
         if len(values) >= _BUFFER_BYTES:
             self._records.drain()
 
-    def frame_tap(self, msg: Any, sender: str, queued_ns: int, start_ns: int, end_ns: int,
-                  attempts: int, dropped: bool) -> None:
-        """:meth:`frame_span` as a medium tap (:meth:`rtemu.bus.Medium.add_tap`): the span's
-        name is the message name of ``msg.arbitration_id`` in :attr:`bus_names` (``?``)."""
-        self.frame_span(self.bus_names.get(msg.arbitration_id, "?"), sender, start_ns, end_ns,
-                        queued_ns, attempts, dropped)
-
-    def _job_template(self, track: str, task: str) -> int:
+    def _job_sink(self, track: str, task: str) -> tuple:
+        # a job's template here, over the row _job_rows packs (cost_ns, its last field, unused)
         from rtemu.report._format import OP_DUR, OP_INT, OP_US3
 
         head = self._head(track, task)
         t = self._records.templates.add([
-            head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), ',"args":{"cycle":', (OP_INT, 2),
-            ',"release_ns":', (OP_INT, 3), ',"mul":', (OP_INT, 4), ',"add":', (OP_INT, 5),
-            ',"div":', (OP_INT, 6), "}}"])
-        self._jobs.setdefault(track, {})[task] = t
-        return t
+            head, (OP_US3, 2), ',"dur":', (OP_DUR, 2), ',"args":{"cycle":', (OP_INT, 0),
+            ',"release_ns":', (OP_INT, 1), ',"mul":', (OP_INT, 4), ',"add":', (OP_INT, 5),
+            ',"div":', (OP_INT, 6), "}}"], fields=8)
+        sink = (self._records, _PACK1(t))
+        self._jobs.setdefault(track, {})[task] = (sink,)
+        return sink
 
     def job_span(self, track: str, task: str, start_ns: int, end_ns: int, cycle: int,
                  release_ns: int, ops: tuple[int, ...]) -> None:
         """A job on its processor's track: what :meth:`span` writes with the args ``cycle``,
-        ``release_ns`` and the ``mul``, ``add``, ``div`` counts (integers)."""
+        ``release_ns`` and the ``mul``, ``add``, ``div`` counts (integers); see also
+        :meth:`RunDirectory.job_done`."""
         try:
-            t = self._jobs[track][task]
+            sinks = self._jobs[track][task]
         except KeyError:
-            t = self._job_template(track, task)
-        values = self._values
-        try:
-            values += _PACK8(t, start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2])
-        except struct.error:
-            return self._records.python(
-                t, [start_ns, end_ns, cycle, release_ns, ops[0], ops[1], ops[2]])
-        if len(values) >= _BUFFER_BYTES:
-            self._records.drain()
+            sinks = (self._job_sink(track, task),)
+        _job_rows(sinks, cycle, release_ns, start_ns, end_ns, ops, 0)
 
     def instant(self, track: str, name: str, t_ns: int, args: dict) -> None:
         """An instant event (a deadline miss) on ``track``."""
@@ -230,8 +273,9 @@ class RunDirectory:
         self._jobs = open(self.out / JOBS, "wb")
         self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
         self._job_records = _Records(self._jobs)
-        self._job_ids: dict[str, dict[str, dict[int | None, int]]] = {}
-        self._job_values = self._job_records.values  # the hot path appends to it directly
+        # job sinks by node, task and joint: jobs.csv's alone (job), with the trace's (job_done)
+        self._job_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
+        self._done_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
         self.trace = TraceWriter(self.out / TRACE, tracks)
         self._closed = False
 
@@ -243,33 +287,66 @@ class RunDirectory:
         """Append one deadline-miss record to misses.jsonl."""
         self._misses.write(json.dumps(record, separators=(", ", ": ")) + "\n")
 
-    def _job_template(self, node: str, task: str, joint: int | None) -> int:
+    def _job_sink(self, node: str, task: str, joint: int | None) -> tuple:
         from rtemu.report._format import OP_INT
 
         mid = f",{node},{task},{'' if joint is None else joint},"
         parts: list = [(OP_INT, 0), mid]
         for field in range(1, 8):
             parts += [(OP_INT, field), "," if field < 7 else "\n"]
-        t = self._job_records.templates.add(parts)
-        self._job_ids.setdefault(node, {}).setdefault(task, {})[joint] = t
-        return t
+        sink = (self._job_records, _PACK1(self._job_records.templates.add(parts)))
+        self._job_ids.setdefault(node, {}).setdefault(task, {})[joint] = (sink,)
+        return sink
+
+    def _done_sinks(self, node: str, task: str, joint: int | None) -> tuple:
+        try:
+            (csv,) = self._job_ids[node][task][joint]
+        except KeyError:
+            csv = self._job_sink(node, task, joint)
+        try:
+            (span,) = self.trace._jobs[node][task]
+        except KeyError:
+            span = self.trace._job_sink(node, task)
+        sinks = self._done_ids.setdefault(node, {}).setdefault(task, {})[joint] = (csv, span)
+        return sinks
 
     def job(self, node: str, task: str, cycle: int, joint: int | None, release_ns: int,
             start_ns: int, finish_ns: int, ops: tuple[int, ...], cost_ns: int) -> None:
         """Append one job to jobs.csv (integers but ``node``, ``task``)."""
         try:
-            t = self._job_ids[node][task][joint]
+            sinks = self._job_ids[node][task][joint]
         except KeyError:
-            t = self._job_template(node, task, joint)
-        values = self._job_values
+            sinks = (self._job_sink(node, task, joint),)
+        _job_rows(sinks, cycle, release_ns, start_ns, finish_ns, ops, cost_ns)
+
+    def job_done(self, node: str, task: str, cycle: int, joint: int | None, release_ns: int,
+                 start_ns: int, finish_ns: int, ops: tuple[int, ...], cost_ns: int) -> None:
+        """A finished job in jobs.csv and on its processor's trace track: what :meth:`job`
+        and then ``trace.job_span(node, task, start_ns, finish_ns, cycle, release_ns, ops)``
+        write, captured once (the engine's call per job).
+
+        Parameters
+        ----------
+        node : str
+            The processor (its trace track).
+        task : str
+            The task name.
+        cycle : int
+            The control cycle the job belongs to.
+        joint : int or None
+            The joint the job serves (None: not one joint's).
+        release_ns, start_ns, finish_ns : int
+            Release, start and finish, emulated nanoseconds.
+        ops : tuple of int
+            Operation counts; ``ops[0:3]`` are the ``mul``, ``add`` and ``div`` columns.
+        cost_ns : int
+            The job's computed cost.
+        """
         try:
-            values += _PACK9(t, cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2],
-                             cost_ns)
-        except struct.error:  # not integers within int64: this row through Python now
-            return self._job_records.python(
-                t, [cycle, release_ns, start_ns, finish_ns, ops[0], ops[1], ops[2], cost_ns])
-        if len(values) >= _BUFFER_BYTES:
-            self._job_records.drain()
+            sinks = self._done_ids[node][task][joint]
+        except KeyError:
+            sinks = self._done_sinks(node, task, joint)
+        _job_rows(sinks, cycle, release_ns, start_ns, finish_ns, ops, cost_ns)
 
     def flush(self) -> None:
         """Format what the writers hold and flush every stream (called at progress ticks and

@@ -91,6 +91,10 @@ class RunDirectory:
             f"{finish_ns},{ops[0]},{ops[1]},{ops[2]},{cost_ns}\n"
         )
 
+    def job_done(self, node, task, cycle, joint, release_ns, start_ns, finish_ns, ops, cost_ns):
+        self.job(node, task, cycle, joint, release_ns, start_ns, finish_ns, ops, cost_ns)
+        self.trace.job_span(node, task, start_ns, finish_ns, cycle, release_ns, ops)
+
     def flush(self) -> None:
         self._misses.flush()
         self._jobs.flush()
