@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from array import array
+import struct
 from pathlib import Path
 
 import can
@@ -17,6 +17,12 @@ LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
 _PAYLOAD_BITS = 20
 #: most candump frames held before they are written out, whatever ``flush_every`` says
 HOLD_FRAMES = 4096
+#: a held frame: its info and its stamp, packed
+_HELD = struct.Struct("=qd")
+_PACK_HELD = _HELD.pack
+_HELD_DTYPE = np.dtype([("info", "=i8"), ("stamp", "=f8")])
+# what the per-identifier cache gives for an identifier not seen yet (matches no channel)
+_UNSEEN = (object(), None, 0)
 
 
 def _candump_text(templates, lines: list, info: np.ndarray, stamps: np.ndarray,
@@ -95,21 +101,21 @@ class FrameLog:
         self._candump = type(self._writer) is can.CanutilsLogWriter
         self._holding = self._candump  # candump and not closed: the one test per frame
         self._file = file
+        # template numbers (shifted into a held frame's info) by the fields the line shows
         self._ids: dict[tuple, int] = {}
         # plain frames (standard identifier, data, not FD): template by identifier, checked
         # against the channel and direction by identity, cheaper than a tuple key per frame
         self._plain: dict[int, tuple] = {}
         self._lines: list[tuple[str, str, bool]] = []  # per template: mid, eol, remote
         self._templates = None
-        # frames held, in native arrays (Python objects held until the write-out would be
-        # cold by then): template and payload length, stamp, the payloads back to back, and
-        # the stamps that are not floats (None) by frame
-        self._info = array("q")
-        self._stamps = array("d")
+        # frames held, packed (Python objects held until the write-out would be cold by
+        # then): info (template and payload length) and stamp per frame, the payloads back to
+        # back, and the stamps that are not floats (None, int) by their frame's offset
+        self._held = bytearray()
         self._payloads = bytearray()
         self._odd: dict[int, object] = {}
         self._floor: float | None = None
-        self._hold_max = min(self._flush_every, HOLD_FRAMES)
+        self._hold_bytes = _HELD.size * min(self._flush_every, HOLD_FRAMES)
         self._next_flush = self._flush_every
 
     def _template_of(self, msg: can.Message) -> int:
@@ -119,6 +125,11 @@ class FrameLog:
         t = self._ids.get(key)
         return self._template(key, msg) if t is None else t
 
+    def _plain_template(self, msg: can.Message) -> int:
+        t = self._template_of(msg)
+        self._plain[msg.arbitration_id] = (msg.channel, msg.is_rx, t)
+        return t
+
     def _template(self, key: tuple, msg: can.Message) -> int:
         from rtemu.report._format import OP_HEX, OP_SEC6, Templates
 
@@ -127,8 +138,8 @@ class FrameLog:
         mid, eol = self._head(msg)
         remote = bool(msg.is_remote_frame)
         parts = ["(", (OP_SEC6, 0), ") " + mid] + ([] if remote else [(OP_HEX, 1), eol])
-        t = self._ids[key] = self._templates.add(parts, fields=3)  # remote frames too
-        self._lines.append((mid, eol, remote))
+        t = self._ids[key] = self._templates.add(parts, fields=3) << _PAYLOAD_BITS
+        self._lines.append((mid, eol, remote))  # remote frames take 3 fields too
         return t
 
     def _head(self, msg: can.Message) -> tuple[str, str]:
@@ -162,28 +173,24 @@ class FrameLog:
         if dropped:
             return
         if self._holding:
-            # the hot path: a template number, the stamp and the payload's digits are held;
-            # formatting comes later
+            # the hot path: a template number, the stamp and the payload are held; formatting
+            # comes later
             if msg.is_fd or msg.is_remote_frame or msg.is_error_frame or msg.is_extended_id:
                 t = self._template_of(msg)
             else:
-                c = self._plain.get(msg.arbitration_id)
-                if c is not None and c[0] is msg.channel and c[1] is msg.is_rx:
-                    t = c[2]
-                else:
-                    t = self._template_of(msg)
-                    self._plain[msg.arbitration_id] = (msg.channel, msg.is_rx, t)
-            info = self._info
+                channel, is_rx, t = self._plain.get(msg.arbitration_id, _UNSEEN)
+                if channel is not msg.channel or is_rx is not msg.is_rx:
+                    t = self._plain_template(msg)
+            held = self._held
             ts = msg.timestamp
             if type(ts) is not float:
-                self._odd[len(info)] = ts
+                self._odd[len(held)] = ts
                 ts = 0.0
             data = msg.data
+            held += _PACK_HELD(t | len(data), ts)
             payloads = self._payloads
             payloads += data
-            info.append(t << _PAYLOAD_BITS | len(data))
-            self._stamps.append(ts)
-            if len(info) >= self._hold_max:
+            if len(held) >= self._hold_bytes:
                 self._write_out()
                 if self._count >= self._next_flush:
                     self._next_flush = self._count + self._flush_every
@@ -198,26 +205,25 @@ class FrameLog:
 
     def _write_out(self) -> None:
         # format the lines held and hand them to the file; cleared only once written
-        info = self._info
-        if not info:
+        held = self._held
+        if not held:
             return
+        frames = np.frombuffer(bytes(held), dtype=_HELD_DTYPE)
+        odd = {k // _HELD.size: ts for k, ts in self._odd.items()}
         if self._floor is None:  # python-can: the first frame's stamp is the floor of later ones
-            self._floor = self._odd.get(0, self._stamps[0]) or 0.0
-        text = _candump_text(self._templates, self._lines,
-                             np.frombuffer(info.tobytes(), dtype=np.int64),
-                             np.frombuffer(self._stamps.tobytes(), dtype=np.float64),
-                             bytes(self._payloads), self._odd, self._floor)
+            self._floor = odd.get(0, float(frames["stamp"][0])) or 0.0
+        text = _candump_text(self._templates, self._lines, frames["info"].copy(),
+                             frames["stamp"].copy(), bytes(self._payloads), odd, self._floor)
         self._file.write(text)
-        self._count += len(info)
-        del info[:]
-        del self._stamps[:]
+        self._count += len(frames)
+        held.clear()
         self._payloads.clear()
         self._odd.clear()
 
     @property
     def frames_written(self) -> int:
         """Frames written so far (held ones included)."""
-        return self._count + len(self._info)
+        return self._count + len(self._held) // _HELD.size
 
     def flush(self) -> None:
         """Write out the lines held and push them to the file (text formats)."""
