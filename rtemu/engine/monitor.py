@@ -73,7 +73,8 @@ def classify(
     return "bus"
 
 
-_RELEASED, _FINISHED, _COUNTED = 1, 2, 4
+#: Fields of a pending entry (one per expected voltage frame, a list: set in place).
+_NODE, _TASK, _RELEASE, _DEADLINE, _RELEASED, _FINISHED, _COUNTED, _TK = range(8)
 
 
 class DeadlineMonitor:
@@ -93,9 +94,11 @@ class DeadlineMonitor:
     def __init__(self, sink: Callable[[Miss], None], *, grace_ns: int) -> None:
         self._sink = sink
         self._grace_ns = int(grace_ns)
-        # (cycle, joint) -> [node, task, release_ns, deadline_ns, flags, t_k]
+        # (cycle, joint) -> [node, task, release_ns, deadline_ns, released, finished,
+        # counted (its miss recorded), t_k]
         self._pending: dict[tuple[int, int], list] = {}
-        self._order: deque[tuple[int, tuple[int, int]]] = deque()  # (deadline, key), in order
+        # (deadline, keys expected by it), in order of deadline
+        self._order: deque[tuple[int, list[tuple[int, int]]]] = deque()
         self.count = 0
         self.skipped = 0
         self.by_cause = dict.fromkeys(CAUSES, 0)
@@ -105,20 +108,45 @@ class DeadlineMonitor:
         self.by_cause[miss.cause] += 1
         self._sink(miss)
 
+    def _miss(self, key: tuple[int, int], entry: list, cause: str) -> None:
+        # a miss without finish (blocked, lost, or still running at the end)
+        self._record(Miss(key[0], entry[_NODE], entry[_TASK], key[1], entry[_RELEASE],
+                          entry[_DEADLINE], None, None, cause))
+
     def expect(
         self, cycle: int, joint: int, node: str, task: str, release_ns: int, deadline_ns: int
     ) -> None:
         """A voltage frame for (cycle, joint) must arrive by ``deadline_ns``."""
-        key = (cycle, joint)
-        self._pending[key] = [node, task, release_ns, deadline_ns, 0, release_ns]
-        self._order.append((deadline_ns, key))
+        self.expect_all(cycle, ((joint, node, task),), release_ns, deadline_ns)
+
+    def expect_all(self, cycle: int, expected, release_ns: int, deadline_ns: int) -> None:
+        """:meth:`expect` for each ``(joint, node, task)`` of ``expected`` (one call a cycle).
+
+        Parameters
+        ----------
+        cycle : int
+            Sampling cycle k.
+        expected : iterable of (int, str, str)
+            The joints whose voltage frames cycle k must deliver, with the node and task of
+            their jobs.
+        release_ns, deadline_ns : int
+            The sampling instant (the jobs' earliest release) and the frames' deadline.
+        """
+        pending = self._pending
+        keys = []
+        for joint, node, task in expected:
+            key = (cycle, joint)
+            pending[key] = [node, task, release_ns, deadline_ns, False, False, False,
+                            release_ns]
+            keys.append(key)
+        self._order.append((deadline_ns, keys))
 
     def released(self, cycle: int, joint: int, release_ns: int) -> None:
         """The job of (cycle, joint) was released at ``release_ns`` (its inputs arrived)."""
         entry = self._pending.get((cycle, joint))
         if entry is not None:
-            entry[2] = release_ns
-            entry[4] |= _RELEASED
+            entry[_RELEASE] = release_ns
+            entry[_RELEASED] = True
 
     def skip(self, cycle: int, joint: int) -> None:
         """The overrun policy skipped this release on purpose: nothing is expected."""
@@ -135,7 +163,9 @@ class DeadlineMonitor:
         if joint is not None:
             entry = self._pending.get((job.cycle, joint))
             if entry is not None:
-                entry[4] |= _FINISHED | (_COUNTED if late else 0)
+                entry[_FINISHED] = True
+                if late:
+                    entry[_COUNTED] = True
         if not late:
             return False
         cause = classify(
@@ -159,13 +189,13 @@ class DeadlineMonitor:
         entry = self._pending.pop((cycle, joint), None)
         if entry is None:
             return False  # already swept as lost, or never expected (skipped)
-        node, task, release_ns, deadline_ns, flags, _ = entry
+        deadline_ns = entry[_DEADLINE]
         if end_ns <= deadline_ns:
             return False
-        if not flags & _COUNTED:
+        if not entry[_COUNTED]:
             self._record(
-                Miss(cycle, node, task, joint, release_ns, deadline_ns, end_ns,
-                     end_ns - deadline_ns, "bus")
+                Miss(cycle, entry[_NODE], entry[_TASK], joint, entry[_RELEASE], deadline_ns,
+                     end_ns, end_ns - deadline_ns, "bus")
             )
         return True
 
@@ -182,22 +212,20 @@ class DeadlineMonitor:
         limit = now_ns - self._grace_ns
         pending = self._pending
         while order and order[0][0] < limit:
-            key = order.popleft()[1]
-            entry = pending.get(key)
-            if entry is None:
-                continue
-            flags = entry[4]
-            if flags & _RELEASED and not flags & _FINISHED:
-                continue  # job outstanding: its finish records it
-            del pending[key]
-            if flags & _COUNTED:
-                continue
-            if not flags & _RELEASED and backlogged is not None and backlogged(entry[0]):
-                node, task, release_ns, deadline_ns = entry[:4]
-                self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
-                                  None, "blocked"))
-            else:
-                self._lost(key, entry)
+            for key in order.popleft()[1]:
+                entry = pending.get(key)
+                if entry is None:
+                    continue
+                released = entry[_RELEASED]
+                if released and not entry[_FINISHED]:
+                    continue  # job outstanding: its finish records it
+                del pending[key]
+                if entry[_COUNTED]:
+                    continue
+                if not released and backlogged is not None and backlogged(entry[_NODE]):
+                    self._miss(key, entry, "blocked")
+                else:
+                    self._miss(key, entry, "lost")
 
     def finalize(self, end_ns: int, worst_cost_ns: Callable[[str, str], int | None],
                  backlogged: Callable[[str], bool] | None = None) -> None:
@@ -210,24 +238,18 @@ class DeadlineMonitor:
         """
         for key in sorted(self._pending):
             entry = self._pending[key]
-            node, task, release_ns, deadline_ns, flags, t_k = entry
-            if deadline_ns >= end_ns:
+            if entry[_DEADLINE] >= end_ns:
                 continue
             del self._pending[key]
-            if flags & _COUNTED:
+            if entry[_COUNTED]:
                 continue
-            if flags & _RELEASED and not flags & _FINISHED:
-                cost = worst_cost_ns(node, task)
-                cause = "compute" if cost is not None and t_k + cost > deadline_ns else "blocked"
-                self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
-                                  None, cause))
-            elif not flags & _RELEASED and backlogged is not None and backlogged(node):
-                self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None,
-                                  None, "blocked"))
+            released = entry[_RELEASED]
+            if released and not entry[_FINISHED]:
+                cost = worst_cost_ns(entry[_NODE], entry[_TASK])
+                late = cost is not None and entry[_TK] + cost > entry[_DEADLINE]
+                self._miss(key, entry, "compute" if late else "blocked")
+            elif not released and backlogged is not None and backlogged(entry[_NODE]):
+                self._miss(key, entry, "blocked")
             else:
-                self._lost(key, entry)
+                self._miss(key, entry, "lost")
         self._order.clear()
-
-    def _lost(self, key: tuple[int, int], entry: list) -> None:
-        node, task, release_ns, deadline_ns = entry[:4]
-        self._record(Miss(key[0], node, task, key[1], release_ns, deadline_ns, None, None, "lost"))

@@ -93,6 +93,7 @@ class Emulation:
         if s.bus.mirror_interface is not None:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
         self._ready = self.medium.watch_ready()
+        self._advance = self.medium.advance  # bound once: _advance_bus runs for every frame
         if self.rundir is not None:
             # every frame on the trace's bus track, straight from the medium
             self.rundir.trace.bus_names = dict(codec.names_by_id)
@@ -174,9 +175,7 @@ class Emulation:
         k = t // self.period
         self._advance_bus(t)
         self.monitor.sweep(t, self._backlogged)
-        expect, deadline = self.monitor.expect, t + self.deadline
-        for j, owner, task in self._expects:
-            expect(k, j, owner, task, t, deadline)
+        self.monitor.expect_all(k, self._expects, t, t + self.deadline)
         self.plant.sample(k, t)
         self._track_error(self.ref_q, k, self.sim.state().q, self.err_sq, self.err_max)
         self.host.release(k, t)
@@ -195,14 +194,15 @@ class Emulation:
         # Deliver what completes up to t (default: now) and wake the nodes that got frames.
         # Called without t by env.run as the medium's event (medium.next_ns is due): once per
         # frame, so the clock is read here rather than in a wrapper.
-        self.medium.advance(self.env._now if t is None else t)
+        self._advance(self.env._now if t is None else t)
         ready = self._ready
         if ready:
-            buses = ready[:]
-            ready.clear()
             node_of = self._node_of
-            for bus in buses:
+            # no copy of the list: a poll delivers nothing (only advance does), and a bus
+            # appended during the loop would still be polled before the clear
+            for bus in ready:
                 node_of[bus].poll()
+            ready.clear()
 
     # --- observers ----------------------------------------------------------------------
 
