@@ -38,25 +38,33 @@ _HEX = np.frombuffer(b"0123456789ABCDEF", dtype=np.uint8)
 _PAIRS = np.frombuffer(b"".join(b"%02d" % i for i in range(100)), dtype=np.uint8).copy()
 
 
+# Positions in the output and in the arrays are unsigned (np.uint64) in these kernels: Numba
+# tests a signed index for wraparound at every access, which made the byte copies and digit
+# writes cost two to three times as much.
+_U1 = np.uint64(1)
+_U2 = np.uint64(2)
+
+
 @njit
 def _uint(out, p, v):
     # the decimal digits of v >= 0 at out[p:], two at a time from the right
     n = 1
     while n < 19 and v >= _POW10[n]:
         n += 1
-    q = p + n
+    q = p + np.uint64(n)
     i = q
     while v >= 100:
-        k = (v % 100) * 2
+        k = np.uint64((v % 100) * 2)
         v //= 100
-        i -= 2
+        i -= _U2
         out[i] = _PAIRS[k]
-        out[i + 1] = _PAIRS[k + 1]
+        out[i + _U1] = _PAIRS[k + _U1]
     if v >= 10:
-        out[i - 2] = _PAIRS[2 * v]
-        out[i - 1] = _PAIRS[2 * v + 1]
+        k = np.uint64(2 * v)
+        out[i - _U2] = _PAIRS[k]
+        out[i - _U1] = _PAIRS[k + _U1]
     else:
-        out[i - 1] = 48 + v
+        out[i - _U1] = 48 + v
     return q
 
 
@@ -65,16 +73,16 @@ def _us3(out, p, v):
     # f"{v / 1000:.3f}" for |v| < SAFE_US3
     if v < 0:
         out[p] = 45  # '-'
-        p += 1
+        p += _U1
         v = -v
     p = _uint(out, p, v // 1000)
     f = v % 1000
-    k = (f % 100) * 2
+    k = np.uint64((f % 100) * 2)
     out[p] = 46  # '.'
-    out[p + 1] = 48 + f // 100
-    out[p + 2] = _PAIRS[k]
-    out[p + 3] = _PAIRS[k + 1]
-    return p + 4
+    out[p + _U1] = 48 + f // 100
+    out[p + _U2] = _PAIRS[k]
+    out[p + np.uint64(3)] = _PAIRS[k + _U1]
+    return p + np.uint64(4)
 
 
 @njit
@@ -83,19 +91,24 @@ def _sec6(out, p, v):
     p = _uint(out, p, v // 1000000)
     f = v % 1000000
     out[p] = 46
-    for i in range(3):
-        k = (f % 100) * 2
+    q = p + np.uint64(7)
+    i = q
+    for _ in range(3):
+        k = np.uint64((f % 100) * 2)
         f //= 100
-        out[p + 5 - 2 * i] = _PAIRS[k]
-        out[p + 6 - 2 * i] = _PAIRS[k + 1]
-    return p + 7
+        i -= _U2
+        out[i] = _PAIRS[k]
+        out[i + _U1] = _PAIRS[k + _U1]
+    return q
 
 
 @njit
 def _copy(out, p, src, lo, hi):
-    for i in range(lo, hi):
-        out[p] = src[i]
-        p += 1
+    # src[lo:hi] to out[p:]
+    while lo < hi:
+        out[p] = src[lo]
+        p += _U1
+        lo += _U1
     return p
 
 
@@ -108,51 +121,56 @@ def _render(vals, lit_skip, prog, tstart, nfields, consts, lits, loff, data, out
     literal text ``k`` followed by ``lit_skip`` ignored values. A template's program is steps
     of four: constant bytes ``consts[lo:hi]``, then operation ``op`` on field ``arg``.
     """
-    p = 0
-    r = 0
-    n = vals.shape[0]
+    p = np.uint64(0)
+    r = np.uint64(0)
+    n = np.uint64(vals.shape[0])
+    skip = np.uint64(lit_skip)
     while r < n:
         t = vals[r]
-        r += 1
+        r += _U1
         if t < 0:
-            k = -1 - t
-            p = _copy(out, p, lits, loff[k], loff[k + 1])
-            r += lit_skip
+            k = np.uint64(-1 - t)
+            p = _copy(out, p, lits, np.uint64(loff[k]), np.uint64(loff[k + _U1]))
+            r += skip
             continue
-        j = tstart[t]
+        j = np.uint64(tstart[t])
         while True:
-            p = _copy(out, p, consts, prog[j], prog[j + 1])
-            op = prog[j + 2]
+            p = _copy(out, p, consts, np.uint64(prog[j]), np.uint64(prog[j + _U1]))
+            op = prog[j + _U2]
             if op == OP_END:
                 break
-            v = vals[r + prog[j + 3]]
+            f = r + np.uint64(prog[j + np.uint64(3)])  # the field's place in vals
+            v = vals[f]
             if op == OP_INT:
                 if v < 0:
                     if v == _INT64_MIN:
                         return -1
                     out[p] = 45  # '-'
-                    p += 1
+                    p += _U1
                     v = -v
                 p = _uint(out, p, v)
             elif op == OP_US3 or op == OP_DUR:
                 if op == OP_DUR:
                     if v <= -SAFE_US3 or v >= SAFE_US3:
                         return -1
-                    v = vals[r + prog[j + 3] + 1] - v
+                    v = vals[f + _U1] - v
                 if v <= -SAFE_US3 or v >= SAFE_US3:
                     return -1
                 p = _us3(out, p, v)
             elif op == OP_SEC6:
                 p = _sec6(out, p, v)
             else:  # OP_HEX
-                for i in range(v, vals[r + prog[j + 3] + 1]):
+                i = np.uint64(v)
+                end = np.uint64(vals[f + _U1])
+                while i < end:
                     c = data[i]
                     out[p] = _HEX[c >> 4]
-                    out[p + 1] = _HEX[c & 15]
-                    p += 2
-            j += 4
-        r += nfields[t]
-    return p
+                    out[p + _U1] = _HEX[c & 15]
+                    p += _U2
+                    i += _U1
+            j += np.uint64(4)
+        r += np.uint64(nfields[t])
+    return np.int64(p)
 
 
 _EMPTY_U8 = np.frombuffer(b"", dtype=np.uint8)  # read-only, as every input array
