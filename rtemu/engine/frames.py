@@ -7,6 +7,7 @@ short (4 or 8 bits): a receiver recovers the full cycle number as the one neares
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 import can
@@ -141,11 +142,12 @@ class Codec:
     def encoder_msgs(self, cycle: int, counts) -> list[can.Message]:
         """The encoder frames of cycle k from the six encoder counts (list of ints, or an int64
         array)."""
-        if hasattr(counts, "tolist"):
-            counts = counts.tolist()
+        # index -1 (the signal of a joint this run does not have) reads the appended 0
+        counts = [*(counts.tolist() if hasattr(counts, "tolist") else counts), 0]
+        get = counts.__getitem__
         out = []
         for enc, modulus, index in self._enc_fns:
-            out.append(enc(cycle % modulus, *[counts[i] if i >= 0 else 0 for i in index]))
+            out.append(enc(cycle % modulus, *map(get, index)))
         return out
 
     def sync_msg(self, cycle: int) -> can.Message:
@@ -162,6 +164,17 @@ class Codec:
                                          "cycle": cycle % self.modulus[name]})
         enc, modulus = entry
         return enc(q_ref, ff, cycle % modulus)
+
+    def setpoint_encoder(self, joint: int) -> tuple[Callable[..., can.Message], int]:
+        """``(encode, modulus)`` for the setpoints of active joint ``joint``: ``encode(q_ref, ff,
+        cycle % modulus)`` is :meth:`setpoint_msg` without its look-ups (a node's per-cycle
+        path)."""
+        return self._sp[joint]
+
+    def voltage_encoder(self, joint: int) -> tuple[Callable[..., can.Message], int]:
+        """``(encode, modulus)`` for the voltage commands of active joint ``joint``:
+        ``encode(volts, cycle % modulus)`` is :meth:`voltage_msg` without its look-ups."""
+        return self._volt[joint]
 
     def voltage_msg(self, cycle: int, joint: int, volts: float) -> can.Message:
         """Voltage command of ``joint`` for cycle k."""

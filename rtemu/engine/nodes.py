@@ -192,6 +192,7 @@ class ControllerNode:
         self._rx[codec.frame_id("SYNC")] = (_SYNC, codec.decoder("SYNC", ["cycle"]),
                                             codec.modulus["SYNC"], None)
         self._tasks = [f"j{j}" for j in joints]
+        self._volt_enc = [codec.voltage_encoder(j) for j in joints]  # per row
         # a board's last joint job also carries its status and heartbeat frames (-1: none)
         self._status_row = n - 1 if board else -1
         self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
@@ -340,7 +341,8 @@ class ControllerNode:
         if work.switched[i]:
             self.guard_log.append((job.cycle, job.joint, bool(work.active[i])))
         send = self.bus.send
-        send(self.codec.voltage_msg(job.cycle, job.joint, float(work.u[i])))
+        enc, modulus = self._volt_enc[i]
+        send(enc(work.u.item(i), job.cycle % modulus))  # item(): a Python float, as float() gives
         if i == self._status_row:
             if job.cycle % STATUS_EVERY == 0:
                 n = work.updates
@@ -378,6 +380,10 @@ class HostNode(ControllerNode):
         self.host_extra_ns = host_extra_ns
         self.setpoints_extra_ns = setpoints_extra_ns
         self.all_joints = tuple(all_joints)
+        # per column of host_job's result: (joint, None) for a joint of this node, else
+        # (joint, (encode, modulus)) of its setpoint frame
+        self._sp_out = [(j, None if j in self.row else codec.setpoint_encoder(j))
+                        for j in self.all_joints]
 
     def release(self, cycle: int, t_ns: int) -> None:
         """The host's timer at t_k: SYNC out, then the setpoint job."""
@@ -401,14 +407,15 @@ class HostNode(ControllerNode):
         return ops
 
     def _host_done(self, job: Job) -> None:
-        send, setpoint_msg, row = self.bus.send, self.codec.setpoint_msg, self.row
+        send = self.bus.send
         for k, q_ref in job.data:
             # tolist(): Python floats, the values float(q) gives, without a numpy scalar each
-            for joint, q in zip(self.all_joints, q_ref.tolist(), strict=True):
-                if joint in row:
+            for (joint, out), q in zip(self._sp_out, q_ref.tolist(), strict=True):
+                if out is None:
                     self.local_setpoint(joint, k, q, 0.0)
                 else:
-                    send(setpoint_msg(k, joint, q, 0.0))
+                    enc, modulus = out
+                    send(enc(q, 0.0, k % modulus))
 
     def take(self, msg) -> None:
         """Host frames: the encoders of its own joints; the boards' status frames are taken off
