@@ -219,10 +219,8 @@ class Emulation:
         if self.medium.now_ns != job.finish_ns or self._ready:
             self._advance_bus(job.finish_ns)
         if self.rundir is not None:
-            self.rundir.job(node, job.task, job.cycle, job.joint, job.release_ns, job.start_ns,
-                            job.finish_ns, job.ops, job.cost_ns)
-            self.rundir.trace.job_span(node, job.task, job.start_ns, job.finish_ns, job.cycle,
-                                       job.release_ns, job.ops)
+            self.rundir.job_done(node, job.task, job.cycle, job.joint, job.release_ns,
+                                 job.start_ns, job.finish_ns, job.ops, job.cost_ns)
 
     def _on_miss(self, miss: Miss) -> None:
         if miss.lateness_ns is not None and (self.worst_lateness is None
