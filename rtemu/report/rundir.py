@@ -100,6 +100,16 @@ def _job_rows(sinks: tuple, cycle: int, release_ns: int, start_ns: int, finish_n
             records.drain()
 
 
+class _Named:
+    """A frame named outright: :meth:`TraceWriter.frame_span` through ``frame_tap``, its
+    name where a message has its identifier."""
+
+    __slots__ = ("arbitration_id",)
+
+    def __init__(self, name: str) -> None:
+        self.arbitration_id = name
+
+
 class TraceWriter:
     """Chrome trace event format (JSON array form), one track per processor and one for the bus.
 
@@ -122,10 +132,11 @@ class TraceWriter:
         self._records = _Records(self._f)
         self._values = self._records.values  # the hot paths append to it directly
         self._heads: dict[tuple[str, str], str] = {}
-        # template numbers by name (frame_span) or identifier (frame_tap), sender and dropped;
-        # job sinks by track then task: nested dicts, cheaper per call than a tuple key
+        # frame template numbers by name, sender and dropped (each registered once), and as
+        # frame_tap finds them, by identifier (or name); job sinks by track then task: nested
+        # dicts, cheaper per call than a tuple key
         self._frames: dict[str, dict[str, dict[bool, int]]] = {}
-        self._tap_ids: dict[int, dict[str, dict[bool, int]]] = {}
+        self._tap_ids: dict[int | str, dict[str, dict[bool, int]]] = {}
         self._jobs: dict[str, dict[str, tuple]] = {}
         self._bus_names: dict[int, str] = {}
 
@@ -172,34 +183,17 @@ class TraceWriter:
                    attempts: int, dropped: bool) -> None:
         """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
         ``queued_ns``, ``attempts`` and ``dropped`` (integers but ``sender``)."""
-        try:
-            t = self._frames[name][sender][dropped]
-        except KeyError:
-            t = self._frame_template(name, sender, dropped)
-        self._frame(t, start_ns, end_ns, queued_ns, attempts)
+        self.frame_tap(_Named(name), sender, queued_ns, start_ns, end_ns, attempts, dropped)
 
     def frame_tap(self, msg: Any, sender: str, queued_ns: int, start_ns: int, end_ns: int,
                   attempts: int, dropped: bool) -> None:
         """:meth:`frame_span` as a medium tap (:meth:`rtemu.bus.Medium.add_tap`): the span's
         name is the message name of ``msg.arbitration_id`` in :attr:`bus_names` (``?``)."""
-        # the hot path: the template by identifier, named once
+        # the hot path: the template by identifier (named once), one packed record
         try:
             t = self._tap_ids[msg.arbitration_id][sender][dropped]
         except KeyError:
             t = self._tap_template(msg.arbitration_id, sender, dropped)
-        self._frame(t, start_ns, end_ns, queued_ns, attempts)
-
-    def _tap_template(self, ident: int, sender: str, dropped: bool) -> int:
-        name = self._bus_names.get(ident, "?")
-        try:
-            t = self._frames[name][sender][dropped]
-        except KeyError:
-            t = self._frame_template(name, sender, dropped)
-        self._tap_ids.setdefault(ident, {}).setdefault(sender, {})[dropped] = t
-        return t
-
-    def _frame(self, t: int, start_ns: int, end_ns: int, queued_ns: int, attempts: int) -> None:
-        # one packed record per frame, formatting comes later
         values = self._values
         try:
             values += _PACK5(t, start_ns, end_ns, queued_ns, attempts)
@@ -207,6 +201,16 @@ class TraceWriter:
             return self._records.python(t, [start_ns, end_ns, queued_ns, attempts])
         if len(values) >= _BUFFER_BYTES:
             self._records.drain()
+
+    def _tap_template(self, key: int | str, sender: str, dropped: bool) -> int:
+        # key: an identifier, or the name itself (frame_span's; no identifier is a str)
+        name = key if isinstance(key, str) else self._bus_names.get(key, "?")
+        try:
+            t = self._frames[name][sender][dropped]
+        except KeyError:
+            t = self._frame_template(name, sender, dropped)
+        self._tap_ids.setdefault(key, {}).setdefault(sender, {})[dropped] = t
+        return t
 
     def _job_sink(self, track: str, task: str) -> tuple:
         # a job's template here, over the row _job_rows packs (cost_ns, its last field, unused)
