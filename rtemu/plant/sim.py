@@ -252,7 +252,21 @@ class PlantSim:
         ``t_ns`` must not precede the plant time nor an input queued before; the step is split
         there when the plant is next advanced. Voltages of locked joints are ignored.
         """
-        # fast path first: this runs several times per emulated cycle
+        # several times per emulated cycle: plain ints, in range and in order pass one test
+        if not (type(joint) is int and 1 <= joint <= N_JOINTS and type(t_ns) is int
+                and t_ns >= self._last_t
+                and -self._dac_range <= (v := float(volts)) <= self._dac_range):
+            joint, v, t_ns = self._checked_input(joint, volts, t_ns)
+        self._last_t = t_ns
+        pend_i = self._pend_i
+        pend_i.append(t_ns)
+        pend_i.append(joint - 1)
+        self._pend_v.append(v)
+        self._volts[joint - 1] = v
+
+    def _checked_input(self, joint, volts, t_ns) -> tuple[int, float, int]:
+        # set_voltage's arguments validated one by one (the error names the first bad one);
+        # numpy integers become ints
         if type(joint) is not int and not (isinstance(joint, np.integer)
                                            and not isinstance(joint, bool)):
             raise InputError(f"joint must be a joint number 1..6, got {joint!r}")
@@ -268,11 +282,7 @@ class PlantSim:
         if t_ns < self._last_t:
             raise InputError(f"t_ns must be >= {self._last_t} (plant time or the last queued "
                              f"input), got {t_ns!r}")
-        self._last_t = int(t_ns)
-        self._pend_i.append(self._last_t)
-        self._pend_i.append(int(joint) - 1)
-        self._pend_v.append(v)
-        self._volts[joint - 1] = v
+        return int(joint), v, int(t_ns)
 
     def advance(self, t_ns: int) -> None:
         """Integrate up to ``t_ns`` (one compiled call), applying the queued inputs on the way."""
