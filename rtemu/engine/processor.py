@@ -8,7 +8,7 @@ jobs in the fixed order it wants them to run.
 
 from __future__ import annotations
 
-from collections import deque
+from collections import defaultdict, deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -122,9 +122,11 @@ class Processor:
         self.period_ns = int(period_ns)
         self.queue: deque[Job] = deque()
         self.busy = False
-        self.stats: dict[str, TaskStats] = {}
+        # a task's entry appears with its first finished job (no test for it per job)
+        self.stats: dict[str, TaskStats] = defaultdict(TaskStats)
         # busy ns per sampling window, as a list: a numpy scalar += costs ~5x a list's
         self._busy = [0] * (max(int(n_cycles), 1) + 1)
+        self._windows = len(self._busy)
         self._on_job = on_job
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
         # the cost model runs once per distinct count, not once per job.
@@ -170,9 +172,7 @@ class Processor:
         job = self._running
         start, finish, release, cost = job.start_ns, job.finish_ns, job.release_ns, job.cost_ns
         response = finish - release
-        stats = self.stats.get(job.task)
-        if stats is None:
-            stats = self.stats[job.task] = TaskStats()
+        stats = self.stats[job.task]
         stats.jobs += 1
         stats.total_response_ns += response
         if response > stats.worst_response_ns:
@@ -180,8 +180,8 @@ class Processor:
         if cost > stats.worst_cost_ns:
             stats.worst_cost_ns = cost
         k = start // self.period_ns
-        if finish <= (k + 1) * self.period_ns and k < len(self._busy):
-            self._busy[k] += finish - start  # _account_busy's usual case: one window
+        if finish // self.period_ns == k and k < self._windows:
+            self._busy[k] += cost  # _account_busy's usual case: within one window
         else:
             self._account_busy(start, finish)
         job.missed = missed = self.monitor.check_job(self.node, job)
