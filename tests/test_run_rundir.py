@@ -80,3 +80,20 @@ def test_trace_frame_tap_writes_what_frame_span_writes(tmp_path) -> None:
     got, expected = (tmp_path / "tap.json").read_bytes(), (tmp_path / "span.json").read_bytes()
     assert got == expected and b'"name":"?"' in got
     json.loads(got)
+
+
+def test_trace_frame_tap_names_follow_a_new_bus_names(tmp_path) -> None:
+    # frame_tap keeps each identifier's template once named; assigning bus_names renames
+    import can
+
+    trace = TraceWriter(tmp_path / "t.json", ["host", "bus"])
+    msg = can.Message(arbitration_id=0x10, is_extended_id=False)
+    trace.frame_tap(msg, "host", 0, 0, 1000, 1, False)
+    trace.bus_names = {0x10: "SYNC"}
+    trace.frame_tap(msg, "host", 0, 1000, 2000, 1, False)
+    trace.frame_span("SYNC", "host", 2000, 3000, 0, 1, False)
+    trace.bus_names = {0x10: "RENAMED"}
+    trace.frame_tap(msg, "host", 0, 3000, 4000, 1, False)
+    trace.close()
+    names = [e["name"] for e in json.loads((tmp_path / "t.json").read_text()) if e["ph"] == "X"]
+    assert names == ["?", "SYNC", "SYNC", "RENAMED"]

@@ -101,13 +101,13 @@ def _job_rows(sinks: tuple, cycle: int, release_ns: int, start_ns: int, finish_n
 
 
 class _Named:
-    """A frame named outright: :meth:`TraceWriter.frame_span` through ``frame_tap``, its
-    name where a message has its identifier."""
+    """A frame named outright: :meth:`TraceWriter.frame_span` through ``frame_tap``, the name
+    (in a 1-tuple, which no identifier is) where a message has its identifier."""
 
     __slots__ = ("arbitration_id",)
 
     def __init__(self, name: str) -> None:
-        self.arbitration_id = name
+        self.arbitration_id = (name,)
 
 
 class TraceWriter:
@@ -133,10 +133,10 @@ class TraceWriter:
         self._values = self._records.values  # the hot paths append to it directly
         self._heads: dict[tuple[str, str], str] = {}
         # frame template numbers by name, sender and dropped (each registered once), and as
-        # frame_tap finds them, by identifier (or name); job sinks by track then task: nested
-        # dicts, cheaper per call than a tuple key
+        # frame_tap finds them, by identifier (or frame_span's name); job sinks by track then
+        # task: nested dicts, cheaper per call than a tuple key
         self._frames: dict[str, dict[str, dict[bool, int]]] = {}
-        self._tap_ids: dict[int | str, dict[str, dict[bool, int]]] = {}
+        self._tap_ids: dict[int | tuple, dict[str, dict[bool, int]]] = {}
         self._jobs: dict[str, dict[str, tuple]] = {}
         self._bus_names: dict[int, str] = {}
 
@@ -202,9 +202,9 @@ class TraceWriter:
         if len(values) >= _BUFFER_BYTES:
             self._records.drain()
 
-    def _tap_template(self, key: int | str, sender: str, dropped: bool) -> int:
-        # key: an identifier, or the name itself (frame_span's; no identifier is a str)
-        name = key if isinstance(key, str) else self._bus_names.get(key, "?")
+    def _tap_template(self, key: int | tuple, sender: str, dropped: bool) -> int:
+        # key: an identifier, or frame_span's name in a 1-tuple
+        name = key[0] if type(key) is tuple else self._bus_names.get(key, "?")
         try:
             t = self._frames[name][sender][dropped]
         except KeyError:
