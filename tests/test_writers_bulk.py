@@ -269,8 +269,7 @@ def test_interrupted_writers_leave_valid_files(tmp_path):
         log(SimpleNamespace(msg=can.Message(arbitration_id=0x10, is_extended_id=False,
                                             data=[k % 256], timestamp=(t + 65_000) / 1e9),
                             dropped=False))
-        rundir.job("dsp1", "j1", k, 1, t, t + 70_000, t + 90_000, (10, 20, 1), 20_000)
-        rundir.trace.job_span("dsp1", "j1", t + 70_000, t + 90_000, k, t, (10, 20, 1))
+        rundir.job_done("dsp1", "j1", k, 1, t, t + 70_000, t + 90_000, (10, 20, 1), 20_000)
         if k == 99:
             rundir.flush()
             # on disk now: a JSON array prefix of whole events, whole rows
