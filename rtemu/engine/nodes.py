@@ -61,9 +61,10 @@ class PlantNode:
         self.dropped_late = 0
         #: Observers of every voltage frame received: fn(t_ns, joint, cycle, volts, applied).
         self.observers: list[Callable[[int, int, int, float, bool], None]] = []
-        # per voltage identifier: (joint, tuple decoder of (cycle, dac), counter modulus)
+        # per voltage identifier: (joint, tuple decoder of (cycle, dac), counter modulus, half
+        # of it)
         self._rx = {ident: (j, codec.decoder(f"VOLT_J{j}", ["cycle", "dac"]),
-                            codec.modulus[f"VOLT_J{j}"])
+                            codec.modulus[f"VOLT_J{j}"], codec.modulus[f"VOLT_J{j}"] // 2)
                     for j, ident in codec.volt_id.items()}
 
     def sample(self, cycle: int, t_ns: int) -> None:
@@ -80,17 +81,16 @@ class PlantNode:
         """Apply (or, under ``hold``, drop when late) every voltage frame that arrived."""
         recv = self.bus.recv
         rx = self._rx
-        while (msg := recv(timeout=0)) is not None:
+        while (msg := recv(0)) is not None:
             entry = None if msg.is_extended_id else rx.get(msg.arbitration_id)
             values = entry[1](msg.data) if entry is not None else None
             if values is None:  # not a voltage frame of this run, or a short payload
                 self._take_other(msg)
                 continue
-            joint, _, modulus = entry
+            joint, _, modulus, half = entry
             counter, volts = values
             # nearest_cycle inlined (every voltage frame)
             ref = self.cycle
-            half = modulus // 2
             self._apply(joint, ref + ((counter - ref + half) % modulus) - half, float(volts),
                         round(msg.timestamp * 1e9))
 
@@ -174,7 +174,8 @@ class ControllerNode:
         self._batch: set[int] = set()  # rows already computed by the running batch
         self._enc_sigs = [(i, f"enc_{j}") for i, j in enumerate(joints)]
         # the frames this node takes every cycle, per identifier: (kind, tuple decoder, counter
-        # modulus, rows). Encoder frames decode (cycle, counts of this node's joints in them).
+        # modulus, half of it, rows). Encoder frames decode (cycle, counts of this node's joints
+        # in them).
         self._rx: dict[int, tuple] = {}
         groups: dict[str, list[int]] = {}
         for i, j in enumerate(joints):
@@ -183,14 +184,15 @@ class ControllerNode:
             sigs = ["cycle", *[f"enc_{joints[i]}" for i in rows]]
             # rows as (row, index of its count in the decoded tuple)
             self._rx[codec.frame_id(name)] = (_ENC, codec.decoder(name, sigs),
-                                              codec.modulus[name],
+                                              codec.modulus[name], codec.modulus[name] // 2,
                                               tuple((i, n) for n, i in enumerate(rows, 1)))
         for i, j in enumerate(joints):
             name = f"SP_J{j}"
             self._rx[codec.frame_id(name)] = (_SP, codec.decoder(name, ["cycle", "q_ref", "ff"]),
-                                              codec.modulus[name], i)
+                                              codec.modulus[name], codec.modulus[name] // 2, i)
         self._rx[codec.frame_id("SYNC")] = (_SYNC, codec.decoder("SYNC", ["cycle"]),
-                                            codec.modulus["SYNC"], None)
+                                            codec.modulus["SYNC"], codec.modulus["SYNC"] // 2,
+                                            None)
         self._tasks = [f"j{j}" for j in joints]
         self._volt_enc = [codec.voltage_encoder(j) for j in joints]  # per row
         # a board's last joint job also carries its status and heartbeat frames (-1: none)
@@ -209,10 +211,9 @@ class ControllerNode:
             if values is None:  # another frame (status, a joint not ours) or a short payload
                 self.take(msg)
                 continue
-            kind, _, modulus, rows = entry
+            kind, _, modulus, half, rows = entry
             # nearest_cycle inlined (every frame)
             ref = self.cycle
-            half = modulus // 2
             cycle = ref + ((values[0] - ref + half) % modulus) - half
             if kind == _ENC:
                 if cycle > ref:
