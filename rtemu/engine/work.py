@@ -10,6 +10,8 @@ counted, per joint.
 
 from __future__ import annotations
 
+from functools import partial
+
 import numpy as np
 
 from firmware_model.ops import N_OP_KINDS, OP_ADD, OP_CMP, OP_MUL, OpCount
@@ -92,16 +94,20 @@ def _end_job(i, row, consts, layouts, hist, u, ops):
 
 
 @njit
-def _joint_jobs_pd(lo, hi, rows, consts, layouts, theta, P, hist, ops_out):
-    """Jobs of rows ``lo .. hi-1`` under the PD law (inputs and outputs in ``rows``)."""
+def _joint_jobs_pd(rows, consts, layouts, theta, P, hist, ops_out, lo, hi):
+    """Jobs of rows ``lo .. hi-1`` under the PD law (inputs and outputs in ``rows``).
+
+    The node's arrays come first and the rows last, so that :class:`JointWork` binds the
+    arrays once (``functools.partial``) and a job calls the kernel with ``(lo, hi)`` only.
+    """
     for i in range(lo, hi):
         u, _, _ = _begin_job(i, rows[i], consts, layouts, theta, P, hist, ops_out[i])
         _end_job(i, rows[i], consts, layouts, hist, u, ops_out[i])
 
 
 @njit
-def _joint_jobs_stpp(lo, hi, rows, consts, layouts, theta, P, hist, st_layout, st_params,
-                     st_state, ops_out):
+def _joint_jobs_stpp(rows, consts, layouts, theta, P, hist, st_layout, st_params, st_state,
+                     ops_out, lo, hi):
     """Jobs of rows ``lo .. hi-1`` under self-tuning pole placement guarded by PD.
 
     A separate kernel from the PD one so that PD scenarios never compile the STPP design.
@@ -141,6 +147,13 @@ class JointWork:
         Add the host's feed-forward voltage.
     theta0 : list of ndarray, optional
         Initial RLS parameters per row (default zeros).
+
+    Attributes
+    ----------
+    run : callable
+        ``run(lo, hi)`` runs the jobs of rows ``lo .. hi-1`` on the inputs in ``counts``,
+        ``r``, ``u_ff``: the law's compiled kernel with this object's arrays bound (a
+        ``functools.partial``, so a job's call goes straight to the kernel).
     """
 
     def __init__(self, structures, forgetting, p0, rad_per_count, *, period_ns: int, drive,
@@ -188,20 +201,18 @@ class JointWork:
             self.st_params = np.zeros((n, 1))
             self.st_state = np.zeros((n, 1))
         self.ops = np.zeros((n, N_OP_KINDS), dtype=np.int64)
+        if self.law == LAW_STPP:
+            self.run = partial(_joint_jobs_stpp, self.rows, self.consts, self.layouts,
+                               self.theta, self.P, self.hist, self.st_layout, self.st_params,
+                               self.st_state, self.ops)
+        else:
+            self.run = partial(_joint_jobs_pd, self.rows, self.consts, self.layouts, self.theta,
+                               self.P, self.hist, self.ops)
 
     @property
     def updates(self) -> np.ndarray:
         """RLS updates (jobs) done per row, int64 (a copy)."""
         return self.rows[:, C_UPDATES].astype(np.int64)
-
-    def run(self, lo: int, hi: int) -> None:
-        """Run the jobs of rows ``lo .. hi-1`` on the inputs in ``counts``, ``r``, ``u_ff``."""
-        if self.law == LAW_STPP:
-            _joint_jobs_stpp(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
-                             self.hist, self.st_layout, self.st_params, self.st_state, self.ops)
-        else:
-            _joint_jobs_pd(lo, hi, self.rows, self.consts, self.layouts, self.theta, self.P,
-                           self.hist, self.ops)
 
 
 def _pad(rows: list[np.ndarray]) -> np.ndarray:
