@@ -159,7 +159,6 @@ class ControllerNode:
         self.deadline_ns = deadline_ns
         self.skip_next = policy == "skip-next"
         self.job_extra_ns = job_extra_ns
-        self.status_extra_ns = status_extra_ns
         self.monitor = monitor
         self.board = board
         n = len(joints)
@@ -195,8 +194,13 @@ class ControllerNode:
                                             None)
         self._tasks = [f"j{j}" for j in joints]
         self._volt_enc = [codec.voltage_encoder(j) for j in joints]  # per row
-        # a board's last joint job also carries its status and heartbeat frames (-1: none)
+        # a board's last joint job also carries its status and heartbeat frames (-1: none):
+        # their handling time by cycle % HEARTBEAT_EVERY (a multiple of STATUS_EVERY, so every
+        # heartbeat cycle is a status cycle)
         self._status_row = n - 1 if board else -1
+        self._status_extra = [status_extra_ns * ((c % STATUS_EVERY == 0)
+                                                 + (c % HEARTBEAT_EVERY == 0))
+                              for c in range(HEARTBEAT_EVERY)]
         self.guard_log: list[tuple[int, int, bool]] = []  # (cycle, joint, adaptive now)
 
     # --- inputs -------------------------------------------------------------------------
@@ -287,10 +291,7 @@ class ControllerNode:
         t_k = cycle * self.period_ns
         extra = self.job_extra_ns
         if i == self._status_row:
-            if cycle % STATUS_EVERY == 0:
-                extra += self.status_extra_ns
-            if cycle % HEARTBEAT_EVERY == 0:
-                extra += self.status_extra_ns
+            extra += self._status_extra[cycle % HEARTBEAT_EVERY]
         self.processor.submit(Job(  # positional: this runs for every job
             cycle, self._tasks[i], joint, t_k, now, t_k + self.deadline_ns, self._work,
             self._finish, extra, (self.enc_counts[i], sp[0], sp[1]),
@@ -344,16 +345,15 @@ class ControllerNode:
         send = self.bus.send
         enc, modulus = self._volt_enc[i]
         send(enc(work.u.item(i), job.cycle % modulus))  # item(): a Python float, as float() gives
-        if i == self._status_row:
-            if job.cycle % STATUS_EVERY == 0:
-                n = work.updates
-                loss = [float(np.sqrt(work.loss[r] / max(n[r], 1))) for r in range(work.n)]
-                guard = [bool(a) for a in work.active]
-                send(self.codec.status_msg(
-                    self.board, job.cycle, overrun=[*self.overrun, False][:2],
-                    guard=[*guard, False][:2], misses=self.misses, loss=[*loss, 0.0][:2]))
-                self.overrun = [False] * len(self.joints)
-            if job.cycle % HEARTBEAT_EVERY == 0:
+        if i == self._status_row and job.cycle % STATUS_EVERY == 0:
+            n = work.updates
+            loss = [float(np.sqrt(work.loss[r] / max(n[r], 1))) for r in range(work.n)]
+            guard = [bool(a) for a in work.active]
+            send(self.codec.status_msg(
+                self.board, job.cycle, overrun=[*self.overrun, False][:2],
+                guard=[*guard, False][:2], misses=self.misses, loss=[*loss, 0.0][:2]))
+            self.overrun = [False] * len(self.joints)
+            if job.cycle % HEARTBEAT_EVERY == 0:  # a status cycle too (see _status_extra)
                 send(self.codec.heartbeat_msg(f"DSP{self.board}"))
 
 
