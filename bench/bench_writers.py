@@ -239,7 +239,7 @@ def main() -> None:
     print("|---|---|---|---|")
     for label, u in [("all", us), *each.items()]:
         print(f"| {label} | {u['naive']:.1f} | {u['new']:.1f} | {u['naive'] / u['new']:.2f}x |")
-    print("\nThe replay loop itself is subtracted; each file alone includes its share of the "
+    print("\nThe replay loop itself is subtracted; each kind alone includes its share of the "
           "flushes every 100 cycles.")
     if args.engine:
         e = _engine(args.engine_duration, args.engine)
