@@ -7,8 +7,8 @@ every tie, so the order of events, and hence a whole run, is deterministic.
 
 from __future__ import annotations
 
-import heapq
 from collections.abc import Callable
+from heapq import heappop, heappush
 from itertools import count
 
 from rtemu.errors import InputError
@@ -47,14 +47,14 @@ class Environment:
     events at ``now`` or later.
     """
 
-    __slots__ = ("_now", "_queue", "_seq")
+    __slots__ = ("_next_seq", "_now", "_queue")
 
     def __init__(self, initial_ns: int = 0) -> None:
         if isinstance(initial_ns, bool) or not isinstance(initial_ns, int):
             raise InputError(f"initial_ns must be an int number of ns, got {initial_ns!r}")
         self._now = initial_ns
         self._queue: list[tuple[int, int, int, Callback]] = []
-        self._seq = count()
+        self._next_seq = count().__next__  # the tie-breaking sequence number of each event
 
     @property
     def now(self) -> int:
@@ -67,7 +67,7 @@ class Environment:
             raise InputError(
                 f"cannot schedule an event in the past: time_ns={time_ns} < now={self._now}"
             )
-        heapq.heappush(self._queue, (time_ns, priority, next(self._seq), callback))
+        heappush(self._queue, (time_ns, priority, self._next_seq(), callback))
 
     def peek(self) -> int | None:
         """Time of the next event, or None when the queue is empty."""
@@ -76,7 +76,7 @@ class Environment:
     def step(self) -> None:
         """Advance to the next event and run it; raise :class:`EmptySchedule` when none is left."""
         try:
-            time_ns, _, _, callback = heapq.heappop(self._queue)
+            time_ns, _, _, callback = heappop(self._queue)
         except IndexError:
             raise EmptySchedule() from None
         self._now = time_ns
@@ -98,7 +98,7 @@ class Environment:
         if until is not None and until < self._now:
             raise InputError(f"until={until} lies before now={self._now}")
         queue = self._queue
-        pop = heapq.heappop
+        pop = heappop
         limit = NEVER if until is None else until
         if source is None:
             # Inlined step(): this loop runs once per event, tens of thousands of times a run.
