@@ -13,6 +13,7 @@ the joint's voltage frame; the plant applies it from its arrival, as the overrun
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
@@ -52,6 +53,9 @@ class PlantNode:
     def __init__(self, bus, sim, codec: Codec, *, period_ns: int, deadline_ns: int,
                  policy: str) -> None:
         self.bus = bus
+        # bus.recv(0) as a callable of no arguments: a poll reads frames with
+        # iter(self._recv_now, None), the interpreter's loop stays out of each recv call
+        self._recv_now = partial(bus.recv, 0)
         self.sim = sim
         self.codec = codec
         self.period_ns = period_ns
@@ -79,9 +83,8 @@ class PlantNode:
 
     def poll(self) -> None:
         """Apply (or, under ``hold``, drop when late) every voltage frame that arrived."""
-        recv = self.bus.recv
         rx = self._rx
-        while (msg := recv(0)) is not None:
+        for msg in iter(self._recv_now, None):
             entry = None if msg.is_extended_id else rx.get(msg.arbitration_id)
             values = entry[1](msg.data) if entry is not None else None
             if values is None:  # not a voltage frame of this run, or a short payload
@@ -150,6 +153,7 @@ class ControllerNode:
                  job_extra_ns: int, status_extra_ns: int, monitor, board: int) -> None:
         self.name = name
         self.bus = bus
+        self._recv_now = partial(bus.recv, 0)  # as in PlantNode
         self.processor = processor
         self.codec = codec
         self.joints = joints
@@ -207,9 +211,8 @@ class ControllerNode:
 
     def poll(self) -> None:
         """Take in the frames that arrived; release the joint jobs whose inputs are complete."""
-        recv = self.bus.recv
         rx = self._rx
-        while (msg := recv(0)) is not None:
+        for msg in iter(self._recv_now, None):
             entry = None if msg.is_extended_id else rx.get(msg.arbitration_id)
             values = entry[1](msg.data) if entry is not None else None
             if values is None:  # another frame (status, a joint not ours) or a short payload
