@@ -107,12 +107,12 @@ class PlantNode:
         self._apply(joint, cycle, float(values["dac"]), round(msg.timestamp * 1e9))
 
     def _apply(self, joint: int, cycle: int, volts: float, t_ns: int) -> None:
-        late = t_ns > cycle * self.period_ns + self.deadline_ns
-        apply = not (late and self.hold)
-        if apply:
-            self.sim.set_voltage(joint, volts, t_ns)
-        else:
+        if self.hold and t_ns > cycle * self.period_ns + self.deadline_ns:
+            apply = False  # late, and held: the last on-time voltage stays
             self.dropped_late += 1
+        else:
+            apply = True
+            self.sim.set_voltage(joint, volts, t_ns)
         for fn in self.observers:
             fn(t_ns, joint, cycle, volts, apply)
 

@@ -171,7 +171,7 @@ class Emulation:
 
     def _sample(self) -> None:
         env = self.env
-        t = env.now
+        t = env._now
         k = t // self.period
         self._advance_bus(t)
         self.monitor.sweep(t, self._backlogged)
