@@ -84,6 +84,10 @@ class TaskStats:
         return self.total_response_ns / self.jobs if self.jobs else 0.0
 
 
+def _no_hook(node: str, job: Job) -> None:
+    """The ``on_job`` of a processor given none."""
+
+
 class Processor:
     """One processor: a FIFO of released jobs, executed back to back.
 
@@ -127,7 +131,7 @@ class Processor:
         # busy ns per sampling window, as a list: a numpy scalar += costs ~5x a list's
         self._busy = [0] * (max(int(n_cycles), 1) + 1)
         self._windows = len(self._busy)
-        self._on_job = on_job
+        self._on_job = on_job if on_job is not None else _no_hook  # no test per job
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
         # the cost model runs once per distinct count, not once per job.
         self._costs: dict[tuple[int, ...], int] = {}
@@ -187,8 +191,7 @@ class Processor:
         job.missed = missed = self.monitor.check_job(self.node, job)
         if missed:
             stats.misses += 1
-        if self._on_job is not None:
-            self._on_job(self.node, job)
+        self._on_job(self.node, job)
         job.on_finish(job)
         if self.queue:  # _start_next inlined
             self.run_job(self.queue.popleft())
