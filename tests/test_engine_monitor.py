@@ -143,3 +143,39 @@ def test_never_released_on_a_backlogged_node_is_blocked() -> None:
     monitor.expect(0, 2, "dsp2", "j2", 0, PERIOD)
     monitor.sweep(3 * PERIOD, lambda node: node == "host")
     assert [(m.joint, m.cause) for m in misses] == [(1, "blocked"), (2, "lost")]
+
+
+def _settle(register) -> tuple[list, dict]:
+    # one cycle of three joints: j1's frame late, j2 never released, j3 released and on time
+    misses: list[Miss] = []
+    monitor = DeadlineMonitor(misses.append, grace_ns=PERIOD)
+    register(monitor)
+    monitor.released(0, 3, 100)
+    assert monitor.frame_arrived(0, 1, PERIOD + 7) is True
+    assert monitor.frame_arrived(0, 3, PERIOD - 1) is False
+    monitor.sweep(2 * PERIOD + 1, lambda node: node == "dsp2")
+    return [(m.joint, m.cause, m.finish_ns) for m in misses], monitor.by_cause
+
+
+def test_expect_all_is_expect_per_joint() -> None:
+    expected = [(1, "dsp1", "j1"), (2, "dsp2", "j2"), (3, "dsp3", "j3")]
+
+    def one_by_one(monitor):
+        for joint, node, task in expected:
+            monitor.expect(0, joint, node, task, 0, PERIOD)
+
+    got = _settle(lambda monitor: monitor.expect_all(0, expected, 0, PERIOD))
+    assert got == _settle(one_by_one)
+    assert got[0] == [(1, "bus", PERIOD + 7), (2, "blocked", None)]
+
+
+def test_processor_without_on_job_hook() -> None:
+    env = Environment()
+    misses: list[Miss] = []
+    proc = Processor(env, "dsp", FakeModel(), monitor=DeadlineMonitor(misses.append,
+                                                                       grace_ns=PERIOD),
+                     period_ns=PERIOD, n_cycles=2)
+    finished: list = []
+    env.schedule(0, 3, lambda: proc.submit(_job(0, "a", 1, 0, 10, finished=finished)))
+    env.run()
+    assert finished == [("a", 1500)] and proc.stats["a"].jobs == 1 and misses == []
