@@ -27,7 +27,7 @@ from rtemu.engine.frames import (
 from rtemu.engine.processor import Job, Processor
 
 # kinds of the frames a controller takes on its fast path
-_ENC, _SP, _SYNC = 0, 1, 2
+_ENC, _SP = 0, 1
 
 
 class PlantNode:
@@ -178,7 +178,8 @@ class ControllerNode:
         self._enc_sigs = [(i, f"enc_{j}") for i, j in enumerate(joints)]
         # the frames this node takes every cycle, per identifier: (kind, tuple decoder, counter
         # modulus, half of it, rows). Encoder frames decode (cycle, counts of this node's joints
-        # in them).
+        # in them). No SYNC: the nodes' filters leave it out (system.receive_ids), the cycle
+        # comes with the encoder frame.
         self._rx: dict[int, tuple] = {}
         groups: dict[str, list[int]] = {}
         for i, j in enumerate(joints):
@@ -193,9 +194,6 @@ class ControllerNode:
             name = f"SP_J{j}"
             self._rx[codec.frame_id(name)] = (_SP, codec.decoder(name, ["cycle", "q_ref", "ff"]),
                                               codec.modulus[name], codec.modulus[name] // 2, i)
-        self._rx[codec.frame_id("SYNC")] = (_SYNC, codec.decoder("SYNC", ["cycle"]),
-                                            codec.modulus["SYNC"], codec.modulus["SYNC"] // 2,
-                                            None)
         self._tasks = [f"j{j}" for j in joints]
         self._volt_enc = [codec.voltage_encoder(j) for j in joints]  # per row
         # a board's last joint job also carries its status and heartbeat frames (-1: none):
@@ -229,14 +227,12 @@ class ControllerNode:
                     self.enc_cycle[i] = cycle
                     self.enc_counts[i] = values[n]
                     self._try_release(i, cycle)
-            elif kind == _SP:
+            else:  # _SP
                 # _set_sp inlined; (q_ref, ff) as decoded: they go into the kernel's float64
                 # arrays as they are
                 self.sp[rows][cycle] = values[1:]
                 if cycle == self.enc_cycle[rows]:
                     self._try_release(rows, cycle)
-            elif cycle > ref:
-                self.cycle = cycle
 
     def take(self, msg) -> None:
         """Handle one received frame (the general path: decoded through the codec)."""
@@ -257,9 +253,6 @@ class ControllerNode:
             if i is not None:
                 cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
                 self._set_sp(i, cycle, (float(values["q_ref"]), float(values["ff"])))
-        elif kind == "sync":
-            cycle = nearest_cycle(int(values["cycle"]), self.cycle, codec.modulus[name])
-            self.cycle = max(self.cycle, cycle)
 
     def local_setpoint(self, joint: int, cycle: int, q_ref: float, ff: float) -> None:
         """A setpoint computed on this node (the host's own joints): no frame needed."""
