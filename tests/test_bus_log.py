@@ -143,8 +143,8 @@ def test_candump_lines_same_as_python_can_writer(tmp_path, rng):
 
 
 def test_candump_lines_held_until_written_out_then_all_on_disk(tmp_path):
-    # candump lines are formatted in bulk: held until flush_every frames, flush() or close();
-    # frames_written counts the held ones too
+    # a log on a medium reads the medium's journal, handed over every flush_every frames and
+    # at flush() or close(); it formats candump lines in bulk when written out
     path = tmp_path / "held.log"
     codec = FrameCodec()
     with Medium(CanTiming(), channel="held") as m:
@@ -154,7 +154,7 @@ def test_candump_lines_held_until_written_out_then_all_on_disk(tmp_path):
             bus.send(codec.encode("SYNC", {"cycle": k}))
             m.advance((k + 1) * 1_000_000)
         (log,) = m._logs
-        assert log.frames_written == 6
+        assert log.frames_written == 4  # the last two wait in the medium's journal
         assert path.read_text().count("\n") == 4  # written out at 4 frames
         m.flush()
         lines = path.read_text().splitlines()

@@ -426,3 +426,35 @@ def test_taps_get_what_listeners_get_first_and_without_the_record():
     assert tapped == heard and len(heard) == 40
     assert any(f[6] for f in heard) and any(f[5] > 1 for f in heard)
     assert order == ["tap", "listener"] * 40
+
+
+@pytest.mark.parametrize("timing", [CanTiming(1_000_000), BackplaneTiming(360, 720)])
+def test_journal_holds_what_listeners_get_in_batches(timing):
+    # faults on (bit errors where the timing arbitrates by identifier): the journal's records
+    # are the listeners' deliveries, in order, handed over every `every` frames, at flush()
+    # and at close(); a receiver changing its message changes no record
+    fields = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame", "is_fd",
+              "bitrate_switch", "error_state_indicator", "dlc")
+    faults = {"error_prob": 0.2} if timing.arbitration == "id" else {}
+    m = Medium(timing, channel="journal", seed=3, drop_prob=0.3, **faults)
+    heard, batches = [], []
+    m.add_listener(lambda d: heard.append((tuple(getattr(d.msg, f) for f in fields),
+                                           bytes(d.msg.data), d.sender, d.queued_ns,
+                                           d.start_ns, d.end_ns, d.attempts, d.dropped)))
+    m.add_journal(batches.append, every=7)
+    a, rx = m.bus("a"), m.bus("rx")
+    for k in range(40):
+        m.advance(k * 300 * US)
+        a.send(_msg(0x10 + k % 5, k % 9))
+        for msg in iter(lambda: rx.recv(0), None):
+            msg.data[:] = b"\xff" * len(msg.data)
+            msg.arbitration_id = 0x7FF
+    m.advance(40 * 300 * US)
+    assert [len(b) for b in batches] == [7] * (len(heard) // 7)
+    m.flush()
+    assert sum(map(len, batches)) == len(heard)
+    m.advance_until_idle()
+    m.close()
+    records = [r for b in batches for r in b]
+    assert records == heard and len(records) == 40
+    assert any(r[7] for r in records) and (not faults or any(r[6] > 1 for r in records))

@@ -14,6 +14,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from naive import writers as naive
 
+from rtemu.bus import Medium
 from rtemu.bus.log import FrameLog
 from rtemu.report import _format
 from rtemu.report.rundir import BUFFER_VALUES, RunDirectory, TraceWriter
@@ -337,3 +338,49 @@ def test_candump_frames_held_stay_bounded_whatever_flush_every(tmp_path):
     assert log.frames_written == HOLD_FRAMES + 10
     log.close()
     assert (tmp_path / "f.log").read_text().count("\n") == HOLD_FRAMES + 10
+
+
+def _sent_frames(draw_msgs):
+    # the messages() drawn for a medium: the medium stamps channel, time and direction itself;
+    # an error frame or a remote frame keeps no payload
+    out = []
+    for msg in draw_msgs:
+        msg.channel, msg.timestamp = None, 0.0
+        if msg.is_remote_frame or msg.is_error_frame:
+            msg.data = bytearray()
+        out.append(msg)
+    return out
+
+
+@pytest.mark.parametrize("suffix", [".log", ".asc"])
+@settings(max_examples=EXAMPLES, deadline=None)
+@given(frames=st.lists(st.tuples(messages(), st.one_of(st.integers(0, 3000),
+                                                       st.sampled_from([499, 500, 501]))),
+                       max_size=30),
+       flush_every=st.sampled_from([1, 3, 256]), drop=st.sampled_from([0.0, 0.3]))
+def test_log_on_a_medium_same_bytes_as_python_can(tmp_path_factory, suffix, frames,
+                                                   flush_every, drop):
+    # log_to reads the medium's journal in batches; the file is what python-can's writer makes
+    # of the frames the medium delivered (a listener's messages), dropped ones left out
+    from rtemu.bus import IdealTiming
+
+    tmp = tmp_path_factory.mktemp("journal")
+    expected = can.Logger(str(tmp / f"expected{suffix}"),
+                          **({"channel": "jl"} if suffix == ".log" else {}))
+    with Medium(IdealTiming(), channel="jl", drop_prob=drop, seed=3) as m:
+        m.log_to(tmp / f"got{suffix}", flush_every=flush_every)
+        if suffix == ".asc":  # FrameLog anchors ASC times at emulated 0
+            expected.log_event("rtemu emulated time origin", timestamp=0.0)
+        m.add_listener(lambda d: None if d.dropped else expected.on_message_received(d.msg))
+        node, t = m.bus("n"), 0
+        for msg, gap in zip(_sent_frames([f[0] for f in frames]), [f[1] for f in frames],
+                            strict=True):
+            t += gap  # ns, half microseconds among them: where a printed stamp digit turns
+            m.advance(t)
+            node.send(msg)
+        m.advance(t + 1_000)
+    expected.stop()
+    got, want = ((tmp / f"{n}{suffix}").read_text() for n in ("got", "expected"))
+    if suffix == ".asc":  # the header's first line is the wall-clock date of creation
+        got, want = got.partition("\n")[2], want.partition("\n")[2]
+    assert got == want

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import struct
+from operator import itemgetter
 from pathlib import Path
 
 import can
@@ -23,6 +24,8 @@ _PACK_HELD = _HELD.pack
 _HELD_DTYPE = np.dtype([("info", "=i8"), ("stamp", "=f8")])
 # what the per-identifier cache gives for an identifier not seen yet (matches no channel)
 _UNSEEN = (object(), None, 0)
+# the parts of a medium journal record (rtemu.bus.medium.Medium.add_journal)
+_FIELDS, _DATA, _END, _DROPPED = itemgetter(0), itemgetter(1), itemgetter(5), itemgetter(7)
 
 
 def _candump_text(templates, lines: list, info: np.ndarray, stamps: np.ndarray,
@@ -89,6 +92,7 @@ class FrameLog:
             # frames keep their emulated timestamps (the header date is then the Unix epoch).
             self._writer.log_event("rtemu emulated time origin", timestamp=0.0)
         self._flush_every = max(1, int(flush_every))
+        self._channel = channel
         self._count = 0
         self._closed = False
         file = getattr(self._writer, "file", None)
@@ -106,6 +110,8 @@ class FrameLog:
         # plain frames (standard identifier, data, not FD): template by identifier, checked
         # against the channel and direction by identity, cheaper than a tuple key per frame
         self._plain: dict[int, tuple] = {}
+        # journal records: template number (shifted) by the record's frame fields
+        self._journal_ids: dict[tuple, int] = {}
         self._lines: list[tuple[str, str, bool]] = []  # per template: mid, eol, remote
         self._templates = None
         # frames held, packed (Python objects held until the write-out would be cold by
@@ -162,6 +168,57 @@ class FrameLog:
                      | (CANFD_ESI if msg.error_state_indicator else 0))
             mid += f"#{flags:X}"
         return mid, eol
+
+    @property
+    def flush_every(self) -> int:
+        """Frames between write-outs (and flushes of text formats)."""
+        return self._flush_every
+
+    def _journal_message(self, record: tuple) -> can.Message:
+        # the frame of a medium journal record as the receivers got it
+        from rtemu.bus.medium import JOURNAL_FIELDS
+
+        fields, data, end = record[0], record[1], record[5]
+        return can.Message(timestamp=end / 1e9, channel=self._channel, is_rx=True, data=data,
+                           **dict(zip(JOURNAL_FIELDS, fields, strict=True)))
+
+    def records(self, records: list[tuple]) -> None:
+        """As a medium journal reader (:meth:`rtemu.bus.Medium.add_journal`): log every frame
+        of ``records`` that was not dropped, as :meth:`tap` logs its message."""
+        if any(map(_DROPPED, records)):
+            records = [r for r in records if not r[7]]
+        if not records:
+            return
+        if not self._holding:  # another format (or closed): python-can's writer per frame
+            for record in records:
+                self.tap(self._journal_message(record), None, 0, 0, 0, 1, False)
+            return
+        # the batch in a few C-level passes: templates by the frames' fields, payload lengths,
+        # stamps (end_ns / 1e9, the float the medium gives msg.timestamp)
+        fields = list(map(_FIELDS, records))
+        known = self._journal_ids
+        templates = list(map(known.get, fields))
+        if None in templates:
+            for i, t in enumerate(templates):
+                if t is None:
+                    t = known.get(fields[i])
+                    if t is None:
+                        t = known[fields[i]] = self._template_of(
+                            self._journal_message(records[i]))
+                    templates[i] = t
+        datas = list(map(_DATA, records))
+        n = len(records)
+        held = np.empty(n, dtype=_HELD_DTYPE)
+        held["info"] = np.fromiter(templates, np.int64, n) | np.fromiter(map(len, datas),
+                                                                          np.int64, n)
+        held["stamp"] = np.fromiter(map(_END, records), np.int64, n) / 1e9
+        self._held += held.tobytes()
+        self._payloads += b"".join(datas)
+        if len(self._held) >= self._hold_bytes:
+            self._write_out()
+            if self._count >= self._next_flush:
+                self._next_flush = self._count + self._flush_every
+                self._flush()
 
     def __call__(self, delivery: object) -> None:
         """As a medium listener: log ``delivery.msg`` unless it was dropped."""

@@ -11,6 +11,7 @@ import heapq
 import threading
 from collections import deque
 from collections.abc import Callable
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 import can
@@ -37,6 +38,11 @@ if TYPE_CHECKING:
     from rtemu.bus.timing import TimingModel
 
 _new_message = can.Message.__new__
+
+#: The fields of a journal record's frame (:meth:`Medium.add_journal`), one C call per frame.
+JOURNAL_FIELDS = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
+                  "is_fd", "bitrate_switch", "error_state_indicator", "dlc")
+_journal_fields = attrgetter(*JOURNAL_FIELDS)
 
 
 def _copy_frame(msg: can.Message, channel: object, timestamp: float,
@@ -151,6 +157,9 @@ class Medium:
         self._routes: dict[tuple, tuple] = {}
         self._listeners: list[Callable[[Delivery], None]] = []
         self._taps: list[Callable[..., None]] = []
+        self._journal: list[tuple] = []
+        self._readers: list[Callable[[list], None]] = []
+        self._journal_every = FOLD_EVERY
         self._ready: list[RtemuBus] | None = None
         self._closers: list[Callable[[], None]] = []
         self._logs: list = []
@@ -236,10 +245,35 @@ class Medium:
         frame that finishes (dropped ones included), before the listeners.
 
         A listener without the :class:`Delivery` record (``sender`` is the node name): the
-        same fields as positional arguments, for the writers that see every frame (the frame
-        log, the engine's trace), where one object per frame costs more than their work.
+        same fields as positional arguments, for a writer that sees every frame as it comes
+        (the engine's trace), where one object per frame costs more than its work (a writer
+        that can take frames in batches reads :meth:`add_journal`, cheaper still).
         """
         self._taps.append(fn)
+
+    def add_journal(self, fn: Callable[[list], None], every: int = FOLD_EVERY) -> None:
+        """Call ``fn(records)`` with the finished frames (dropped ones included) in bulk.
+
+        A record is ``(fields, data, sender, queued_ns, start_ns, end_ns, attempts, dropped)``:
+        ``fields`` the frame's :data:`JOURNAL_FIELDS` values, ``data`` its payload as bytes,
+        ``sender`` the node name; the frame was received on this medium's channel
+        (``is_rx``) at ``end_ns / 1e9`` seconds. Nothing in a record refers to a message a
+        node holds. The readers get the same list, in completion order, once at least
+        ``every`` records wait (the smallest ``every`` of the readers), and at
+        :meth:`flush` and :meth:`close`: a writer that sees every frame costs one tuple per
+        frame here instead of a call, and does its work over the batch.
+        """
+        with self._lock:
+            self._readers.append(fn)
+            self._journal_every = min(self._journal_every, max(1, int(every)))
+
+    def _drain_journal(self) -> None:
+        with self._lock:
+            records = self._journal
+            if records:
+                self._journal = []
+                for fn in self._readers:
+                    fn(records)
 
     def watch_ready(self) -> list[RtemuBus]:
         """Start keeping the list of node buses that have frames waiting; return it.
@@ -428,6 +462,12 @@ class Medium:
         if len(stats) >= FOLD_EVERY:
             self._stats.fold()
             self._stats_pending = self._stats.pending
+        if self._readers:
+            journal = self._journal
+            journal.append((_journal_fields(msg), bytes(msg.data), sender.node_name, queued,
+                            start, end, attempts, dropped))
+            if len(journal) >= self._journal_every:
+                self._drain_journal()
         taps = self._taps
         if taps:
             node = sender.node_name
@@ -462,12 +502,14 @@ class Medium:
         from rtemu.bus.log import FrameLog
 
         log = FrameLog(path, channel=self.channel, **kwargs)
-        self.add_tap(log.tap)
+        self.add_journal(log.records, every=log.flush_every)
         self._add_closer(log.close)
         self._logs.append(log)
 
     def flush(self) -> None:
-        """Push every log's buffered frames to its file (text formats; BLF on close)."""
+        """Hand the journal to its readers, then push every log's buffered frames to its file
+        (text formats; BLF on close)."""
+        self._drain_journal()
         for log in self._logs:
             log.flush()
 
@@ -492,6 +534,10 @@ class Medium:
         for bus in list(self._nodes):
             bus.shutdown()
         errors = []
+        try:
+            self._drain_journal()  # before the closers close the readers' files
+        except Exception as exc:
+            errors.append(exc)
         for fn in self._closers:
             try:
                 fn()
