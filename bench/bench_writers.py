@@ -64,6 +64,7 @@ class _LogCalls(_Calls):
 
     prefix = "log."
     frames_written = 0
+    flush_every = 256  # FrameLog's default: the medium hands its journal over this often
 
 
 def record(duration: float) -> tuple[list, dict, int]:
@@ -112,8 +113,9 @@ class _Null:
         pass
 
     __call__ = job = job_done = frame_span = job_span = instant = miss = flush = close = _nothing
-    tap = frame_tap = write_summary = _nothing
+    tap = records = frame_tap = write_summary = _nothing
     frames_written = 0
+    flush_every = 256
 
 
 def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
@@ -135,9 +137,10 @@ def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
         rundir = log = _Null()
     trace = rundir.trace
     trace.bus_names = kwargs.get("bus_names", {})
-    # the medium hands every frame to its taps (the log's and the trace's), listeners get a
-    # delivery record
-    bound = {"log": log, "log.tap": log.tap, "log.flush": log.flush, "job": rundir.job,
+    # the medium hands frames to the log in journal batches and to the trace's tap one by one;
+    # listeners get a delivery record
+    bound = {"log": log, "log.tap": log.tap, "log.records": log.records,
+             "log.flush": log.flush, "job": rundir.job,
              "job_done": rundir.job_done, "miss": rundir.miss, "flush": rundir.flush,
              "frame_span": trace.frame_span, "frame_tap": trace.frame_tap,
              "job_span": trace.job_span, "instant": trace.instant}
@@ -208,9 +211,9 @@ def main() -> None:
     args = parser.parse_args()
     calls, kwargs, cycles = record(args.duration)
     counts: dict[str, int] = {}
-    for name, _ in calls:
-        counts[name] = counts.get(name, 0) + 1
-    parts = {"frames.log lines": ("log.tap", "log", "log.flush"),
+    for name, call_args in calls:  # a journal batch counts its frames
+        counts[name] = counts.get(name, 0) + (len(call_args[0]) if name == "log.records" else 1)
+    parts = {"frames.log lines": ("log.records", "log.tap", "log", "log.flush"),
              "trace frame spans": ("frame_tap", "frame_span"),
              "jobs (jobs.csv rows and trace spans)": ("job_done", "job", "job_span")}
     with tempfile.TemporaryDirectory() as tmp:
@@ -225,7 +228,8 @@ def main() -> None:
             each[label] = _replays(sub, kwargs, cycles, args.repeat, tmp / names[0])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"Run-directory writers, the calls of {cycles} paper-1ms cycles "
-          f"({(counts.get('log', 0) + counts.get('log.tap', 0)) / cycles:.1f} frames.log lines, "
+          f"({sum(counts.get(k, 0) for k in ('log', 'log.tap', 'log.records')) / cycles:.1f} "
+          f"frames.log lines, "
           f"{(counts.get('frame_span', 0) + counts.get('frame_tap', 0)) / cycles:.1f} "
           f"frame spans, "
           f"{(counts.get('job_done', 0) + counts.get('job', 0)) / cycles:.1f} jobs.csv rows, "

@@ -111,11 +111,25 @@ class FrameLog:
     ``CanutilsLogWriter``, which formats and writes it at once: the text rtemu's bulk candump
     writer must reproduce, built independently of it."""
 
-    def __init__(self, path: Path, *, channel: str = "rtemu0") -> None:
+    flush_every = 256
+
+    def __init__(self, path: Path, *, channel: str = "rtemu0", **_: object) -> None:
         import can
 
         self._writer = can.CanutilsLogWriter(str(path), channel=channel)
+        self._channel = channel
         self.frames_written = 0
+
+    def records(self, records: list) -> None:
+        """A medium journal batch: each record's frame as a Message, one by one."""
+        import can
+
+        from rtemu.bus.medium import JOURNAL_FIELDS
+
+        for fields, data, _, _, _, end, _, dropped in records:
+            msg = can.Message(timestamp=end / 1e9, channel=self._channel, is_rx=True, data=data,
+                              **dict(zip(JOURNAL_FIELDS, fields, strict=True)))
+            self.tap(msg, None, 0, 0, 0, 1, dropped)
 
     def __call__(self, delivery) -> None:
         self.tap(delivery.msg, None, 0, 0, 0, 1, delivery.dropped)
