@@ -179,3 +179,10 @@ def test_processor_without_on_job_hook() -> None:
     env.schedule(0, 3, lambda: proc.submit(_job(0, "a", 1, 0, 10, finished=finished)))
     env.run()
     assert finished == [("a", 1500)] and proc.stats["a"].jobs == 1 and misses == []
+
+
+def test_a_job_not_started_yet_prints_and_compares() -> None:
+    # the fields the processor sets at start and finish are unset before: repr and == skip them
+    job = Job(3, "j1", 1, 0, 10, 1000, work=None, on_finish=None)
+    assert repr(job).startswith("Job(cycle=3, task='j1', joint=1,")
+    assert job == Job(3, "j1", 1, 0, 10, 1000, work=None, on_finish=None)

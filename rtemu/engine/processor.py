@@ -61,11 +61,12 @@ class Job:
     on_finish: Callable[[Job], None]
     extra_ns: int = 0
     data: tuple = ()
-    start_ns: int = field(init=False)
-    finish_ns: int = field(init=False)
-    cost_ns: int = field(init=False)
-    ops: tuple[int, ...] = field(init=False)
-    missed: bool = field(init=False)
+    # set by the processor; out of repr and == so that a job not started yet prints and compares
+    start_ns: int = field(init=False, repr=False, compare=False)
+    finish_ns: int = field(init=False, repr=False, compare=False)
+    cost_ns: int = field(init=False, repr=False, compare=False)
+    ops: tuple[int, ...] = field(init=False, repr=False, compare=False)
+    missed: bool = field(init=False, repr=False, compare=False)
 
 
 @dataclass(slots=True)
