@@ -458,3 +458,19 @@ def test_journal_holds_what_listeners_get_in_batches(timing):
     records = [r for b in batches for r in b]
     assert records == heard and len(records) == 40
     assert any(r[7] for r in records) and (not faults or any(r[6] > 1 for r in records))
+
+
+@pytest.mark.parametrize("timing", [CanTiming(1_000_000), BackplaneTiming(360, 720)])
+def test_listener_may_flush_a_node_during_delivery(timing):
+    # a listener that flushes the sender's queue when its first frame arrives: the frames
+    # still queued are discarded at once, also from the advance that is delivering
+    with Medium(timing, channel="flush-in-listener") as m:
+        a, b, rx = m.bus("a"), m.bus("b"), m.bus("rx")
+        m.add_listener(lambda d: a.flush_tx_buffer() if d.msg.arbitration_id == 0x10 else None)
+        a.send(_msg(0x10, 2))
+        a.send(_msg(0x11, 2))
+        b.send(_msg(0x12, 2))
+        a.send(_msg(0x13, 2))
+        m.advance(10**6)
+        assert [x.arbitration_id for x in _drain(rx)] == [0x10, 0x12]
+        assert m.next_completion_ns() is None

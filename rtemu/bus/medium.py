@@ -330,25 +330,29 @@ class Medium:
 
     def _flush_node(self, bus: RtemuBus) -> None:
         with self._lock:
+            # in place: an advance that is delivering (a listener flushing) holds the queue
             if self._plan is None:
-                self._pending = [e for e in self._pending if e[3] is not bus]
-                heapq.heapify(self._pending)
+                pending = self._pending
+                pending[:] = [e for e in pending if e[3] is not bus]
+                heapq.heapify(pending)
                 self._update_next()
                 return
             # the frame in transmission (started before now) stays; the later ones move up
             now = self.now_ns
             tail = self._idle_at
-            plan = deque()
-            for entry in self._plan:
+            plan = self._plan
+            kept = []
+            for entry in plan:
                 end, start, msg, sender, queued, dur = entry
                 if start < now:
-                    plan.append(entry)
+                    kept.append(entry)
                     tail = end
                 elif sender is not bus:
                     end = (tail if tail > now else now) + dur
-                    plan.append((end, end - dur, msg, sender, queued, dur))
+                    kept.append((end, end - dur, msg, sender, queued, dur))
                     tail = end
-            self._plan = plan
+            plan.clear()
+            plan.extend(kept)
             self._tail = tail
             self.next_ns = plan[0][0] if plan else NEVER
 
