@@ -465,7 +465,6 @@ class Medium:
         stats.append((msg.arbitration_id, queued, start, end, dropped))
         if len(stats) >= FOLD_EVERY:
             self._stats.fold()
-            self._stats_pending = self._stats.pending
         if self._readers:
             journal = self._journal
             journal.append((_journal_fields(msg), bytes(msg.data), sender.node_name, queued,
@@ -496,9 +495,7 @@ class Medium:
 
     def stats(self) -> BusStats:
         """Bus load per window, per-identifier counts, worst queuing delay so far."""
-        snap = self._stats.snapshot(self.now_ns)
-        self._stats_pending = self._stats.pending
-        return snap
+        return self._stats.snapshot(self.now_ns)
 
     def log_to(self, path: str, **kwargs: object) -> None:
         """Write every delivered frame to ``path`` through python-can's writer for its suffix

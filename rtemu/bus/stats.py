@@ -91,7 +91,8 @@ class StatsCollector:
         self.busy: dict[int, int] = {}
         self.per_id: dict[int, list[int]] = {}  # id -> [count, dropped, worst_q, worst_r]
         self.frames = self.dropped = self.errors = self.busy_ns = self.worst_q = 0
-        #: Finished frames not yet folded in: (ident, queued, start, end, dropped).
+        #: Finished frames not yet folded in: (ident, queued, start, end, dropped); one list
+        #: for the collector's life (:meth:`fold` empties it in place).
         self.pending: list[tuple[int, int, int, int, bool]] = []
 
     def fold(self) -> None:
@@ -100,10 +101,10 @@ class StatsCollector:
         recs = self.pending
         if not recs:
             return
-        self.pending = []
         # fromiter over the flattened records: half the time np.array takes to walk the
         # nested tuples
         a = np.fromiter(chain.from_iterable(recs), np.int64, 5 * len(recs)).reshape(-1, 5)
+        recs.clear()  # in place: the medium keeps appending to this very list
         ident, queued, start, end, dropped = a.T
         w = self.window_ns
         win = start // w
