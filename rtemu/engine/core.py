@@ -109,25 +109,19 @@ class Environment:
         else:
             while True:
                 due = source.next_ns
-                if queue:
-                    head = queue[0]
-                    if due <= head[0]:  # the source first at a tie (PRIO_BUS is the lowest)
-                        if due >= limit:
-                            break
-                        if due > self._now:
-                            self._now = due
-                        fire()
-                        continue
+                # a heap event when one is due strictly first (the source wins a tie: PRIO_BUS
+                # is the lowest), else the source
+                if queue and (head := queue[0])[0] < due:
                     if head[0] >= limit:
                         break
                     pop(queue)
                     self._now = head[0]
                     head[3]()
-                elif due < limit:
+                else:
+                    if due >= limit:
+                        break
                     if due > self._now:
                         self._now = due
                     fire()
-                else:
-                    break
         if until is not None:
             self._now = until
