@@ -113,6 +113,13 @@ class DeadlineMonitor:
         self._record(Miss(key[0], entry[_NODE], entry[_TASK], key[1], entry[_RELEASE],
                           entry[_DEADLINE], None, None, cause))
 
+    def _never_came(self, key: tuple[int, int], entry: list, backlogged) -> None:
+        # a frame that never came of a job not outstanding: ``blocked`` when never released on
+        # a node still ``backlogged``, else ``lost``
+        blocked = (not entry[_RELEASED] and backlogged is not None
+                   and backlogged(entry[_NODE]))
+        self._miss(key, entry, "blocked" if blocked else "lost")
+
     def expect(
         self, cycle: int, joint: int, node: str, task: str, release_ns: int, deadline_ns: int
     ) -> None:
@@ -216,16 +223,11 @@ class DeadlineMonitor:
                 entry = pending.get(key)
                 if entry is None:
                     continue
-                released = entry[_RELEASED]
-                if released and not entry[_FINISHED]:
+                if entry[_RELEASED] and not entry[_FINISHED]:
                     continue  # job outstanding: its finish records it
                 del pending[key]
-                if entry[_COUNTED]:
-                    continue
-                if not released and backlogged is not None and backlogged(entry[_NODE]):
-                    self._miss(key, entry, "blocked")
-                else:
-                    self._miss(key, entry, "lost")
+                if not entry[_COUNTED]:
+                    self._never_came(key, entry, backlogged)
 
     def finalize(self, end_ns: int, worst_cost_ns: Callable[[str, str], int | None],
                  backlogged: Callable[[str], bool] | None = None) -> None:
@@ -243,13 +245,10 @@ class DeadlineMonitor:
             del self._pending[key]
             if entry[_COUNTED]:
                 continue
-            released = entry[_RELEASED]
-            if released and not entry[_FINISHED]:
+            if entry[_RELEASED] and not entry[_FINISHED]:
                 cost = worst_cost_ns(entry[_NODE], entry[_TASK])
                 late = cost is not None and entry[_TK] + cost > entry[_DEADLINE]
                 self._miss(key, entry, "compute" if late else "blocked")
-            elif not released and backlogged is not None and backlogged(entry[_NODE]):
-                self._miss(key, entry, "blocked")
             else:
-                self._miss(key, entry, "lost")
+                self._never_came(key, entry, backlogged)
         self._order.clear()
