@@ -1,10 +1,12 @@
 """What the emulated medium shares with the rest of the bus package: the registry of open media
-by channel name, the delivery record, the arbitration key and the idle mark of ``next_ns``."""
+by channel name, the delivery record, the journal's frame fields, the idle mark of ``next_ns``,
+and the medium's per-frame helpers (arbitration key, frame copy, receive-queue put)."""
 
 from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 import can
@@ -12,6 +14,7 @@ import can
 from rtemu.errors import BusError
 
 if TYPE_CHECKING:
+    from rtemu.bus.interface import RtemuBus
     from rtemu.bus.medium import Medium
 
 _MEDIA: dict[str, Medium] = {}
@@ -84,3 +87,41 @@ def _arbitration_key(msg: can.Message) -> int:
         ident = msg.arbitration_id
         return ((ident >> 18) << 21) | (3 << 19) | ((ident & 0x3FFFF) << 1) | rtr
     return (msg.arbitration_id << 21) | (rtr << 20)
+
+
+_new_message = can.Message.__new__
+
+#: The fields of a journal record's frame (:meth:`Medium.add_journal`), one C call per frame.
+JOURNAL_FIELDS = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
+                  "is_fd", "bitrate_switch", "error_state_indicator", "dlc")
+_journal_fields = attrgetter(*JOURNAL_FIELDS)
+
+
+def _copy_frame(msg: can.Message, channel: object, timestamp: float,
+                is_rx: bool) -> can.Message:
+    # A new Message with the frame fields of msg, built slot by slot (python-can's
+    # Message.__copy__ goes through the validating constructor, several times slower).
+    out = _new_message(can.Message)
+    out.arbitration_id = msg.arbitration_id
+    out.is_extended_id = msg.is_extended_id
+    out.is_remote_frame = msg.is_remote_frame
+    out.is_error_frame = msg.is_error_frame
+    out.dlc = msg.dlc
+    out.data = bytearray(msg.data)
+    out.is_fd = msg.is_fd
+    out.bitrate_switch = msg.bitrate_switch
+    out.error_state_indicator = msg.error_state_indicator
+    out.channel = channel
+    out.timestamp = timestamp
+    out.is_rx = is_rx
+    return out
+
+
+def _put(bus: RtemuBus, msg: can.Message, ready: list | None) -> None:
+    # into a node's receive queue; listed as ready when its queue was empty; a reader
+    # waiting in recv(timeout > 0) is woken
+    if ready is not None and not bus._queue:
+        ready.append(bus)
+    bus._queue.append(msg)
+    if bus._waiting:
+        bus._wake()

@@ -10,6 +10,7 @@ from pathlib import Path
 import can
 import numpy as np
 
+from rtemu.bus._medium_base import JOURNAL_FIELDS
 from rtemu.errors import DataFileError, InputError
 
 #: Suffixes rtemu writes (python-can writers); ``.log`` is candump format.
@@ -176,8 +177,6 @@ class FrameLog:
 
     def _journal_message(self, record: tuple) -> can.Message:
         # the frame of a medium journal record as the receivers got it
-        from rtemu.bus.medium import JOURNAL_FIELDS
-
         fields, data, end = record[0], record[1], record[5]
         return can.Message(timestamp=end / 1e9, channel=self._channel, is_rx=True, data=data,
                            **dict(zip(JOURNAL_FIELDS, fields, strict=True)))

@@ -11,23 +11,27 @@ import heapq
 import threading
 from collections import deque
 from collections.abc import Callable
-from operator import attrgetter
 from typing import TYPE_CHECKING
 
 import can
 import numpy as np
 
-from rtemu.bus._medium_base import (  # re-exported: Delivery, get_medium, open_media, NEVER
+# re-exported: Delivery, get_medium, open_media, NEVER, JOURNAL_FIELDS
+from rtemu.bus._medium_base import (
     _MEDIA,
     _MEDIA_LOCK,
+    JOURNAL_FIELDS,
     NEVER,
     Delivery,
     _arbitration_key,
+    _copy_frame,
+    _journal_fields,
+    _put,
     get_medium,
     open_media,
 )
 
-__all__ = ["NEVER", "Delivery", "Medium", "get_medium", "open_media"]
+__all__ = ["JOURNAL_FIELDS", "NEVER", "Delivery", "Medium", "get_medium", "open_media"]
 from rtemu.bus.frame import check_identifier
 from rtemu.bus.stats import FOLD_EVERY, StatsCollector
 from rtemu.errors import BusError, InputError
@@ -36,43 +40,6 @@ if TYPE_CHECKING:
     from rtemu.bus.interface import RtemuBus
     from rtemu.bus.stats import BusStats
     from rtemu.bus.timing import TimingModel
-
-_new_message = can.Message.__new__
-
-#: The fields of a journal record's frame (:meth:`Medium.add_journal`), one C call per frame.
-JOURNAL_FIELDS = ("arbitration_id", "is_extended_id", "is_remote_frame", "is_error_frame",
-                  "is_fd", "bitrate_switch", "error_state_indicator", "dlc")
-_journal_fields = attrgetter(*JOURNAL_FIELDS)
-
-
-def _copy_frame(msg: can.Message, channel: object, timestamp: float,
-                is_rx: bool) -> can.Message:
-    # A new Message with the frame fields of msg, built slot by slot (python-can's
-    # Message.__copy__ goes through the validating constructor, several times slower).
-    out = _new_message(can.Message)
-    out.arbitration_id = msg.arbitration_id
-    out.is_extended_id = msg.is_extended_id
-    out.is_remote_frame = msg.is_remote_frame
-    out.is_error_frame = msg.is_error_frame
-    out.dlc = msg.dlc
-    out.data = bytearray(msg.data)
-    out.is_fd = msg.is_fd
-    out.bitrate_switch = msg.bitrate_switch
-    out.error_state_indicator = msg.error_state_indicator
-    out.channel = channel
-    out.timestamp = timestamp
-    out.is_rx = is_rx
-    return out
-
-
-def _put(bus: RtemuBus, msg: can.Message, ready: list | None) -> None:
-    # into a node's receive queue; listed as ready when its queue was empty; a reader
-    # waiting in recv(timeout > 0) is woken
-    if ready is not None and not bus._queue:
-        ready.append(bus)
-    bus._queue.append(msg)
-    if bus._waiting:
-        bus._wake()
 
 
 class Medium:
