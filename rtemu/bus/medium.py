@@ -105,14 +105,14 @@ class Medium:
         self._pending: list[tuple] = []
         self._seq = 0
         self._flight: tuple | None = None  # (entry, start_ns, end_ns, failed)
-        self._idle_at = 0
+        self._idle_at = 0  # end of the last attempt (arbitration path)
         # First come, first served and no bit errors: every frame's transmission is known when
         # it is queued (it starts when the frame queued before it ends, or at once), so the
         # frames are planned at send time, (end, start, msg, sender_bus, queued_ns, dur) in
         # order, instead of going through the arbitration heap (None: arbitration by
-        # identifier, or errors that retransmit).
+        # identifier, or errors that retransmit). A new frame starts at the end of the last
+        # one planned, or now: every frame that finished ended by now.
         self._plan: deque[tuple] | None = deque() if self._fifo and not error_prob else None
-        self._tail = 0  # end of the last planned frame (or of the last one finished)
         #: When the frame in flight, or else the next winner, completes (``next_completion_ns``
         #: as an attribute, :data:`NEVER` when idle), kept current by every send and advance:
         #: the engine reads it once per event instead of scheduling an event per frame.
@@ -269,10 +269,11 @@ class Medium:
             plan = self._plan
             if plan is not None:
                 now = self.now_ns
-                tail = self._tail
-                end = (tail if tail > now else now) + dur
-                plan.append((end, end - dur, copy, bus, now, dur))
-                self._tail = end
+                start = plan[-1][0] if plan else now
+                if start < now:
+                    start = now
+                end = start + dur
+                plan.append((end, start, copy, bus, now, dur))
                 if len(plan) == 1:
                     self.next_ns = end
                 return
@@ -306,7 +307,7 @@ class Medium:
                 return
             # the frame in transmission (started before now) stays; the later ones move up
             now = self.now_ns
-            tail = self._idle_at
+            tail = now
             plan = self._plan
             kept = []
             for entry in plan:
@@ -320,7 +321,6 @@ class Medium:
                     tail = end
             plan.clear()
             plan.extend(kept)
-            self._tail = tail
             self.next_ns = plan[0][0] if plan else NEVER
 
     def next_completion_ns(self) -> int | None:
@@ -347,7 +347,7 @@ class Medium:
                 finished = 0
                 while plan and plan[0][0] <= t_ns:
                     end, start, msg, sender, queued, _ = plan.popleft()
-                    self._idle_at = self.now_ns = end
+                    self.now_ns = end
                     self._deliver(msg, sender, queued, start, end, 1)
                     finished += 1
                 self.now_ns = t_ns
