@@ -103,6 +103,22 @@ def _cross(ax, ay, az, bx, by, bz):
 
 
 @njit(_nrt=False)
+def _rot(R, j, x, y, z):
+    """``R[j] @ (x, y, z)``: a vector of frame j in frame j-1 (inlined by the compiler)."""
+    return (R[j, 0, 0] * x + R[j, 0, 1] * y + R[j, 0, 2] * z,
+            R[j, 1, 0] * x + R[j, 1, 1] * y + R[j, 1, 2] * z,
+            R[j, 2, 0] * x + R[j, 2, 1] * y + R[j, 2, 2] * z)
+
+
+@njit(_nrt=False)
+def _rot_t(R, j, x, y, z):
+    """``R[j].T @ (x, y, z)``: a vector of frame j-1 in frame j."""
+    return (R[j, 0, 0] * x + R[j, 1, 0] * y + R[j, 2, 0] * z,
+            R[j, 0, 1] * x + R[j, 1, 1] * y + R[j, 2, 1] * z,
+            R[j, 0, 2] * x + R[j, 1, 2] * y + R[j, 2, 2] * z)
+
+
+@njit(_nrt=False)
 def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
     """Rigid-body + armature joint torques for given link rotations (no friction).
 
@@ -121,21 +137,14 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
             t0 = ax + wy * qd[j]
             t1 = ay - wx * qd[j]
             t2 = az + qdd[j]
-            ax = R[j, 0, 0] * t0 + R[j, 1, 0] * t1 + R[j, 2, 0] * t2
-            ay = R[j, 0, 1] * t0 + R[j, 1, 1] * t1 + R[j, 2, 1] * t2
-            az = R[j, 0, 2] * t0 + R[j, 1, 2] * t1 + R[j, 2, 2] * t2
-            t2 = wz + qd[j]
-            wx, wy, wz = (R[j, 0, 0] * wx + R[j, 1, 0] * wy + R[j, 2, 0] * t2,
-                          R[j, 0, 1] * wx + R[j, 1, 1] * wy + R[j, 2, 1] * t2,
-                          R[j, 0, 2] * wx + R[j, 1, 2] * wy + R[j, 2, 2] * t2)
+            ax, ay, az = _rot_t(R, j, t0, t1, t2)
+            wx, wy, wz = _rot_t(R, j, wx, wy, wz + qd[j])
             # vd = wd x p* + w x (w x p*) + Rt vd
             px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
             c0, c1, c2 = _cross(wx, wy, wz, px, py, pz)
             e0, e1, e2 = _cross(wx, wy, wz, c0, c1, c2)
             d0, d1, d2 = _cross(ax, ay, az, px, py, pz)
-            rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
-            rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
-            rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
+            rv0, rv1, rv2 = _rot_t(R, j, vx, vy, vz)
             vx, vy, vz = d0 + e0 + rv0, d1 + e1 + rv1, d2 + e2 + rv2
             # COM acceleration and the link's inertial force and moment
             rx, ry, rz = P[j, C_RX], P[j, C_RY], P[j, C_RZ]
@@ -156,13 +165,9 @@ def _rne_core(R, pstar, P, qd, qdd, grav, F, N, tau):
     for j in range(NJ - 1, -1, -1):
         if j < n:
             if j < n - 1:
-                k = j + 1  # rotate the outer link's force and moment into frame j
-                fx, fy, fz = (R[k, 0, 0] * fx + R[k, 0, 1] * fy + R[k, 0, 2] * fz,
-                              R[k, 1, 0] * fx + R[k, 1, 1] * fy + R[k, 1, 2] * fz,
-                              R[k, 2, 0] * fx + R[k, 2, 1] * fy + R[k, 2, 2] * fz)
-                nx, ny, nz = (R[k, 0, 0] * nx + R[k, 0, 1] * ny + R[k, 0, 2] * nz,
-                              R[k, 1, 0] * nx + R[k, 1, 1] * ny + R[k, 1, 2] * nz,
-                              R[k, 2, 0] * nx + R[k, 2, 1] * ny + R[k, 2, 2] * nz)
+                # rotate the outer link's force and moment into frame j
+                fx, fy, fz = _rot(R, j + 1, fx, fy, fz)
+                nx, ny, nz = _rot(R, j + 1, nx, ny, nz)
             px, py, pz = pstar[j, 0], pstar[j, 1], pstar[j, 2]
             c0, c1, c2 = _cross(px, py, pz, fx, fy, fz)
             d0, d1, d2 = _cross(px + P[j, C_RX], py + P[j, C_RY], pz + P[j, C_RZ],
@@ -194,13 +199,9 @@ def _mass_matrix(R, pstar, P, F, N, M, skip):
             for j in range(k, NJ):
                 if j < n:
                     t2 = az + (1.0 if j == k else 0.0)
-                    ax, ay, az = (R[j, 0, 0] * ax + R[j, 1, 0] * ay + R[j, 2, 0] * t2,
-                                  R[j, 0, 1] * ax + R[j, 1, 1] * ay + R[j, 2, 1] * t2,
-                                  R[j, 0, 2] * ax + R[j, 1, 2] * ay + R[j, 2, 2] * t2)
+                    ax, ay, az = _rot_t(R, j, ax, ay, t2)
                     d0, d1, d2 = _cross(ax, ay, az, pstar[j, 0], pstar[j, 1], pstar[j, 2])
-                    rv0 = R[j, 0, 0] * vx + R[j, 1, 0] * vy + R[j, 2, 0] * vz
-                    rv1 = R[j, 0, 1] * vx + R[j, 1, 1] * vy + R[j, 2, 1] * vz
-                    rv2 = R[j, 0, 2] * vx + R[j, 1, 2] * vy + R[j, 2, 2] * vz
+                    rv0, rv1, rv2 = _rot_t(R, j, vx, vy, vz)
                     vx, vy, vz = d0 + rv0, d1 + rv1, d2 + rv2
                     d0, d1, d2 = _cross(ax, ay, az, P[j, C_RX], P[j, C_RY], P[j, C_RZ])
                     m = P[j, C_M]
@@ -214,13 +215,8 @@ def _mass_matrix(R, pstar, P, F, N, M, skip):
             for j in range(NJ - 1, -1, -1):
                 if j < n:
                     if j < n - 1:
-                        i = j + 1
-                        fx, fy, fz = (R[i, 0, 0] * fx + R[i, 0, 1] * fy + R[i, 0, 2] * fz,
-                                      R[i, 1, 0] * fx + R[i, 1, 1] * fy + R[i, 1, 2] * fz,
-                                      R[i, 2, 0] * fx + R[i, 2, 1] * fy + R[i, 2, 2] * fz)
-                        nx, ny, nz = (R[i, 0, 0] * nx + R[i, 0, 1] * ny + R[i, 0, 2] * nz,
-                                      R[i, 1, 0] * nx + R[i, 1, 1] * ny + R[i, 1, 2] * nz,
-                                      R[i, 2, 0] * nx + R[i, 2, 1] * ny + R[i, 2, 2] * nz)
+                        fx, fy, fz = _rot(R, j + 1, fx, fy, fz)
+                        nx, ny, nz = _rot(R, j + 1, nx, ny, nz)
                     c0, c1, c2 = _cross(pstar[j, 0], pstar[j, 1], pstar[j, 2], fx, fy, fz)
                     nx, ny, nz = nx + c0, ny + c1, nz + c2
                     if j >= k:
