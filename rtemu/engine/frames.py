@@ -90,21 +90,25 @@ class Codec:
         groups: dict[str, list[int]] = {}
         for j in self.joints:
             groups.setdefault(encoder_message(j), []).append(j)
-        # encoder frames: (name, [(joint, signal)], every signal of the frame set to 0 first)
-        self._enc = []
-        for name in sorted(groups):
-            msg = self.fc.message(name)
-            base = {sig.name: 0 for sig in msg.signals}
-            self._enc.append((name, [(j, f"enc_{j}") for j in groups[name]], base))
         self.modulus = {}
-        self.kind = {}
         self.names_by_id = {}
         for m in self.fc.db.messages:
             cyc = next((sig for sig in m.signals if sig.name == "cycle"), None)
             self.modulus[m.name] = 1 << cyc.length if cyc is not None else 0
             self.names_by_id[m.frame_id] = m.name
-        for name, _, _ in self._enc:
+        fc = self.fc
+        self.kind = {}
+        # positional encoders of the encoder frames (no dict per frame): per frame (encoder,
+        # counter modulus, [index into the six counts per count signal, -1 for one of a joint
+        # this run does not have])
+        self._enc_fns = []
+        for name in sorted(groups):
             self.kind[name] = "encoder"
+            order = ["cycle", *[sig.name for sig in fc.message(name).signals
+                                if sig.name != "cycle"]]
+            index = {f"enc_{j}": j - 1 for j in groups[name]}
+            self._enc_fns.append((fc.encoder(name, order), self.modulus[name],
+                                  [index.get(n, -1) for n in order[1:]]))
         for j in self.joints:
             self.kind[f"SP_J{j}"] = "setpoint"
             self.kind[f"VOLT_J{j}"] = "voltage"
@@ -116,15 +120,7 @@ class Codec:
         # every frame that goes through decode()
         self._dec = {m.frame_id: (m.name, self.kind.get(m.name), self.fc.fast_decoder(m.name))
                      for m in self.fc.db.messages if not m.is_extended_frame}
-        # positional encoders of the frames sent every cycle (no dict per frame): per encoder
-        # frame (encoder, counter modulus, [count index per signal or -1 for an unused one])
-        fc = self.fc
-        self._enc_fns = []
-        for name, sigs, base in self._enc:
-            order = ["cycle", *[n for n in base if n != "cycle"]]
-            index = {sig: j - 1 for j, sig in sigs}
-            self._enc_fns.append((fc.encoder(name, order), self.modulus[name],
-                                  [index.get(n, -1) for n in order[1:]]))
+        # positional encoders of the other frames sent every cycle
         self._sync = (fc.encoder("SYNC", ["cycle"]), self.modulus["SYNC"])
         self._sp = {j: (fc.encoder(f"SP_J{j}", ["q_ref", "ff", "cycle"]),
                         self.modulus[f"SP_J{j}"]) for j in self.joints}
