@@ -55,3 +55,11 @@ def test_encoder_msgs_carry_the_counts_of_the_run_s_joints(cycle: int, counts: l
         assert values["cycle"] == cycle % codec.modulus["ENC_A"]
         for j in (1, 2, 3):  # a signal of a joint the run does not have reads 0
             assert values[f"enc_{j}"] == (counts[j - 1] if j in joints else 0)
+
+
+def test_every_heartbeat_cycle_is_a_status_cycle() -> None:
+    # ControllerNode sends a board's heartbeat inside its status branch and charges both
+    # from one table by cycle % HEARTBEAT_EVERY: that needs HEARTBEAT_EVERY % STATUS_EVERY == 0
+    from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY
+
+    assert HEARTBEAT_EVERY % STATUS_EVERY == 0
