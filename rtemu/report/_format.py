@@ -200,9 +200,6 @@ class Templates:
         # the output buffer, kept between renders: fresh pages cost more than the formatting
         self._out = np.zeros(0, dtype=np.uint8)
 
-    def __len__(self) -> int:
-        return len(self._tstart)
-
     def add(self, parts: list, fields: int = 0) -> int:
         """Register a template; return its number.
 

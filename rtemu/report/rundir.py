@@ -132,10 +132,11 @@ class TraceWriter:
         self._records = _Records(self._f)
         self._values = self._records.values  # the hot paths append to it directly
         self._heads: dict[tuple[str, str], str] = {}
-        # frame template numbers by name, sender and dropped (each registered once), and as
-        # frame_tap finds them, by identifier (or frame_span's name); job sinks by track then
-        # task: nested dicts, cheaper per call than a tuple key
-        self._frames: dict[str, dict[str, dict[bool, int]]] = {}
+        # frame template numbers by name, sender and dropped (each registered once; looked up
+        # only when frame_tap meets a new key), and as frame_tap finds them, by identifier (or
+        # frame_span's name); job sinks by track then task: nested dicts, cheaper per call
+        # than a tuple key
+        self._frames: dict[tuple[str, str, bool], int] = {}
         self._tap_ids: dict[int | tuple, dict[str, dict[bool, int]]] = {}
         self._jobs: dict[str, dict[str, tuple]] = {}
         self._bus_names: dict[int, str] = {}
@@ -167,18 +168,6 @@ class TraceWriter:
         self._records.literal(f'{self._head(track, name)}{start_ns / 1000:.3f},'
                               f'"dur":{(end_ns - start_ns) / 1000:.3f},"args":{args_json}}}')
 
-    def _frame_template(self, name: str, sender: str, dropped: bool) -> int:
-        from rtemu.report._format import OP_DUR, OP_INT, OP_US3
-
-        head = self._head("bus", name)
-        pre = f',"args":{{"sender":"{sender}","queued_ns":'
-        post = f',"dropped":{"true" if dropped else "false"}}}}}'
-        t = self._records.templates.add([
-            head, (OP_US3, 0), ',"dur":', (OP_DUR, 0), pre, (OP_INT, 2), ',"attempts":',
-            (OP_INT, 3), post])
-        self._frames.setdefault(name, {}).setdefault(sender, {})[dropped] = t
-        return t
-
     def frame_span(self, name: str, sender: str, start_ns: int, end_ns: int, queued_ns: int,
                    attempts: int, dropped: bool) -> None:
         """A frame on the ``bus`` track: what :meth:`span` writes with the args ``sender``,
@@ -204,11 +193,16 @@ class TraceWriter:
 
     def _tap_template(self, key: int | tuple, sender: str, dropped: bool) -> int:
         # key: an identifier, or frame_span's name in a 1-tuple
+        from rtemu.report._format import OP_DUR, OP_INT, OP_US3
+
         name = key[0] if type(key) is tuple else self._bus_names.get(key, "?")
-        try:
-            t = self._frames[name][sender][dropped]
-        except KeyError:
-            t = self._frame_template(name, sender, dropped)
+        t = self._frames.get((name, sender, dropped))
+        if t is None:
+            pre = f',"args":{{"sender":"{sender}","queued_ns":'
+            post = f',"dropped":{"true" if dropped else "false"}}}}}'
+            t = self._frames[(name, sender, dropped)] = self._records.templates.add([
+                self._head("bus", name), (OP_US3, 0), ',"dur":', (OP_DUR, 0), pre, (OP_INT, 2),
+                ',"attempts":', (OP_INT, 3), post])
         self._tap_ids.setdefault(key, {}).setdefault(sender, {})[dropped] = t
         return t
 
