@@ -6,7 +6,8 @@ jobs.csv rows, trace spans, the flush every 100 cycles) are recorded once, then 
 rtemu's writers and into the per-record reference (``tests/naive/writers.py``: for trace.json
 and jobs.csv the formatting rtemu used before, for frames.log python-can's own candump writer),
 alternately, in the same process, all calls and each kind alone (a job's jobs.csv row and trace
-span are one ``job_done`` call, as the engine makes it); the outputs are checked byte for byte.
+span are one ``job_done`` call, as the engine makes it; frames reach frames.log in the medium's
+journal batches and the trace through its tap); the outputs are checked byte for byte.
 A replay into writers that do nothing measures the replay loop itself, which is
 subtracted. With ``--engine N``, N rounds of whole paper-1ms runs of
 ``--engine-duration`` seconds, interleaved: rtemu's writers, the per-record writers, writers
@@ -55,9 +56,6 @@ class _Calls:
             _Calls.calls.append((self.prefix + name, args))
         return record
 
-    def __call__(self, delivery) -> None:
-        _Calls.calls.append(("log", (delivery,)))
-
 
 class _LogCalls(_Calls):
     """Stands in for FrameLog during the recorded run."""
@@ -85,21 +83,7 @@ def record(duration: float) -> tuple[list, dict, int]:
     finally:
         rtemu.report.rundir.RunDirectory, rtemu.bus.log.FrameLog = saved
     calls = [c for c in _Calls.calls if c[0] not in ("write_summary", "close", "log.close")]
-    return _job_done(calls), _Calls.kwargs, summary["cycles"]
-
-
-def _job_done(calls: list) -> list:
-    """``calls`` with each job's row and span (``job`` then ``job_span`` of the same job, as an
-    engine that does not call ``job_done`` records them) as the one ``job_done`` call."""
-    out: list = []
-    for name, args in calls:
-        if name == "job_span" and out and out[-1][0] == "job":
-            node, task, cycle, _, release, start, finish, ops, _ = out[-1][1]
-            if args == (node, task, start, finish, cycle, release, ops):
-                out[-1] = ("job_done", out[-1][1])
-                continue
-        out.append((name, args))
-    return out
+    return calls, _Calls.kwargs, summary["cycles"]
 
 
 class _Null:
@@ -112,8 +96,7 @@ class _Null:
     def _nothing(self, *args) -> None:
         pass
 
-    __call__ = job = job_done = frame_span = job_span = instant = miss = flush = close = _nothing
-    tap = records = frame_tap = write_summary = _nothing
+    job_done = instant = miss = flush = close = records = frame_tap = write_summary = _nothing
     frames_written = 0
     flush_every = 256
 
@@ -137,13 +120,10 @@ def replay(calls: list, kwargs: dict, out: Path, kind: str) -> float:
         rundir = log = _Null()
     trace = rundir.trace
     trace.bus_names = kwargs.get("bus_names", {})
-    # the medium hands frames to the log in journal batches and to the trace's tap one by one;
-    # listeners get a delivery record
-    bound = {"log": log, "log.tap": log.tap, "log.records": log.records,
-             "log.flush": log.flush, "job": rundir.job,
+    # the medium hands frames to the log in journal batches and to the trace's tap one by one
+    bound = {"log.records": log.records, "log.flush": log.flush,
              "job_done": rundir.job_done, "miss": rundir.miss, "flush": rundir.flush,
-             "frame_span": trace.frame_span, "frame_tap": trace.frame_tap,
-             "job_span": trace.job_span, "instant": trace.instant}
+             "frame_tap": trace.frame_tap, "instant": trace.instant}
     steps = [(bound[name], args) for name, args in calls]
     c0 = time.process_time()
     for fn, args in steps:
@@ -213,9 +193,9 @@ def main() -> None:
     counts: dict[str, int] = {}
     for name, call_args in calls:  # a journal batch counts its frames
         counts[name] = counts.get(name, 0) + (len(call_args[0]) if name == "log.records" else 1)
-    parts = {"frames.log lines": ("log.records", "log.tap", "log", "log.flush"),
-             "trace frame spans": ("frame_tap", "frame_span"),
-             "jobs (jobs.csv rows and trace spans)": ("job_done", "job", "job_span")}
+    parts = {"frames.log lines": ("log.records", "log.flush"),
+             "trace frame spans": ("frame_tap",),
+             "jobs (jobs.csv rows and trace spans)": ("job_done",)}
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         replay(calls, kwargs, tmp / "warm", "new")  # loads the compiled formatter
@@ -228,12 +208,9 @@ def main() -> None:
             each[label] = _replays(sub, kwargs, cycles, args.repeat, tmp / names[0])
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"Run-directory writers, the calls of {cycles} paper-1ms cycles "
-          f"({sum(counts.get(k, 0) for k in ('log', 'log.tap', 'log.records')) / cycles:.1f} "
-          f"frames.log lines, "
-          f"{(counts.get('frame_span', 0) + counts.get('frame_tap', 0)) / cycles:.1f} "
-          f"frame spans, "
-          f"{(counts.get('job_done', 0) + counts.get('job', 0)) / cycles:.1f} jobs.csv rows, "
-          f"{(counts.get('job_done', 0) + counts.get('job_span', 0)) / cycles:.1f} job spans "
+          f"({counts.get('log.records', 0) / cycles:.1f} frames.log lines, "
+          f"{counts.get('frame_tap', 0) / cycles:.1f} frame spans, "
+          f"{counts.get('job_done', 0) / cycles:.1f} jobs (a jobs.csv row and a span each) "
           f"per cycle) replayed, best of "
           f"{args.repeat}, load average {load:.1f} on {os.cpu_count()} cores "
           f"(`python bench/bench_writers.py --duration {args.duration:g} "
