@@ -23,8 +23,6 @@ HOLD_FRAMES = 4096
 _HELD = struct.Struct("=qd")
 _PACK_HELD = _HELD.pack
 _HELD_DTYPE = np.dtype([("info", "=i8"), ("stamp", "=f8")])
-# what the per-identifier cache gives for an identifier not seen yet (matches no channel)
-_UNSEEN = (object(), None, 0)
 # the parts of a medium journal record (rtemu.bus.medium.Medium.add_journal)
 _FIELDS, _DATA, _END, _DROPPED = itemgetter(0), itemgetter(1), itemgetter(5), itemgetter(7)
 
@@ -108,10 +106,8 @@ class FrameLog:
         self._file = file
         # template numbers (shifted into a held frame's info) by the fields the line shows
         self._ids: dict[tuple, int] = {}
-        # plain frames (standard identifier, data, not FD): template by identifier, checked
-        # against the channel and direction by identity, cheaper than a tuple key per frame
-        self._plain: dict[int, tuple] = {}
-        # journal records: template number (shifted) by the record's frame fields
+        # journal records (the medium's path): template number by the record's frame fields,
+        # looked up for a whole batch in one map()
         self._journal_ids: dict[tuple, int] = {}
         self._lines: list[tuple[str, str, bool]] = []  # per template: mid, eol, remote
         self._templates = None
@@ -131,11 +127,6 @@ class FrameLog:
                msg.error_state_indicator)
         t = self._ids.get(key)
         return self._template(key, msg) if t is None else t
-
-    def _plain_template(self, msg: can.Message) -> int:
-        t = self._template_of(msg)
-        self._plain[msg.arbitration_id] = (msg.channel, msg.is_rx, t)
-        return t
 
     def _template(self, key: tuple, msg: can.Message) -> int:
         from rtemu.report._format import OP_HEX, OP_SEC6, Templates
@@ -214,10 +205,7 @@ class FrameLog:
         self._held += held.tobytes()
         self._payloads += b"".join(datas)
         if len(self._held) >= self._hold_bytes:
-            self._write_out()
-            if self._count >= self._next_flush:
-                self._next_flush = self._count + self._flush_every
-                self._flush()
+            self._write_out_held()
 
     def __call__(self, delivery: object) -> None:
         """As a medium listener: log ``delivery.msg`` unless it was dropped."""
@@ -229,14 +217,8 @@ class FrameLog:
         if dropped:
             return
         if self._holding:
-            # the hot path: a template number, the stamp and the payload are held; formatting
-            # comes later
-            if msg.is_fd or msg.is_remote_frame or msg.is_error_frame or msg.is_extended_id:
-                t = self._template_of(msg)
-            else:
-                channel, is_rx, t = self._plain.get(msg.arbitration_id, _UNSEEN)
-                if channel is not msg.channel or is_rx is not msg.is_rx:
-                    t = self._plain_template(msg)
+            # a template number, the stamp and the payload are held; formatting comes later
+            t = self._template_of(msg)
             held = self._held
             ts = msg.timestamp
             if type(ts) is not float:
@@ -247,16 +229,21 @@ class FrameLog:
             payloads = self._payloads
             payloads += data
             if len(held) >= self._hold_bytes:
-                self._write_out()
-                if self._count >= self._next_flush:
-                    self._next_flush = self._count + self._flush_every
-                    self._flush()
+                self._write_out_held()
             return
         if self._closed:
             return
         self._writer.on_message_received(msg)
         self._count += 1
         if self._flush is not None and self._count % self._flush_every == 0:
+            self._flush()
+
+    def _write_out_held(self) -> None:
+        # the frames held reached the hold limit: write them out, and flush the file once
+        # flush_every frames have been written since the last flush
+        self._write_out()
+        if self._count >= self._next_flush:
+            self._next_flush = self._count + self._flush_every
             self._flush()
 
     def _write_out(self) -> None:
