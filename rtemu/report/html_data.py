@@ -10,16 +10,20 @@ from pathlib import Path
 import numpy as np
 
 from rtemu.errors import DataFileError
-from rtemu.report.rundir import read_misses, read_summary
+from rtemu.report.rundir import (
+    JOBS,
+    JOBS_HEADER,
+    MISSES,
+    SUMMARY,
+    TRACE,
+    read_misses,
+    read_summary,
+)
 
 #: Files a run directory must hold for a report (the design's "Outputs of a run").
-REQUIRED_FILES: tuple[str, ...] = (
-    "summary.json", "misses.jsonl", "jobs.csv", "frames.log", "trace.json",
-)
-JOB_COLUMNS: tuple[str, ...] = (
-    "cycle", "node", "task", "joint", "release_ns", "start_ns", "finish_ns",
-    "mul", "add", "div", "cost_ns",
-)
+REQUIRED_FILES: tuple[str, ...] = (SUMMARY, MISSES, JOBS, "frames.log", TRACE)
+#: jobs.csv's columns, as the run directory writes them
+JOB_COLUMNS: tuple[str, ...] = tuple(JOBS_HEADER.split(","))
 SUMMARY_KEYS: tuple[str, ...] = ("verdict", "nodes", "bus", "joints")
 
 
