@@ -197,9 +197,12 @@ class Medium:
             out.append((bus, bus is not sender))
         # the last receiver that is not the sender takes the medium's own snapshot (it is
         # exactly the copy it would get); the others get copies
-        taker = next((i for i in range(len(out) - 1, -1, -1) if out[i][1]), None)
-        route = (tuple(out[:taker] + out[taker + 1:]) if taker is not None else tuple(out),
-                 out[taker][0] if taker is not None else None)
+        taker = None
+        for i in range(len(out) - 1, -1, -1):
+            if out[i][1]:
+                taker = out.pop(i)[0]
+                break
+        route = (tuple(out), taker)
         self._routes[(msg.arbitration_id, msg.is_extended_id, sender)] = route
         return route
 
