@@ -344,7 +344,7 @@ class Medium:
         with self._lock:
             plan = self._plan
             if plan is not None:  # planned frames: deliver those that end by t_ns, in order
-                if not plan or plan[0][0] > t_ns:
+                if self.next_ns > t_ns:  # the first planned end (NEVER when none)
                     self.now_ns = t_ns  # only the clock moves (most calls)
                     return 0
                 finished = 0
