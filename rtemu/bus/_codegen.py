@@ -126,8 +126,9 @@ def _dec_expr(plan: _Plan, i: int, ns: dict[str, Any],
 def _compile(plan: _Plan) -> tuple[Any, Any]:
     # The fast path unrolled into one function per message and direction (the loop over the
     # signal table, its mode tests and tuple unpacking cost more than the arithmetic). Same
-    # operations in the same order as FrameCodec._fast_encode and the decode loop, so the bits
-    # and the floats are identical; constants travel in the namespace, never as repr().
+    # operations in the same order as FrameCodec._fast_encode and the table decode of
+    # tests/naive/bus.py, so the bits and the floats are identical; constants travel in the
+    # namespace, never as repr().
     ns: dict[str, Any] = {"struct": struct}
     enc = ["def enc(signals):", "    try:"]
     enc += [f"        v{i} = signals[{e[0]!r}]" for i, e in enumerate(plan.enc)] or ["        pass"]

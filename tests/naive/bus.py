@@ -98,7 +98,6 @@ def simulate_schedule(frames: list[tuple[int, int, int]]) -> list[tuple[int, int
     return out
 
 
-
 def fifo_schedule(ops: list[tuple], horizon_ns: int) -> list[tuple[int, str, int, int]]:
     """First come, first served, stepped one nanosecond at a time.
 
@@ -126,6 +125,7 @@ def fifo_schedule(ops: list[tuple], horizon_ns: int) -> list[tuple[int, str, int
             ident, node, dur = queue.pop(0)
             flight = (ident, node, t, t + dur)
     return out
+
 
 def bus_stats(records: list[tuple[int, int, int, int, bool]], window_ns: int, now_ns: int):
     """BusStats of finished frames ``(ident, queued, start, end, dropped)``, frame by frame:
