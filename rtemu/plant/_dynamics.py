@@ -52,13 +52,10 @@ def pack(table: dict, payload_kg: float = 0.0, payload_com=(0.0, 0.0, 0.0)) -> n
     P[:, C_RX:C_RZ + 1] = a("com")
     P[:, C_IXX:C_IZZ + 1] = a("inertia")
     if payload_kg > 0.0:
-        m0, r0, i0 = P[5, C_M], P[5, C_RX:C_RZ + 1].copy(), np.diag(P[5, C_IXX:C_IZZ + 1])
-        p = np.asarray(payload_com, dtype=np.float64)
-        mc = m0 + payload_kg
-        rc = (m0 * r0 + payload_kg * p) / mc
-        d0, dp, eye = r0 - rc, p - rc, np.eye(3)
-        ic = (i0 + m0 * (d0 @ d0 * eye - np.outer(d0, d0))
-              + payload_kg * (dp @ dp * eye - np.outer(dp, dp)))
+        mc, rc, ic = composite_body(
+            [P[5, C_M], payload_kg],
+            [P[5, C_RX:C_RZ + 1].copy(), np.asarray(payload_com, dtype=np.float64)],
+            [np.diag(P[5, C_IXX:C_IZZ + 1]), np.zeros((3, 3))])
         P[5, C_M] = mc
         P[5, C_RX:C_RZ + 1] = rc
         P[5, C_IXX], P[5, C_IYY], P[5, C_IZZ] = ic[0, 0], ic[1, 1], ic[2, 2]
@@ -74,6 +71,23 @@ def pack(table: dict, payload_kg: float = 0.0, payload_com=(0.0, 0.0, 0.0)) -> n
     P[:, C_BNEG] = -ratio * P[:, C_CNEG]
     P[:, C_GRAV] = a("gravity")[0]
     return P
+
+
+def composite_body(masses, coms, inertias) -> tuple[float, np.ndarray, np.ndarray]:
+    """Rigid bodies fixed to each other as one: total mass, COM and inertia about that COM.
+
+    All in one frame: ``coms[i]`` (3,) and ``inertias[i]`` (3, 3), body i's tensor about its own
+    COM; the tensors are moved to the common COM by the parallel-axis theorem. The COM is 0
+    when the total mass is.
+    """
+    m = float(sum(masses))
+    com = sum(mi * ci for mi, ci in zip(masses, coms, strict=True)) / m if m > 0.0 \
+        else np.zeros(3)
+    total = np.zeros((3, 3))
+    for mi, ci, ii in zip(masses, coms, inertias, strict=True):
+        d = ci - com
+        total += ii + mi * (d @ d * np.eye(3) - np.outer(d, d))
+    return m, com, total
 
 
 @njit

@@ -30,6 +30,7 @@ from rtemu.plant._dynamics import (
     C_SA,
     N_COLS,
     NJ,
+    composite_body,
 )
 from rtemu.plant._integrate import LOCKED, MODE_NAMES, SLIP, _advance
 from rtemu.plant.params import N_JOINTS
@@ -104,13 +105,7 @@ def merge_distal(P: np.ndarray, q0, n: int) -> np.ndarray:
         masses.append(P[i, C_M])
         coms.append(rot @ P[i, C_RX:C_RZ + 1] + org)
         tensors.append(rot @ inertia @ rot.T)
-    m = float(sum(masses))
-    com = sum(mi * ci for mi, ci in zip(masses, coms, strict=True)) / m if m > 0.0 \
-        else np.zeros(3)
-    total = np.zeros((3, 3))
-    for mi, ci, ii in zip(masses, coms, tensors, strict=True):
-        d = ci - com
-        total += ii + mi * (d @ d * np.eye(3) - np.outer(d, d))
+    m, com, total = composite_body(masses, coms, tensors)
     r = n - 1
     out[r, C_M] = m
     out[r, C_RX:C_RZ + 1] = com
