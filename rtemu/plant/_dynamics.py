@@ -354,8 +354,7 @@ def _fd_batch(q, qd, tau, P, held, qdd):
 @njit
 def _rne_batch(q, qd, qdd, P, grav_scale, with_friction, tau):
     """Inverse dynamics over rows (friction as the toolbox: sign of qd, 0 at qd = 0)."""
-    R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
-    F, N = np.zeros((NJ, 3)), np.zeros((NJ, 3))
+    R, pstar, F, N = new_work()[:4]
     for r in range(q.shape[0]):
         _links(q[r], P, R, pstar)
         _rne_core(R, pstar, P, qd[r], qdd[r], grav_scale * P[0, C_GRAV], F, N, tau[r])
@@ -367,8 +366,7 @@ def _rne_batch(q, qd, qdd, P, grav_scale, with_friction, tau):
 @njit
 def _inertia_batch(q, P, M):
     """Mass matrices over rows."""
-    R, pstar = np.zeros((NJ, 3, 3)), np.zeros((NJ, 3))
-    F, N = np.zeros((NJ, 3)), np.zeros((NJ, 3))
+    R, pstar, F, N = new_work()[:4]
     every = np.zeros(NJ, dtype=np.int64)  # no column skipped
     for r in range(q.shape[0]):
         _links(q[r], P, R, pstar)
