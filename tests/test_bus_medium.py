@@ -408,6 +408,27 @@ def test_stats_folded_in_bulk_equal_frame_by_frame(rng):
     assert bulk.snapshot(2 * 10**6) == naive.bus_stats(records, 1000, 2 * 10**6)
 
 
+@pytest.mark.parametrize("timing", [CanTiming(1_000_000),
+                                    BackplaneTiming(word16_ns=360, frame_overhead_ns=720)])
+def test_medium_stats_count_every_frame_across_folds(timing):
+    # more frames than one fold batch, with snapshots in between: the medium keeps appending to
+    # the collector's pending list through every fold (planned and arbitration paths)
+    from rtemu.bus.stats import FOLD_EVERY
+
+    n = FOLD_EVERY + 700
+    with Medium(timing, channel="fold-stats") as m:
+        a = m.bus("A")
+        for i in range(n):
+            a.send(_msg(0x10 + i % 3, 2))
+            if i == 100:
+                assert m.advance_until_idle() == 101
+                assert m.stats().frames == 101
+        m.advance_until_idle()
+        got = m.stats()
+    assert got.frames == n
+    assert sum(s.count for s in got.per_id.values()) == n
+
+
 def test_taps_get_what_listeners_get_first_and_without_the_record():
     # faults on, so dropped frames and retransmissions show up in both
     with Medium(CanTiming(1_000_000), channel="taps", seed=3, drop_prob=0.3,
