@@ -7,7 +7,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rtemu.report.rundir import JOBS, JOBS_HEADER, MISSES, TRACE, write_json_atomic
+from rtemu.report.rundir import JOBS, JOBS_HEADER, MISSES, SUMMARY, TRACE, write_json_atomic
 
 
 class TraceWriter:
@@ -80,7 +80,7 @@ class RunDirectory:
         self.trace = TraceWriter(self.out / TRACE, tracks)
 
     def write_summary(self, summary: dict) -> None:
-        write_json_atomic(self.out / "summary.json", summary)
+        write_json_atomic(self.out / SUMMARY, summary)
 
     def miss(self, record: dict) -> None:
         self._misses.write(json.dumps(record, separators=(", ", ": ")) + "\n")
