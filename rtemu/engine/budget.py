@@ -152,18 +152,17 @@ def static_budget(s: Scenario) -> Budget:
     job_bound: dict[str, int | None] = {}
     for index, spec in enumerate(s.nodes):
         model = system.processor_model(spec)
-        fr = model.frame_ns
+        remote = tuple(j for j in s.plant.active_joints if j not in spec.joints)
+        charge = system.frame_charges(model, length.__getitem__, spec.joints, remote)
         own: list[tuple[str, int | None, OpCount, int]] = []
         if index == 0:
-            remote = [j for j in s.plant.active_joints if j not in spec.joints]
             # cycle 0 computes the setpoints of cycles 0 and 1
             ops = HOST_OPS_PER_JOINT * (2 * len(s.plant.active_joints))
-            extra = fr(length["SYNC"]) + 2 * len(remote) * fr(length["SP_J1"])
-            own.append(("host", None, ops, extra))
+            own.append(("host", None, ops, charge.sync + 2 * charge.setpoints))
         for pos, j in enumerate(spec.joints):
-            extra = fr(length[encoder_message(j)]) + fr(length["SP_J1"]) + fr(length["VOLT_J1"])
+            extra = charge.job
             if index > 0 and pos == len(spec.joints) - 1:
-                extra += 2 * fr(8)  # status and heartbeat, charged to the board's last job
+                extra += 2 * charge.status  # status and heartbeat, on the board's last job
             own.append((f"j{j}", j, joint_job_ops(s, j), extra))
         costs = [model.cost_ns(ops) + extra for _, _, ops, extra in own]
         total = sum(costs)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -122,7 +123,7 @@ class Emulation:
         self.processors: dict[str, Processor] = {}
         self.controllers: list[ControllerNode] = []
         self.structures: dict[int, str] = {}
-        enc_len = frame_bytes_of(codec, "ENC_A")
+        size = partial(frame_bytes_of, codec)
         for index, spec in enumerate(s.nodes):
             model = system.processor_model(spec)
             proc = Processor(env, spec.name, model, monitor=self.monitor,
@@ -134,13 +135,12 @@ class Emulation:
                 work, structures = system.make_work(s, spec.joints, robot, q0)
                 for j, st in zip(spec.joints, structures, strict=True):
                     self.structures[j] = str(st)
-            job_extra = (model.frame_ns(enc_len) + model.frame_ns(frame_bytes_of(codec, "SP_J1"))
-                         + model.frame_ns(frame_bytes_of(codec, "VOLT_J1")))
+            remote = tuple(j for j in s.plant.active_joints if j not in spec.joints)
+            charge = system.frame_charges(model, size, spec.joints, remote)
             common = dict(joints=spec.joints, work=work, period_ns=self.period,
-                          deadline_ns=self.deadline, policy=s.overrun, job_extra_ns=job_extra,
-                          status_extra_ns=model.frame_ns(8), monitor=self.monitor)
+                          deadline_ns=self.deadline, policy=s.overrun, job_extra_ns=charge.job,
+                          status_extra_ns=charge.status, monitor=self.monitor)
             if index == 0:
-                remote = tuple(j for j in s.plant.active_joints if j not in spec.joints)
                 cols = np.array([j - 1 for j in s.plant.active_joints], dtype=np.int64)
                 ref = self.ref_q
 
@@ -149,12 +149,11 @@ class Emulation:
                     host_kernel(k, ref, cols, out, ops)
                     return out
 
-                sp_set = len(remote) * model.frame_ns(frame_bytes_of(codec, "SP_J1"))
-                host_extra = model.frame_ns(frame_bytes_of(codec, "SYNC")) + sp_set
                 bus = medium.bus(spec.name, can_filters=system.filters(
                     system.receive_ids(codec, s, spec.joints, host=True)))
                 node = HostNode(spec.name, bus, proc, codec, host_job=host_job,
-                                host_extra_ns=host_extra, setpoints_extra_ns=sp_set,
+                                host_extra_ns=charge.sync + charge.setpoints,
+                                setpoints_extra_ns=charge.setpoints,
                                 all_joints=s.plant.active_joints, **common)
                 self.host = node
             else:

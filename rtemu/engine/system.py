@@ -6,6 +6,9 @@ Everything here is set-up (done once, before the first event); the run loop is i
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import NamedTuple
+
 import numpy as np
 
 from rtemu.engine.frames import Codec, encoder_message
@@ -159,6 +162,27 @@ def receive_ids(codec: Codec, s: Scenario, joints: tuple[int, ...], *, host: boo
         # SYNC is not needed: a board knows the cycle from the encoder frame's counter
         ids += [codec.frame_id(f"SP_J{j}") for j in joints]
     return ids
+
+
+class FrameCharges(NamedTuple):
+    """Frame handling a node's processor is charged on top of a job's ops (ns), from the frame
+    lengths: the emulation charges these and the static budget bounds with them."""
+
+    job: int  #: one joint job: its encoder and setpoint frames in, its voltage frame out
+    status: int  #: one status or heartbeat frame (the 8-byte status frame's time for both)
+    sync: int  #: the host's SYNC frame
+    setpoints: int  #: one set of setpoint frames, for the joints of the other nodes
+
+
+def frame_charges(model, size: Callable[[str], int], joints: tuple[int, ...],
+                  remote: tuple[int, ...]) -> FrameCharges:
+    """:class:`FrameCharges` of a node with ``joints`` on ``model``; ``size(name)`` is a
+    message's payload length and ``remote`` the joints whose setpoints the node sends."""
+    fr = model.frame_ns
+    enc = max((size(encoder_message(j)) for j in joints), default=0)  # 0: no joint jobs
+    sp = fr(size("SP_J1"))
+    return FrameCharges(fr(enc) + sp + fr(size("VOLT_J1")), fr(8), fr(size("SYNC")),
+                        len(remote) * sp)
 
 
 def processor_model(node):
