@@ -177,3 +177,11 @@ def test_frame_log_tap_writes_what_the_listener_writes(tmp_path):
     by_tap.close()
     got = (tmp_path / "tap.log").read_text()
     assert got == (tmp_path / "call.log").read_text() and len(got.splitlines()) == 30 - 4
+
+
+def test_held_frame_layout_agrees_with_the_renderer():
+    # log.py keeps its own copy of the bit split so that importing it does not load numba
+    from rtemu.bus import log
+    from rtemu.report import _format
+
+    assert log._PAYLOAD_BITS == _format.PAYLOAD_BITS

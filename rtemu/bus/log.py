@@ -15,7 +15,8 @@ from rtemu.errors import DataFileError, InputError
 
 #: Suffixes rtemu writes (python-can writers); ``.log`` is candump format.
 LOG_SUFFIXES = (".log", ".asc", ".blf", ".csv", ".trc")
-#: a held frame's info: template << _PAYLOAD_BITS | payload length (rtemu.report._format's)
+#: a held frame's info: template << _PAYLOAD_BITS | payload length: rtemu.report._format's
+#: PAYLOAD_BITS (a test checks they agree), not imported: _format loads numba
 _PAYLOAD_BITS = 20
 #: most candump frames held before they are written out, whatever ``flush_every`` says
 HOLD_FRAMES = 4096
@@ -32,7 +33,7 @@ def _candump_text(templates, lines: list, info: np.ndarray, stamps: np.ndarray,
     """candump lines of held frames: ``info`` (template and payload length), ``stamps``,
     the payloads back to back, ``odd`` the stamps that were not floats by frame, ``floor``
     the first frame's stamp (python-can's timestamp rule)."""
-    from rtemu.report._format import PAYLOAD_BITS, candump_records
+    from rtemu.report._format import candump_records
 
     rec = candump_records(info, stamps, floor)
     for i in odd:
@@ -41,7 +42,7 @@ def _candump_text(templates, lines: list, info: np.ndarray, stamps: np.ndarray,
     for i in (rec[:, 0] < 0).nonzero()[0].tolist():
         lo, hi = int(rec[i, 2]), int(rec[i, 3])
         ts = odd[i] if i in odd else float(stamps[i])
-        literals.append(_candump_py(lines, int(info[i]) >> PAYLOAD_BITS, ts,
+        literals.append(_candump_py(lines, int(info[i]) >> _PAYLOAD_BITS, ts,
                                     payloads[lo:hi].hex(), floor).encode("utf-8"))
         rec[i, 0] = -len(literals)
     # literal lines keep their record: the renderer skips its other 3 values
