@@ -250,14 +250,16 @@ def load_processor(name_or_path: str | Path, *, clock_mhz: float | None = None) 
         stat = path.stat()
     except OSError:  # read_toml says what is wrong with the path
         return _parse(path, read_toml(path), clock)
-    return _load(path, stat.st_mtime_ns, stat.st_size, clock)
+    return _load(path, (stat.st_dev, stat.st_ino, stat.st_mtime_ns, stat.st_size), clock)
 
 
 @functools.lru_cache(maxsize=64)
-def _load(path: Path, mtime_ns: int, size: int, clock: Fraction | None) -> ProcessorModel:
+def _load(path: Path, version: tuple[int, int, int, int], clock: Fraction | None,
+          ) -> ProcessorModel:
     # One parse per file version and clock: a run asks for each node's profile several times
-    # (scenario check, engine, static budget). Keyed on the file's mtime and size, so an
-    # edited profile is read again; models are never modified after construction.
+    # (scenario check, engine, static budget). ``version`` is the file's device, inode, mtime
+    # and size: an edited profile is read again, and so is another file that a relative path
+    # names after a change of directory. Models are never modified after construction.
     return _parse(path, read_toml(path), clock)
 
 
