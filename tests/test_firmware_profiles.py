@@ -223,3 +223,21 @@ def test_upd77230_parallel_issue_and_software_divide() -> None:
     assert both == (100 + 100 + 50) * 150      # max(100, 100) + 100 + 0.5*100
     # a divide is a software reciprocal: 4 + 3*4 + 3 = 19 cycles
     assert model.cost_ns(OpCount(div=1)) - base == 19 * 150
+
+
+def test_a_relative_profile_path_in_another_directory_is_another_file(tmp_path, monkeypatch):
+    # profiles are parsed once per file version; two files of the same size and mtime that one
+    # relative path names from two directories are two versions
+    import os
+
+    paths = []
+    for d, name in (("a", "tiny"), ("b", "tinz")):
+        (tmp_path / d).mkdir()
+        paths.append(_write(tmp_path / d, MINIMAL.replace('name = "tiny"', f'name = "{name}"')))
+    for p in paths:
+        os.utime(p, ns=(10**18, 10**18))
+    got = []
+    for p in paths:
+        monkeypatch.chdir(p.parent)
+        got.append(load_processor(p.name).name)
+    assert got == ["tiny", "tinz"]
