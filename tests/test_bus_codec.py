@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import can
 import cantools
 import pytest
@@ -136,3 +138,25 @@ def test_fast_decoder_and_short_payload():
     with pytest.raises(DbcError):
         CODEC.decode(short)
     assert SLOW.fast_decoder("VOLT_J1") is None
+
+
+def test_a_relative_dbc_path_in_another_directory_is_another_file(tmp_path, monkeypatch):
+    # databases are parsed once per file version; two files of the same size and mtime that
+    # one relative path names from two directories are two versions
+    import os
+
+    from rtemu.resources import dbc_path
+
+    text = Path(dbc_path()).read_text()
+    assert "BO_ 16 SYNC:" in text
+    paths = []
+    for d, name in (("a", "SYNC"), ("b", "SYNX")):
+        (tmp_path / d).mkdir()
+        paths.append(tmp_path / d / "frames.dbc")
+        paths[-1].write_text(text.replace("BO_ 16 SYNC:", f"BO_ 16 {name}:"))
+        os.utime(paths[-1], ns=(10**18, 10**18))
+    got = []
+    for p in paths:
+        monkeypatch.chdir(p.parent)
+        got.append(load_dbc("frames.dbc").get_message_by_frame_id(16).name)
+    assert got == ["SYNC", "SYNX"]

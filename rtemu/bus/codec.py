@@ -33,8 +33,8 @@ _new_message = can.Message.__new__
 def load_dbc(path: str | Path | None = None) -> Any:
     """Load a DBC file with cantools (the shipped ``rtemu.dbc`` when ``path`` is None).
 
-    The database is parsed once per file version (path, modification time, size) and shared
-    by every caller: treat it as read-only.
+    The database is parsed once per file version (path, device, inode, modification time,
+    size) and shared by every caller: treat it as read-only.
 
     Raises
     ------
@@ -49,11 +49,12 @@ def load_dbc(path: str | Path | None = None) -> Any:
     if not path.is_file():
         raise DbcError(f"dbc_path: frame database {str(path)!r} does not exist")
     stat = path.stat()
-    return _load_dbc(path, stat.st_mtime_ns, stat.st_size)
+    # device and inode too: a relative path names another file after a change of directory
+    return _load_dbc(path, (stat.st_dev, stat.st_ino, stat.st_mtime_ns, stat.st_size))
 
 
 @functools.lru_cache(maxsize=16)
-def _load_dbc(path: Path, mtime_ns: int, size: int) -> Any:
+def _load_dbc(path: Path, version: tuple[int, int, int, int]) -> Any:
     # one parse per file version: a run needs the database for the scenario check, the engine's
     # codec and the static budget
     import cantools
