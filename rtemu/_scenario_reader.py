@@ -10,9 +10,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from rtemu.errors import ScenarioError
-from rtemu.resources import dbc_path
-from rtemu.scenario import (
+from rtemu._scenario_types import (
     CONTROL_LAWS,
     JOINTS,
     OVERRUN_POLICIES,
@@ -28,6 +26,8 @@ from rtemu.scenario import (
     Scenario,
     load_model,
 )
+from rtemu.errors import ScenarioError
+from rtemu.resources import dbc_path
 
 
 class _Reader:

@@ -138,7 +138,7 @@ def static_budget(s: Scenario) -> Budget:
     period, deadline = s.period_ns, s.deadline_ns
     reasons: list[str] = []
     timing = system.worst_timing(s)
-    msgs = needed_messages(s)
+    msgs = needed_messages(s.plant.active_joints, len(s.boards))
     length = {n: frame_bytes_of(codec, n) for n, _ in msgs}
     ident = {n: codec.frame_id(n) for n, _ in msgs}
     c_of = {n: int(timing.frame_ns(can.Message(arbitration_id=ident[n], is_extended_id=False,

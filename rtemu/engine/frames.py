@@ -12,55 +12,19 @@ from typing import TYPE_CHECKING
 
 import can
 
-from rtemu.errors import ScenarioError
+from rtemu.bus.layouts import (  # the frame database's conventions, handed on here
+    HB_OPERATIONAL,
+    HEARTBEAT_EVERY,
+    STATUS_EVERY,
+    encoder_message,
+    needed_messages,
+)
 
 if TYPE_CHECKING:
     from rtemu.scenario import Scenario
 
-#: Period (in cycles) of the board status frames and of the heartbeats.
-STATUS_EVERY = 10
-HEARTBEAT_EVERY = 100
-#: CANopen-style heartbeat state "operational".
-HB_OPERATIONAL = 5
-
-
-def encoder_message(joint: int) -> str:
-    """Name of the frame carrying the encoder of ``joint``."""
-    return "ENC_A" if joint <= 3 else "ENC_B"
-
-
-def needed_messages(s: Scenario) -> list[tuple[str, int]]:
-    """Every message a run of ``s`` sends, with its period in cycles, in identifier-independent
-    order."""
-    joints = s.plant.active_joints
-    boards = range(1, len(s.boards) + 1)
-    out = [("SYNC", 1)]
-    out += [(n, 1) for n in sorted({encoder_message(j) for j in joints})]
-    out += [(f"VOLT_J{j}", 1) for j in joints] + [(f"SP_J{j}", 1) for j in joints]
-    out += [(f"STATUS_DSP{i}", STATUS_EVERY) for i in boards]
-    out += [("HB_HOST", HEARTBEAT_EVERY), ("HB_PLANT", HEARTBEAT_EVERY)]
-    out += [(f"HB_DSP{i}", HEARTBEAT_EVERY) for i in boards]
-    return out
-
-
-def check_dbc(s: Scenario) -> None:
-    """The scenario's DBC loads and defines every message the run needs (ScenarioError if not)."""
-    from rtemu.bus.codec import load_dbc
-
-    try:
-        db = load_dbc(s.bus.dbc)
-    except ValueError as exc:
-        raise ScenarioError(f"{s.path}: bus.dbc: expected a valid frame database, found "
-                            f"{str(s.bus.dbc)!r} ({exc})") from None
-    have = {m.name for m in db.messages}
-    missing = [n for n, _ in needed_messages(s) if n not in have]
-    if missing:
-        raise ScenarioError(
-            f"{s.path}: bus.dbc: expected a frame database defining {', '.join(missing)} "
-            f"(needed by joints {list(s.plant.active_joints)} and {len(s.boards)} boards), "
-            f"found {str(s.bus.dbc)!r} without them"
-        )
-
+__all__ = ["HB_OPERATIONAL", "HEARTBEAT_EVERY", "STATUS_EVERY", "Codec", "encoder_message",
+           "frame_bytes_of", "nearest_cycle", "needed_messages"]
 
 def frame_bytes_of(codec: Codec, name: str) -> int:
     """Payload length in bytes of message ``name``."""

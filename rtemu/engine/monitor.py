@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from rtemu.engine.processor import Job
+    from rtemu.engine.job import Job
 
 CAUSES = ("compute", "bus", "blocked", "lost")
 

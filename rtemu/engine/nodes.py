@@ -24,7 +24,8 @@ from rtemu.engine.frames import (
     encoder_message,
     nearest_cycle,
 )
-from rtemu.engine.processor import Job, Processor
+from rtemu.engine.job import Job
+from rtemu.engine.processor import Processor
 
 # kinds of the frames a controller takes on its fast path
 _ENC, _SP = 0, 1

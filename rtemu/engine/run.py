@@ -20,9 +20,10 @@ import numpy as np
 from rtemu.engine import system
 from rtemu.engine.core import PRIO_SAMPLE, Environment
 from rtemu.engine.frames import Codec, frame_bytes_of
+from rtemu.engine.job import Job
 from rtemu.engine.monitor import DeadlineMonitor, Miss
 from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
-from rtemu.engine.processor import Job, Processor
+from rtemu.engine.processor import Processor
 from rtemu.errors import RunInterrupted
 from rtemu.scenario import Scenario
 

@@ -3,13 +3,31 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
-
-if TYPE_CHECKING:
-    from rtemu.engine.run import Emulation
+from typing import Any, Protocol
 
 
-def build_summary(emu: Emulation) -> dict[str, Any]:
+class RunState(Protocol):
+    """What a summary reads off a run (:class:`rtemu.engine.run.Emulation` is one); the
+    summary depends on this shape, not on the run loop."""
+
+    scenario: Any
+    monitor: Any
+    processors: dict[str, Any]
+    controllers: list[Any]
+    plant: Any
+    sim: Any
+    bus_stats: Any
+    structures: dict[int, str]
+    worst_chain: dict[int, int | None]
+    err_sq: Any
+    err_max: Any
+    cycles_done: int
+    complete: bool
+    wall_s: float
+    worst_lateness: int | None
+
+
+def build_summary(emu: RunState) -> dict[str, Any]:
     """The summary of ``emu`` as it stands (complete or not)."""
     s = emu.scenario
     n = emu.cycles_done
