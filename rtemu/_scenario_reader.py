@@ -12,6 +12,7 @@ from typing import Any
 
 from rtemu._scenario_types import (
     CONTROL_LAWS,
+    DEFAULT_WATCHDOG_CYCLES,
     JOINTS,
     OVERRUN_POLICIES,
     STUFFING,
@@ -150,7 +151,7 @@ class _Reader:
     def plant(self, raw: Mapping) -> PlantSpec:
         p = "plant"
         t = self.table(raw, p, {"active_joints", "payload_kg", "trajectory", "trajectory_file",
-                                "substep_us", "overrides"})
+                                "substep_us", "overrides", "watchdog_cycles"})
         trajectory = self.get(t, "trajectory", p, "str", "slow", choices=TRAJECTORIES)
         traj_file = None
         if trajectory == "file":
@@ -196,6 +197,8 @@ class _Reader:
             trajectory_file=traj_file,
             substep_ns=substep_ns,
             overrides=tuple(sorted(overrides.items())),
+            watchdog_cycles=self.get(t, "watchdog_cycles", p, "int", DEFAULT_WATCHDOG_CYCLES,
+                                     lo=0, hi=1_000_000),
         )
 
     def node(self, raw: Mapping, p: str, *, default_name: str, default_processor: str

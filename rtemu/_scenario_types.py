@@ -21,6 +21,8 @@ TRAJECTORIES = ("slow", "fast", "file")
 CONTROL_LAWS = ("pd", "stpp")
 THETA0 = ("zero", "physical")
 JOINTS = (1, 2, 3, 4, 5, 6)
+#: The plant's watchdog: cycles without a valid voltage before a joint is braked.
+DEFAULT_WATCHDOG_CYCLES = 10
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,6 +104,8 @@ class PlantSpec:
     trajectory_file: Path | None
     substep_ns: int
     overrides: tuple[tuple[str, Any], ...]
+    #: cycles without a valid voltage after which the plant brakes a joint (0: no watchdog)
+    watchdog_cycles: int = DEFAULT_WATCHDOG_CYCLES
 
 
 @dataclass(frozen=True, slots=True)

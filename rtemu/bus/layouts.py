@@ -15,6 +15,8 @@ STATUS_EVERY = 10
 HEARTBEAT_EVERY = 100
 #: CANopen-style heartbeat state "operational".
 HB_OPERATIONAL = 5
+#: CANopen-style heartbeat state "stopped" (the plant with a joint braked by its watchdog).
+HB_STOPPED = 4
 
 
 def encoder_message(joint: int) -> str:

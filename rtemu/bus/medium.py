@@ -451,6 +451,18 @@ class Medium:
             for fn in self._listeners:
                 fn(record)
 
+    def deliver_external(self, msg: can.Message, sender: object, t_ns: int) -> None:
+        """Deliver a frame that came from outside the medium (a live run's real bus) at
+        ``t_ns``, as if its transmission had just ended: no arbitration, no bus time.
+
+        The frames that complete by ``t_ns`` are delivered first. ``sender`` stands for the
+        outside nodes: any object with a ``node_name`` (it receives nothing).
+        """
+        self.advance(t_ns)
+        with self._lock:
+            self._deliver(_copy_frame(msg, self.channel, 0.0, True), sender, t_ns, t_ns, t_ns,
+                          1)
+
     def advance_until_idle(self, limit_ns: int | None = None) -> int:
         """Advance until nothing is queued or in flight (or ``limit_ns``); return frames done."""
         done = 0

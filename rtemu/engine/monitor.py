@@ -3,8 +3,10 @@
 Causes: ``compute`` (the job alone does not fit between the sampling instant and its deadline),
 ``blocked`` (it would have fitted had earlier jobs on its processor not delayed it), ``bus`` (the
 job was on time, or its inputs came late, but a frame waited or took too long on the bus) and
-``lost`` (the voltage frame never arrived). One record per job miss and per voltage frame of a
-cycle and joint: a late job is not counted a second time when its frame then arrives late.
+``lost`` (the voltage frame never arrived). A voltage frame of a controller in another process
+(a live run) can only be judged by its arrival: ``late`` or ``lost``. One record per job miss and
+per voltage frame of a cycle and joint: a late job is not counted a second time when its frame
+then arrives late.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ if TYPE_CHECKING:
     from rtemu.engine.job import Job
 
 CAUSES = ("compute", "bus", "blocked", "lost")
+#: The cause of a late voltage frame from an external node (its job is not seen here).
+LATE = "late"
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,11 +91,16 @@ class DeadlineMonitor:
     grace_ns : int
         How long after its deadline a voltage frame may still arrive (late) before it counts
         as lost when its job never ran or finished in time; one period is the natural choice.
+    external : iterable of str
+        Nodes in another process: their voltage frames are judged by arrival alone (``late``
+        or ``lost``; ``misses_by_cause`` then has a ``late`` entry).
     """
 
-    __slots__ = ("_grace_ns", "_order", "_pending", "_sink", "by_cause", "count", "skipped")
+    __slots__ = ("_external", "_grace_ns", "_order", "_pending", "_sink", "by_cause", "count",
+                 "skipped")
 
-    def __init__(self, sink: Callable[[Miss], None], *, grace_ns: int) -> None:
+    def __init__(self, sink: Callable[[Miss], None], *, grace_ns: int,
+                 external=()) -> None:
         self._sink = sink
         self._grace_ns = int(grace_ns)
         # (cycle, joint) -> [node, task, release_ns, deadline_ns, released, finished,
@@ -101,7 +110,8 @@ class DeadlineMonitor:
         self._order: deque[tuple[int, list[tuple[int, int]]]] = deque()
         self.count = 0
         self.skipped = 0
-        self.by_cause = dict.fromkeys(CAUSES, 0)
+        self._external = frozenset(external)
+        self.by_cause = dict.fromkeys(CAUSES + ((LATE,) if self._external else ()), 0)
 
     def _record(self, miss: Miss) -> None:
         self.count += 1
@@ -200,9 +210,10 @@ class DeadlineMonitor:
         if end_ns <= deadline_ns:
             return False
         if not entry[_COUNTED]:
+            cause = LATE if entry[_NODE] in self._external else "bus"
             self._record(
                 Miss(cycle, entry[_NODE], entry[_TASK], joint, entry[_RELEASE], deadline_ns,
-                     end_ns, end_ns - deadline_ns, "bus")
+                     end_ns, end_ns - deadline_ns, cause)
             )
         return True
 

@@ -1,7 +1,10 @@
-"""Wall-clock pacing: the same engine, with each step held back until its wall-clock instant.
+"""Wall-clock pacing: the same engine, with each event held back until its wall-clock instant.
 
-A thin layer in the manner of SimPy's ``rt.py``: only :meth:`step` changes. ``factor`` is wall
-seconds per emulated second; ``strict`` raises when the emulator falls behind the wall clock.
+A thin layer in the manner of SimPy's ``rt.py`` over :class:`~rtemu.engine.core.Environment`.
+``factor`` is wall seconds per emulated second. Each event waits in a deadline loop (sleep, then
+spin the last few hundred microseconds); while it waits, frames from a real bus (an *inbox*,
+any python-can bus) are taken in at their wall arrival instant. Lateness and falling behind
+are recorded; ``strict`` ends the run with :class:`FellBehind`.
 """
 
 from __future__ import annotations
@@ -9,12 +12,70 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from rtemu.engine.core import NEVER, EmptySchedule, Environment
 from rtemu.errors import InputError, RtemuError
+
+_now_ns = time.monotonic_ns
+
+#: The deadline loop spins (instead of sleeping) for this long before an event is due.
+SPIN_NS = 300_000
 
 
 class FellBehind(RtemuError, RuntimeError):
     """The emulation could not keep up with the wall clock in strict live mode."""
+
+
+class Lateness:
+    """A distribution of lateness values (ns) in flat memory: 1 us bins up to 10 ms, the
+    exact maximum, and a count beyond the bins.
+
+    Attributes
+    ----------
+    count : int
+        Values recorded.
+    max_ns : int or None
+        Largest value (None when none).
+    """
+
+    __slots__ = ("_bins", "count", "max_ns")
+
+    BIN_NS = 1000
+    N_BINS = 10_000
+
+    def __init__(self) -> None:
+        self._bins = np.zeros(self.N_BINS + 1, dtype=np.int64)
+        self.count = 0
+        self.max_ns: int | None = None
+
+    def add(self, ns: int) -> None:
+        """Record one value (negative values count as 0)."""
+        b = ns // self.BIN_NS
+        self._bins[b if 0 <= b < self.N_BINS else (0 if b < 0 else self.N_BINS)] += 1
+        self.count += 1
+        if self.max_ns is None or ns > self.max_ns:
+            self.max_ns = int(ns)
+
+    def quantile_ns(self, q: float) -> int | None:
+        """The ``q`` quantile (0..1), to the bin's upper edge (None when empty; the maximum
+        when it falls beyond the bins)."""
+        if not self.count:
+            return None
+        rank = max(1, int(np.ceil(q * self.count)))
+        b = int(np.searchsorted(np.cumsum(self._bins), rank))
+        if b >= self.N_BINS:
+            return self.max_ns
+        return min((b + 1) * self.BIN_NS, self.max_ns)
+
+    def over(self, ns: int) -> int:
+        """How many values exceeded ``ns`` (to the bin)."""
+        return int(self._bins[min(self.N_BINS, max(0, ns // self.BIN_NS)):].sum())
+
+    def as_dict(self) -> dict[str, int | None]:
+        """``{"count", "p50_ns", "p99_ns", "max_ns"}``."""
+        return {"count": self.count, "p50_ns": self.quantile_ns(0.5),
+                "p99_ns": self.quantile_ns(0.99), "max_ns": self.max_ns}
 
 
 class RealtimeEnvironment(Environment):
@@ -27,12 +88,27 @@ class RealtimeEnvironment(Environment):
     factor : float
         Wall seconds per emulated second (1.0 = real time, 2.0 = half speed).
     strict : bool
-        Raise :class:`FellBehind` when an event is due more than ``slack_ns`` in the past.
+        Raise :class:`FellBehind` when an event runs more than ``slack_ns`` late.
     slack_ns : int
-        Lateness (wall) tolerated in strict mode before raising.
+        Wall lateness of an event beyond which the run counts as behind the wall clock.
+    cycle_ns : int
+        Sampling period (emulated): the behind events are also counted by the cycles they fall in.
+    spin_ns : int
+        How long before an event the loop stops sleeping and spins.
+
+    Attributes
+    ----------
+    lateness : Lateness
+        Wall lateness of every event against its instant.
+    behind_count, behind_cycles : int
+        Events that ran more than ``slack_ns`` late, and the cycles they fell in.
+    behind_ns : int
+        Worst lag of the wall clock behind the schedule (wall ns).
     """
 
-    __slots__ = ("_factor", "_slack_ns", "_strict", "_wall0", "behind_ns")
+    __slots__ = ("_behind_cycle", "_cycle_ns", "_factor", "_inbox", "_on_frame", "_slack_ns",
+                 "_spin_ns", "_strict", "_wall0", "behind_count", "behind_cycles", "behind_ns",
+                 "last_lag_ns", "lateness")
 
     def __init__(
         self,
@@ -40,7 +116,9 @@ class RealtimeEnvironment(Environment):
         *,
         factor: float = 1.0,
         strict: bool = False,
-        slack_ns: int = 1_000_000,
+        slack_ns: int = 250_000,
+        cycle_ns: int = 1_000_000,
+        spin_ns: int = SPIN_NS,
     ) -> None:
         super().__init__(initial_ns)
         if not factor > 0:
@@ -48,27 +126,91 @@ class RealtimeEnvironment(Environment):
         self._factor = float(factor)
         self._strict = strict
         self._slack_ns = int(slack_ns)
-        self._wall0 = time.monotonic_ns() - int(initial_ns * self._factor)
-        #: Worst observed lag of the wall clock behind the emulated schedule (wall ns).
+        self._cycle_ns = max(1, int(cycle_ns))
+        self._spin_ns = int(spin_ns)
+        self._wall0 = _now_ns() - int(initial_ns * self._factor)
+        self._inbox = None
+        self._on_frame: Callable[[object, int], None] | None = None
+        self.lateness = Lateness()
+        self.last_lag_ns = 0
         self.behind_ns = 0
+        self.behind_count = 0
+        self.behind_cycles = 0
+        self._behind_cycle = -1
 
-    def sync(self) -> None:
-        """Restart the wall-clock reference at the current emulated time."""
-        self._wall0 = time.monotonic_ns() - int(self.now * self._factor)
+    @property
+    def factor(self) -> float:
+        """Wall seconds per emulated second."""
+        return self._factor
+
+    def sync(self, wall_ns: int | None = None) -> None:
+        """Restart the wall-clock reference: the current emulated time is ``wall_ns`` (a
+        ``time.monotonic_ns()`` instant, default now)."""
+        self._wall0 = (_now_ns() if wall_ns is None else wall_ns) - int(self.now * self._factor)
+
+    def wall_of(self, t_ns: int) -> int:
+        """The wall instant (``time.monotonic_ns``) of emulated instant ``t_ns``."""
+        return self._wall0 + int(t_ns * self._factor)
+
+    def emulated_of(self, wall_ns: int) -> int:
+        """The emulated instant of wall instant ``wall_ns``."""
+        return int((wall_ns - self._wall0) / self._factor)
+
+    def take_frames(self, inbox, on_frame: Callable[[object, int], None]) -> None:
+        """While waiting, read ``inbox`` (a python-can bus) and call ``on_frame(msg, t_ns)``
+        for each frame at its emulated arrival instant (``now`` is set to it)."""
+        self._inbox = inbox
+        self._on_frame = on_frame
+
+    def _wait(self, target: int):
+        # Deadline loop: sleep (or wait on the inbox) until spin_ns before target, then spin.
+        # Returns a frame that arrived first, or None at target.
+        inbox, spin = self._inbox, self._spin_ns
+        while True:
+            rem = target - _now_ns()
+            if rem <= 0:
+                return None
+            if inbox is None:
+                if rem > spin:
+                    time.sleep((rem - spin) / 1e9)
+                continue
+            msg = inbox.recv((rem - spin) / 1e9 if rem > spin else 0)
+            if msg is not None:
+                return msg
+
+    def _late(self, target: int) -> None:
+        # after an event's wait: record its lateness; behind the wall clock when over slack
+        lag = _now_ns() - target
+        self.last_lag_ns = lag
+        self.lateness.add(lag)
+        if lag > self._slack_ns:
+            self.behind_count += 1
+            if lag > self.behind_ns:
+                self.behind_ns = lag
+            cycle = self._now // self._cycle_ns
+            if cycle != self._behind_cycle:
+                self._behind_cycle = cycle
+                self.behind_cycles += 1
+            if self._strict:
+                raise FellBehind(
+                    f"fell {lag / 1e6:.3f} ms behind the wall clock at t={self._now / 1e9:.6f} s "
+                    f"(strict live mode allows {self._slack_ns / 1e6:.3f} ms)")
 
     def _pace(self, due: int) -> None:
-        # hold back until ``due`` is reached in wall time (or note how far behind we are)
-        target = self._wall0 + int(due * self._factor)
-        lag = time.monotonic_ns() - target
-        if lag < 0:
-            time.sleep(-lag / 1e9)
-        else:
-            self.behind_ns = max(self.behind_ns, lag)
-            if self._strict and lag > self._slack_ns:
-                raise FellBehind(
-                    f"emulation fell {lag / 1e6:.3f} ms behind the wall clock at "
-                    f"t={due} ns (strict live mode, slack {self._slack_ns / 1e6:.3f} ms)"
-                )
+        # hold back until ``due`` in wall time, taking in frames on the way
+        target = self.wall_of(due)
+        while True:
+            msg = self._wait(target)
+            if msg is None:
+                break
+            self._arrived(msg, due)
+        self._late(target)
+
+    def _arrived(self, msg, due: int) -> None:
+        t = self.emulated_of(_now_ns())
+        t = min(max(t, self._now), due)
+        self._now = t
+        self._on_frame(msg, t)
 
     def step(self) -> None:
         """Wait until the next event is due in wall time, then run it like the base class."""
@@ -81,7 +223,8 @@ class RealtimeEnvironment(Environment):
     def run(self, until: int | None = None, source: object | None = None,
             fire: Callable[[], None] | None = None) -> None:
         """Like :meth:`Environment.run`, but every event (and every firing of ``source``) is
-        held back until its wall-clock instant."""
+        held back until its wall-clock instant; with ``until``, the run lasts until its wall
+        instant, taking in frames to the end."""
         if until is not None and until < self.now:
             raise InputError(f"until={until} lies before now={self.now}")
         limit = NEVER if until is None else until
@@ -89,16 +232,25 @@ class RealtimeEnvironment(Environment):
             due = self.peek()
             due = NEVER if due is None else due
             src = source.next_ns if source is not None else NEVER
+            nxt = min(due, src)
+            if nxt >= limit:
+                if until is not None and self._inbox is not None:
+                    msg = self._wait(self.wall_of(until))
+                    if msg is not None:
+                        self._arrived(msg, until)
+                        continue
+                break
+            target = self.wall_of(nxt)
+            msg = self._wait(target)
+            if msg is not None:  # a frame from the real bus came first: it may add events
+                self._arrived(msg, nxt)
+                continue
+            self._late(target)
             if src <= due:
-                if src >= limit:
-                    break
-                self._pace(src)
                 if src > self._now:
                     self._now = src
                 fire()
-                continue
-            if due >= limit:
-                break
-            self.step()
+            else:
+                super().step()
         if until is not None:
             self._now = until

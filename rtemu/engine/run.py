@@ -24,8 +24,8 @@ from rtemu.engine.job import Job
 from rtemu.engine.monitor import DeadlineMonitor, Miss
 from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
 from rtemu.engine.processor import Processor
-from rtemu.errors import RunInterrupted
-from rtemu.scenario import Scenario
+from rtemu.errors import InputError, RunInterrupted
+from rtemu.scenario import Scenario, with_overrides
 
 _channels = itertools.count()
 
@@ -46,18 +46,33 @@ class Emulation:
         Cycles between progress calls.
     env : Environment, optional
         The event queue; pass a :class:`~rtemu.engine.rt.RealtimeEnvironment` for live pacing.
+    placement : Placement, optional
+        Which nodes run here (default all); the others are reached over ``real_bus``
+        (:mod:`rtemu.engine.bridge`, design "Live runs").
+    real_bus : can.BusABC, optional
+        The real python-can bus of a live run with external nodes (the run shuts it down).
+    bus_name : str
+        How the real bus is named in the summary (``socketcan:vcan0``).
     """
 
     def __init__(self, scenario: Scenario, *, out: Path | None = None,
                  progress: Callable[[int, int], None] | None = None, progress_every: int = 100,
-                 env: Environment | None = None) -> None:
+                 env: Environment | None = None, placement=None, real_bus=None,
+                 bus_name: str | None = None) -> None:
         from rtemu.bus.medium import Medium, open_media
         from rtemu.engine.work import _host_setpoints, _track_error
         from rtemu.plant import PlantSim
         from rtemu.report.rundir import RunDirectory
 
+        from rtemu.engine.bridge import resolve_placement
+
         s = self.scenario = scenario
         self.env = env if env is not None else Environment()
+        self.placement = place = placement if placement is not None else resolve_placement(s)
+        self.live = None  # the live link (rtemu.engine.live.LiveLink) of a run with a real bus
+        if place.external and (real_bus is None or not hasattr(self.env, "take_frames")):
+            raise InputError(f"nodes {', '.join(place.external)} are external: the run needs "
+                             f"live pacing (--live) and a real bus (--bus)")
         self.period = s.period_ns
         self.deadline = s.deadline_ns
         self.n_cycles = s.n_cycles
@@ -65,16 +80,18 @@ class Emulation:
         self.progress_every = max(1, int(progress_every))
         self.codec = codec = Codec(s)
         self.out = Path(out) if out is not None else None
-        names = [n.name for n in s.nodes]
+        names = [n.name for n in s.nodes if place.hosts(n.name)]
         self.rundir = RunDirectory(self.out, tracks=[*names, "bus"]) if self.out else None
-        self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period)
+        self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period,
+                                       external=place.external)
 
         # --- plant --------------------------------------------------------------------
         robot = system.make_robot(s)
-        self.ref_q = system.reference(s)
+        self.ref_q = system.reference(s if place.hosts(s.host.name) or not place.hosts("plant")
+                                      else with_overrides(s, duration_s=s.period_ns / 1e9))
         q0 = self.ref_q[0].copy()
         self.sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns,
-                            active_joints=s.plant.active_joints)
+                            active_joints=s.plant.active_joints) if place.hosts("plant") else None
 
         # --- bus ----------------------------------------------------------------------
         channel = "rtemu0"
@@ -87,8 +104,14 @@ class Emulation:
         self.bus_stats = None
         try:
             self._build_nodes(s, robot, q0, codec, _host_setpoints)
+            if place.external:
+                from rtemu.engine.live import LiveLink
+
+                self.live = LiveLink(self, real_bus, bus_name)
         except BaseException:
             self.medium.close()
+            if real_bus is not None and self.live is None:
+                real_bus.shutdown()
             raise
         if self.out is not None:
             self.medium.log_to(str(self.out / s.bus.log))
@@ -100,7 +123,8 @@ class Emulation:
             # every frame on the trace's bus track, straight from the medium
             self.rundir.trace.bus_names = dict(codec.names_by_id)
             self.medium.add_tap(self.rundir.trace.frame_tap)
-        self.plant.observers.append(self._on_voltage)
+        if self.plant is not None:
+            self.plant.observers.append(self._on_voltage)
 
         # --- instrumentation ----------------------------------------------------------
         active = s.plant.active_joints
@@ -112,20 +136,39 @@ class Emulation:
         self.worst_lateness: int | None = None
         self.wall_s = 0.0
         self.complete = False
+        self.stopped_by: str | None = None  # why an incomplete run ended (interrupt, strict)
+        self._sample_cb = self._sample if self.live is None else self.live.sample
+        # tracking from the exact state where the plant and the reference (the host) both are;
+        # with the plant external, from its encoder frames (LiveLink)
+        self._track_here = self.plant is not None and self.host is not None
 
     # --- set-up -----------------------------------------------------------------------
 
     def _build_nodes(self, s: Scenario, robot, q0, codec: Codec, host_kernel) -> None:
-        env, medium = self.env, self.medium
-        self.plant = PlantNode(
-            medium.bus("plant", can_filters=system.filters(list(codec.volt_id.values()))),
-            self.sim, codec, period_ns=self.period, deadline_ns=self.deadline,
-            policy=s.overrun)
+        env, medium, place = self.env, self.medium, self.placement
+        self.plant = None
+        if place.hosts("plant"):
+            from rtemu.engine.frames import encoder_message
+
+            ids = list(codec.volt_id.values())
+            arm = "PLANT_ARM" in {m.name for m in codec.fc.db.messages}
+            # controllers elsewhere see only the encoder frame's counter, and echo it
+            volt_mod = codec.modulus[encoder_message(s.plant.active_joints[0])] \
+                if any(n.name in place.external for n in s.nodes) else None
+            self.plant = PlantNode(
+                medium.bus("plant", can_filters=system.filters(
+                    ids + ([codec.frame_id("PLANT_ARM")] if arm else []))),
+                self.sim, codec, period_ns=self.period, deadline_ns=self.deadline,
+                policy=s.overrun, watchdog_cycles=s.plant.watchdog_cycles,
+                volt_modulus=volt_mod)
+        self.host = None
         self.processors: dict[str, Processor] = {}
         self.controllers: list[ControllerNode] = []
         self.structures: dict[int, str] = {}
         size = partial(frame_bytes_of, codec)
         for index, spec in enumerate(s.nodes):
+            if not place.hosts(spec.name):
+                continue
             model = system.processor_model(spec)
             proc = Processor(env, spec.name, model, monitor=self.monitor,
                              period_ns=self.period, n_cycles=self.n_cycles,
@@ -163,9 +206,13 @@ class Emulation:
                 node = ControllerNode(spec.name, bus, proc, codec, board=index, **common)
             self.controllers.append(node)
         # whom to wake when the medium put frames in a node bus's queue
-        self._node_of = {node.bus: node for node in (self.plant, *self.controllers)}
-        owner = {j: n.name for n in self.controllers for j in n.joints}
-        self._expects = [(j, owner[j], f"j{j}") for j in s.plant.active_joints]
+        self._node_of = {node.bus: node for node in (self.plant, *self.controllers)
+                         if node is not None}
+        owner = {j: n.name for n in s.nodes for j in n.joints}
+        # the voltages judged here: all where the plant is (arrival is measured there), else
+        # those of the local nodes as they leave for the real bus
+        self._expects = [(j, owner[j], f"j{j}") for j in s.plant.active_joints
+                         if self.plant is not None or place.hosts(owner[j])]
 
     # --- the loop ---------------------------------------------------------------------
 
@@ -176,12 +223,16 @@ class Emulation:
         self._advance_bus(t)
         self.monitor.sweep(t, self._backlogged)
         self.monitor.expect_all(k, self._expects, t, t + self.deadline)
-        self.plant.sample(k, t)
-        self._track_error(self.ref_q, k, self.sim.state().q, self.err_sq, self.err_max)
-        self.host.release(k, t)
+        plant = self.plant
+        if plant is not None:
+            plant.sample(k, t)
+            if self._track_here:
+                self._track_error(self.ref_q, k, self.sim.state().q, self.err_sq, self.err_max)
+        if self.host is not None:
+            self.host.release(k, t)
         self.cycles_done = k + 1
         if k + 1 < self.n_cycles:
-            env.schedule(t + self.period, PRIO_SAMPLE, self._sample)
+            env.schedule(t + self.period, PRIO_SAMPLE, self._sample_cb)
         if (k + 1) % self.progress_every == 0:
             if self.rundir is not None:
                 # the logs on disk never lag more than a progress step (frames.log included)
@@ -243,15 +294,20 @@ class Emulation:
             On Ctrl-C (KeyboardInterrupt): the logs are flushed and closed and summary.json
             says ``complete: false``.
         """
+        from rtemu.engine.rt import FellBehind
+
         wall0 = time.perf_counter()
         if self.rundir is not None:
             self.rundir.write_summary(self.summary())
         interrupted = False
+        behind = None
         sync = getattr(self.env, "sync", None)
-        if sync is not None:
-            sync()  # live pacing: the wall-clock reference starts now, not at set-up
         try:
-            self.env.schedule(0, PRIO_SAMPLE, self._sample)
+            if sync is not None:
+                sync()  # live pacing: the wall-clock reference starts now, not at set-up
+            if self.live is not None:
+                self.live.start()  # an external plant: its cycle numbering, and arm it
+            self.env.schedule(0, PRIO_SAMPLE, self._sample_cb)
             self.env.run(until=self.n_cycles * self.period, source=self.medium,
                          fire=self._advance_bus)
             self._advance_bus(self.env.now)
@@ -260,6 +316,10 @@ class Emulation:
             self.complete = True
         except KeyboardInterrupt:
             interrupted = True
+            self.stopped_by = "interrupt"
+        except FellBehind as exc:
+            behind = exc
+            self.stopped_by = "strict"
         finally:
             self.wall_s = time.perf_counter() - wall0
             self.bus_stats = self.medium.stats()
@@ -267,6 +327,9 @@ class Emulation:
         summary = self.summary()
         if self.rundir is not None:
             self.rundir.write_summary(summary)
+        if behind is not None:
+            raise FellBehind(f"run of {self.scenario.name} stopped after {self.cycles_done} "
+                             f"cycles: {behind}" + (f"; logs in {self.out}" if self.out else ""))
         if interrupted:
             raise RunInterrupted(
                 f"run of {self.scenario.name} interrupted after {self.cycles_done} of "
@@ -275,11 +338,13 @@ class Emulation:
 
     def _backlogged(self, node: str) -> bool:
         # still running or queuing earlier work at the sweep instant (a sampling instant,
-        # when a processor that keeps up is idle)
-        return self.processors[node].busy
+        # when a processor that keeps up is idle); an external node's is not known here
+        proc = self.processors.get(node)
+        return proc is not None and proc.busy
 
     def _worst_cost(self, node: str, task: str) -> int | None:
-        stats = self.processors[node].stats.get(task)
+        proc = self.processors.get(node)
+        stats = None if proc is None else proc.stats.get(task)
         return None if stats is None else stats.worst_cost_ns
 
     def close(self) -> None:
@@ -287,6 +352,8 @@ class Emulation:
         try:
             if not self.medium.closed:
                 self.medium.close()
+            if self.live is not None:
+                self.live.close()
         finally:
             if self.rundir is not None:
                 self.rundir.close()

@@ -34,7 +34,9 @@ def build_summary(emu: RunState) -> dict[str, Any]:
     mon = emu.monitor
     nodes = {}
     for spec in s.nodes:
-        proc = emu.processors[spec.name]
+        proc = emu.processors.get(spec.name)
+        if proc is None:  # an external node (a live run): its figures are in its own run
+            continue
         mean, peak = proc.utilization(n)
         nodes[spec.name] = {
             "processor": proc.model.name,
@@ -64,19 +66,26 @@ def build_summary(emu: RunState) -> dict[str, Any]:
                                        default=0),
             worst_queuing_ns=st.worst_queuing_ns, frames=st.frames, dropped=st.dropped,
             error_frames=st.error_frames)
-    bus["late_voltages_dropped_by_plant"] = int(emu.plant.dropped_late)
+    bus["late_voltages_dropped_by_plant"] = (int(emu.plant.dropped_late)
+                                             if emu.plant is not None else None)
+    live = getattr(emu, "live", None)
+    # samples of the tracking error per joint: every cycle, or the external plant's encoder
+    # frames that came in; None where this process has no reference to track (the plant alone)
+    err_n = live.err_n if live is not None and live.plant_external else None
+    tracked = getattr(emu, "_track_here", True) or err_n is not None
     joints = {}
     for node in emu.controllers:
         work = node.work
         for i, j in enumerate(node.joints):
-            rms = math.sqrt(emu.err_sq[j - 1] / n) if n else 0.0
+            m = n if err_n is None else int(err_n[j - 1])
+            rms = (math.sqrt(emu.err_sq[j - 1] / m) if m else 0.0) if tracked else None
             switches = [(c, a) for c, jj, a in node.guard_log if jj == j]
             joints[str(j)] = {
                 "controller": node.name,
                 "structure": emu.structures[j],
                 "law": s.control.law,
                 "rms_tracking_error_rad": rms,
-                "max_tracking_error_rad": float(emu.err_max[j - 1]),
+                "max_tracking_error_rad": float(emu.err_max[j - 1]) if tracked else None,
                 "final_loss": float(work.loss[i]),
                 "updates": int(work.updates[i]),
                 "worst_chain_ns": emu.worst_chain[j],
@@ -87,7 +96,7 @@ def build_summary(emu: RunState) -> dict[str, Any]:
                 "guard_switch_count": len(switches),
             }
     chains = [v for v in emu.worst_chain.values() if v is not None]
-    return {
+    out = {
         "scenario": s.name,
         "description": s.description,
         "complete": bool(emu.complete),
@@ -108,8 +117,11 @@ def build_summary(emu: RunState) -> dict[str, Any]:
         "nodes": nodes,
         "bus": bus,
         "joints": joints,
-        "plant_limit_events": len(emu.sim.events),
+        "plant_limit_events": len(emu.sim.events) if emu.sim is not None else None,
     }
+    if live is not None:
+        out["live"] = live.summary()
+    return out
 
 
 def _adaptive_share(switches: list[tuple[int, bool]], n_cycles: int) -> float:

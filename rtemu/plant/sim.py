@@ -234,6 +234,8 @@ class PlantSim:
         self._ev_q = np.zeros(_EV_CAP)
         #: Joint-limit hits, in time order.
         self.events: list[LimitEvent] = []
+        #: Active joints whose brake is on (:meth:`brake`).
+        self.braked: set[int] = set()
 
     # ---- inputs ---------------------------------------------------------------------------
     @property
@@ -307,6 +309,34 @@ class PlantSim:
                 break
         del pend_i[:2 * n_due], pend_v[:n_due]
         self._last_t = max(self._last_t, self._t)
+
+    # ---- brakes (the plant's watchdog) -----------------------------------------------------
+    def brake(self, joint: int) -> None:
+        """Amplifier off and brake on for active ``joint`` (1..6) from :attr:`time_ns` on: the
+        joint stops where it is and stays there (its voltages are ignored) until
+        :meth:`release`. Advance the plant to the instant of the trip first."""
+        i = self._active_index(joint)
+        if self._pend_v and self._last_t > self._t:
+            raise InputError(f"brake: inputs are queued after the plant time {self._t}; "
+                             f"advance the plant to the instant of the trip first")
+        self._mode[i] = LOCKED
+        self._qd[i] = 0.0
+        self._volts[i] = 0.0
+        self.braked.add(joint)
+
+    def release(self, joint: int) -> None:
+        """Brake off for ``joint``: it moves again under the voltages that follow (0 V until
+        the next one)."""
+        i = self._active_index(joint)
+        if joint in self.braked:
+            self.braked.discard(joint)
+            self._mode[i] = SLIP
+
+    def _active_index(self, joint) -> int:
+        if joint not in self.active_joints:
+            raise InputError(f"joint must be an active joint {list(self.active_joints)}, "
+                             f"got {joint!r}")
+        return int(joint) - 1
 
     # ---- outputs --------------------------------------------------------------------------
     def encoders(self) -> np.ndarray:

@@ -1,0 +1,217 @@
+"""The live side of a run with external nodes: the bridge, the external plant's cycle numbering,
+the sampling instants' lateness, the plant's own trace, and the summary's ``live`` block.
+
+An :class:`~rtemu.engine.run.Emulation` with a placement that leaves nodes out makes one
+:class:`LiveLink`; the run loop, the nodes and the medium stay as they are.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rtemu.engine.bridge import Bridge
+from rtemu.engine.frames import encoder_message, nearest_cycle
+from rtemu.engine.rt import Lateness
+from rtemu.errors import BusError
+
+#: How long a run waits for the first encoder frame of an external plant.
+JOIN_TIMEOUT_S = 3.0
+PLANT_TRACE = "plant_trace.csv"
+
+
+class LiveLink:
+    """Connects a run to its external nodes over a real bus.
+
+    Parameters
+    ----------
+    emu : Emulation
+        The run (its medium, codec, monitor, environment).
+    bus : can.BusABC
+        The real bus.
+    bus_name : str
+        Its name for the summary.
+    """
+
+    def __init__(self, emu, bus, bus_name: str | None) -> None:
+        self.emu = emu
+        self.bus_name = bus_name
+        env = emu.env
+        self.plant_external = emu.plant is None
+        self.bridge = Bridge(emu.medium, bus, wall_of=env.wall_of,
+                             on_sent=self._sent if self.plant_external else None)
+        env.take_frames(self.bridge, self._inbound)
+        self.release = Lateness()
+        self.armed_plant = False
+        codec = emu.codec
+        joints = emu.scenario.plant.active_joints
+        # encoder frames (an external plant's): id -> (decoder, modulus, joint indices)
+        self._enc: dict[int, tuple] = {}
+        groups: dict[str, list[int]] = {}
+        for j in joints:
+            groups.setdefault(encoder_message(j), []).append(j)
+        for name, js in groups.items():
+            self._enc[codec.frame_id(name)] = (
+                codec.decoder(name, ["cycle", *[f"enc_{j}" for j in js]]), codec.modulus[name],
+                [j - 1 for j in js])
+        from rtemu.engine.system import make_robot
+
+        self._cpr = make_robot(emu.scenario).counts_per_rad
+        self._q = emu.ref_q[0].copy()
+        self.err_n = np.zeros(6, dtype=np.int64)
+        self._trace = None
+        if emu.plant is not None and emu.out is not None:
+            self._trace = _PlantTrace(emu.out / PLANT_TRACE, joints)
+
+    # --- start ------------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """With the plant external: wait for its encoder frame with counter 0 and start the
+        run's cycle 0 at its arrival (so the run's cycle numbers agree with the plant's modulo
+        the counter), then re-arm the plant (``PLANT_ARM``) as an operator would."""
+        if not self.plant_external:
+            return
+        env, bridge = self.emu.env, self.bridge
+        end = time.monotonic() + JOIN_TIMEOUT_S
+        while True:
+            left = end - time.monotonic()
+            msg = bridge.recv(max(left, 0.0)) if left > 0 else None
+            if msg is None:
+                raise BusError(f"--external plant: no encoder frame from the plant on "
+                               f"{self.bus_name} within {JOIN_TIMEOUT_S:g} s (is `rtemu plant "
+                               f"--bus {self.bus_name}` running?)")
+            entry = None if msg.is_extended_id else self._enc.get(msg.arbitration_id)
+            values = entry[0](msg.data) if entry is not None else None
+            if values is not None and values[0] == 0:
+                break
+        env.sync(time.monotonic_ns())
+        self._inbound(msg, 0)
+        codec = self.emu.codec
+        if "PLANT_ARM" in {m.name for m in codec.fc.db.messages}:
+            mask = sum(1 << (j - 1) for j in self.emu.scenario.plant.active_joints)
+            bridge.bus.send(codec.fc.encode("PLANT_ARM", {"joints": mask}))
+            self.armed_plant = True
+
+    # --- the loop -----------------------------------------------------------------------------
+
+    def sample(self) -> None:
+        """The run's sampling instant, paced: record its lateness, run it, trace the plant."""
+        emu = self.emu
+        self.release.add(emu.env.last_lag_ns)
+        emu._sample()
+        if self._trace is not None:
+            self._trace.row(emu.env.now, emu.cycles_done - 1, emu.sim, emu.plant)
+            if emu.cycles_done % emu.progress_every == 0:
+                self._trace.flush()
+
+    def _inbound(self, msg, t_ns: int) -> None:
+        # a frame from the real bus at emulated instant t_ns: onto the medium, wake the nodes
+        if self.plant_external:
+            entry = None if msg.is_extended_id else self._enc.get(msg.arbitration_id)
+            if entry is not None:
+                self._track(entry, msg, t_ns)
+        self.bridge.deliver(msg, t_ns)
+        self.emu._advance_bus(t_ns)
+
+    def _track(self, entry, msg, t_ns: int) -> None:
+        # tracking error from the external plant's encoder counts (the midpoint of the count)
+        values = entry[0](msg.data)
+        if values is None:
+            return
+        emu = self.emu
+        k = nearest_cycle(values[0], t_ns // emu.period, entry[1])
+        if not 0 <= k < len(emu.ref_q):
+            return
+        for i, c in zip(entry[2], values[1:], strict=True):
+            q = (c + 0.5) / self._cpr[i]
+            e = abs(emu.ref_q[k, i] - q)
+            emu.err_sq[i] += e * e
+            self.err_n[i] += 1
+            if e > emu.err_max[i]:
+                emu.err_max[i] = e
+
+    def _sent(self, msg, end_ns: int) -> None:
+        # a local voltage frame left for the external plant: judged here, as it leaves
+        emu = self.emu
+        joint = emu.codec.joint_of_volt_id.get(msg.arbitration_id)
+        if joint is None or msg.is_extended_id:
+            return
+        name = f"VOLT_J{joint}"
+        values = emu.codec.decode(msg)[2]
+        cycle = nearest_cycle(int(values["cycle"]), end_ns // emu.period,
+                              emu.codec.modulus[name])
+        emu._on_voltage(end_ns, joint, cycle, float(values["dac"]), True)
+
+    # --- the end ------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Shut the real bus and the plant trace."""
+        try:
+            self.bridge.close()
+        finally:
+            if self._trace is not None:
+                self._trace.close()
+
+    def summary(self) -> dict[str, Any]:
+        """The summary's ``live`` block."""
+        emu, env = self.emu, self.emu.env
+        out: dict[str, Any] = {
+            "factor": env.factor,
+            "bus": self.bus_name,
+            "local": list(emu.placement.local),
+            "external": list(emu.placement.external),
+            "release_lateness_ns": self.release.as_dict(),
+            "event_lateness_ns": env.lateness.as_dict(),
+            "behind": {"count": env.behind_count, "worst_ns": env.behind_ns,
+                       "cycles": env.behind_cycles, "slack_ns": env._slack_ns},
+            "stopped_by": emu.stopped_by,
+            **self.bridge.stats(),
+            "frames_out_late": self.bridge.send_lateness.over(env._slack_ns),
+        }
+        if self.plant_external:
+            out["armed_plant"] = self.armed_plant
+            out["tracking_from"] = "encoder frames of the external plant (count midpoints)"
+        if emu.plant is not None:
+            out["watchdog_cycles"] = emu.plant.watchdog_cycles
+            out["braked_at_end"] = sorted(emu.sim.braked)
+            out["safety_events"] = [{"t_ns": t, "cycle": c, "joint": j, "event": e}
+                                    for t, c, j, e in emu.plant.safety_events[:100]]
+            out["safety_event_count"] = len(emu.plant.safety_events)
+        return out
+
+
+class _PlantTrace:
+    """plant_trace.csv: per cycle the instant, q, qd and the applied voltage of each active
+    joint, and the braked joints (a bit mask)."""
+
+    def __init__(self, path: Path, joints: tuple[int, ...]) -> None:
+        self._f = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
+        self._idx = [j - 1 for j in joints]
+        cols = ["t_s", "cycle", *[f"q{j}" for j in joints], *[f"qd{j}" for j in joints],
+                *[f"v{j}" for j in joints], "braked"]
+        self._f.write(",".join(cols) + "\n")
+        self._rows: list[str] = []
+
+    def row(self, t_ns: int, cycle: int, sim, plant) -> None:
+        st = sim.state()
+        v = sim.voltages
+        idx = self._idx
+        mask = sum(1 << (j - 1) for j in sim.braked)
+        self._rows.append(",".join([f"{t_ns / 1e9:.6f}", str(cycle),
+                                    *[f"{st.q[i]:.7g}" for i in idx],
+                                    *[f"{st.qd[i]:.7g}" for i in idx],
+                                    *[f"{v[i]:.6g}" for i in idx], str(mask)]))
+
+    def flush(self) -> None:
+        if self._rows:
+            self._f.write("\n".join(self._rows) + "\n")
+            self._rows.clear()
+            self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self.flush()
+            self._f.close()
