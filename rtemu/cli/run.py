@@ -32,6 +32,9 @@ def add_subparser(subparsers) -> None:
                         help="run directory (default runs/<scenario>-<seed>)")
     parser.add_argument("--live", type=positive_float, metavar="FACTOR", default=None,
                         help="pace against the wall clock (1 = real time, 2 = half speed)")
+    from rtemu.cli._live import add_bus_args
+
+    add_bus_args(parser, external=True)  # --bus, --external, --strict (live runs)
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument("--json", action="store_true", help="print summary.json instead of tables")
     parser.set_defaults(func=_do_run, command="run")
@@ -95,6 +98,7 @@ def _stop_cleanly_on_signals() -> None:
 def _do_run(args: argparse.Namespace) -> int:
     import json
 
+    from rtemu.cli._live import open_live, split_nodes, warm_up
     from rtemu.engine.run import Emulation
     from rtemu.errors import RunInterrupted
     from rtemu.report.tables import summary_text
@@ -103,15 +107,31 @@ def _do_run(args: argparse.Namespace) -> int:
     scenario = with_overrides(load_scenario(args.scenario), duration_s=args.duration,
                               seed=args.seed)
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{scenario.seed}"
-    env = None
-    if args.live is not None:
-        from rtemu.engine.rt import RealtimeEnvironment
-
-        env = RealtimeEnvironment(factor=args.live)
+    external = split_nodes(args.external)
+    live = {}
+    if args.live is None:
+        for flag, value in (("--external", external), ("--bus", args.bus),
+                            ("--strict", args.strict)):
+            if value:
+                print(f"rtemu run: error: {flag}: expected together with --live FACTOR (a run "
+                      f"over a real bus is paced by the wall clock), found no --live",
+                      file=sys.stderr)
+                return 2
+    else:
+        live = open_live(scenario, factor=args.live, bus=args.bus, external=external,
+                         strict=args.strict, want_bus=args.bus is not None)
     progress = _Progress(not args.quiet)
     _stop_cleanly_on_signals()
-    emu = Emulation(scenario, out=out, progress=progress,
-                    progress_every=max(1, 100_000_000 // scenario.period_ns), env=env)
+    try:
+        if live:
+            warm_up(scenario)
+        emu = Emulation(scenario, out=out, progress=progress,
+                        progress_every=max(1, 100_000_000 // scenario.period_ns), **live)
+    except BaseException:
+        bus = live.get("real_bus")
+        if bus is not None and not getattr(bus, "_is_shutdown", False):
+            bus.shutdown()
+        raise
     try:
         summary = emu.run()
     except RunInterrupted as exc:
@@ -127,6 +147,10 @@ def _do_run(args: argparse.Namespace) -> int:
         print(first)
         print(_static_line(scenario, summary))
         print(rest)
+        if summary.get("live"):
+            from rtemu.cli._live import live_text
+
+            print("\n" + live_text(summary))
         speed = summary["emulated_s"] / summary["wall_s"] if summary["wall_s"] else 0.0
         print(f"\nrun directory: {out}  ({summary['emulated_s']:g} s emulated in "
               f"{summary['wall_s']:.1f} s wall, {speed:.2f}x real time)")

@@ -24,8 +24,8 @@ from rtemu.bus.layouts import (  # the frame database's conventions, handed on h
 if TYPE_CHECKING:
     from rtemu.scenario import Scenario
 
-__all__ = ["HB_OPERATIONAL", "HB_STOPPED", "HEARTBEAT_EVERY", "STATUS_EVERY", "Codec", "encoder_message",
-           "frame_bytes_of", "nearest_cycle", "needed_messages"]
+__all__ = ["HB_OPERATIONAL", "HB_STOPPED", "HEARTBEAT_EVERY", "STATUS_EVERY", "Codec",
+           "encoder_message", "frame_bytes_of", "nearest_cycle", "needed_messages"]
 
 def frame_bytes_of(codec: Codec, name: str) -> int:
     """Payload length in bytes of message ``name``."""

@@ -188,7 +188,7 @@ class _PlantTrace:
     joint, and the braked joints (a bit mask)."""
 
     def __init__(self, path: Path, joints: tuple[int, ...]) -> None:
-        self._f = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
+        self._f = open(path, "w", encoding="utf-8", newline="")
         self._idx = [j - 1 for j in joints]
         cols = ["t_s", "cycle", *[f"q{j}" for j in joints], *[f"qd{j}" for j in joints],
                 *[f"v{j}" for j in joints], "braked"]

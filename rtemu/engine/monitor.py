@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -58,7 +58,12 @@ class Miss:
 
     def as_dict(self) -> dict[str, object]:
         """The record as the ``misses.jsonl`` object (keys in schema order)."""
-        return asdict(self)
+        # field by field: dataclasses.asdict deep-copies every value (a live plant without
+        # its controller records several misses a cycle)
+        return {"cycle": self.cycle, "node": self.node, "task": self.task, "joint": self.joint,
+                "release_ns": self.release_ns, "deadline_ns": self.deadline_ns,
+                "finish_ns": self.finish_ns, "lateness_ns": self.lateness_ns,
+                "cause": self.cause}
 
 
 def classify(

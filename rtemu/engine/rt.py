@@ -169,7 +169,8 @@ class RealtimeEnvironment(Environment):
         while True:
             rem = target - _now_ns()
             if rem <= 0:
-                return None
+                # due (or behind): a frame that came in meanwhile still goes first
+                return None if inbox is None else inbox.recv(0)
             if inbox is None:
                 if rem > spin:
                     time.sleep((rem - spin) / 1e9)

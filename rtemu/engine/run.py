@@ -60,19 +60,20 @@ class Emulation:
                  env: Environment | None = None, placement=None, real_bus=None,
                  bus_name: str | None = None) -> None:
         from rtemu.bus.medium import Medium, open_media
+        from rtemu.engine.bridge import resolve_placement
         from rtemu.engine.work import _host_setpoints, _track_error
         from rtemu.plant import PlantSim
         from rtemu.report.rundir import RunDirectory
-
-        from rtemu.engine.bridge import resolve_placement
 
         s = self.scenario = scenario
         self.env = env if env is not None else Environment()
         self.placement = place = placement if placement is not None else resolve_placement(s)
         self.live = None  # the live link (rtemu.engine.live.LiveLink) of a run with a real bus
-        if place.external and (real_bus is None or not hasattr(self.env, "take_frames")):
+        if place.external and real_bus is None:
             raise InputError(f"nodes {', '.join(place.external)} are external: the run needs "
-                             f"live pacing (--live) and a real bus (--bus)")
+                             f"a real bus (--bus)")
+        if real_bus is not None and not hasattr(self.env, "take_frames"):
+            raise InputError("a run on a real bus needs live pacing (--live FACTOR)")
         self.period = s.period_ns
         self.deadline = s.deadline_ns
         self.n_cycles = s.n_cycles
@@ -104,7 +105,7 @@ class Emulation:
         self.bus_stats = None
         try:
             self._build_nodes(s, robot, q0, codec, _host_setpoints)
-            if place.external:
+            if real_bus is not None:
                 from rtemu.engine.live import LiveLink
 
                 self.live = LiveLink(self, real_bus, bus_name)
@@ -222,7 +223,12 @@ class Emulation:
         k = t // self.period
         self._advance_bus(t)
         self.monitor.sweep(t, self._backlogged)
-        self.monitor.expect_all(k, self._expects, t, t + self.deadline)
+        sim = self.sim
+        if sim is not None and sim.braked:  # a braked joint expects nothing until re-armed
+            self.monitor.expect_all(k, [e for e in self._expects if e[0] not in sim.braked], t,
+                                    t + self.deadline)
+        else:
+            self.monitor.expect_all(k, self._expects, t, t + self.deadline)
         plant = self.plant
         if plant is not None:
             plant.sample(k, t)
@@ -280,7 +286,8 @@ class Emulation:
         if self.rundir is not None:
             self.rundir.miss(miss.as_dict())
             t = miss.finish_ns if miss.finish_ns is not None else miss.deadline_ns
-            self.rundir.trace.instant(miss.node if miss.cause != "bus" else "bus",
+            local = miss.node in self.processors  # an external node has no track here
+            self.rundir.trace.instant(miss.node if miss.cause != "bus" and local else "bus",
                                       f"miss {miss.task} ({miss.cause})", t, miss.as_dict())
 
     # --- running ------------------------------------------------------------------------

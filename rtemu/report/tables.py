@@ -71,7 +71,7 @@ def joint_table(summary: dict[str, Any]) -> str:
         law = j["law"] if share is None else f"{j['law']} ({100 * share:.0f} % in charge)"
         rows.append([
             joint, j["controller"], j["structure"], law,
-            1000 * j["rms_tracking_error_rad"], 1000 * j["max_tracking_error_rad"],
+            _milli(j["rms_tracking_error_rad"]), _milli(j["max_tracking_error_rad"]),
             j["final_loss"],
             None if j["worst_chain_ns"] is None else j["worst_chain_ns"] / 1000,
         ])
@@ -80,6 +80,11 @@ def joint_table(summary: dict[str, Any]) -> str:
          "worst chain us"],
         rows,
     )
+
+
+def _milli(value: float | None) -> float | None:
+    # None: not measured in this process (a live run's plant elsewhere)
+    return None if value is None else 1000 * value
 
 
 def summary_text(summary: dict[str, Any]) -> str:
