@@ -30,10 +30,11 @@ def split_nodes(text: str | None) -> list[str]:
 def _python_can_configured() -> bool:
     import can
 
-    try:
-        return bool(can.util.load_config().get("interface"))
+    try:  # python-can's own sources, as can.Bus reads them (files, then the environment)
+        config = {**can.util.load_file_config(), **can.util.load_environment_config()}
     except Exception:  # a broken config file: can.Bus will say what is wrong
         return True
+    return bool(config.get("interface"))
 
 
 def open_live(scenario, *, factor: float, bus: str | None, external: list[str],
@@ -54,7 +55,7 @@ def open_live(scenario, *, factor: float, bus: str | None, external: list[str],
         real = open_real_bus(bus)
     env = RealtimeEnvironment(factor=factor, strict=strict, cycle_ns=scenario.period_ns,
                               slack_ns=scenario.period_ns // 4)
-    name = bus if bus is not None else "python-can configuration"
+    name = bus if bus is not None else ("python-can configuration" if real else None)
     return {"env": env, "placement": placement, "real_bus": real, "bus_name": name}
 
 
@@ -76,16 +77,21 @@ def live_text(summary: dict[str, Any]) -> str:
     def us(ns: int | None) -> str:
         return "-" if ns is None else f"{ns / 1000:.0f}"
 
-    rel, snd, behind = live["release_lateness_ns"], live["send_lateness_ns"], live["behind"]
+    rel, behind = live["release_lateness_ns"], live["behind"]
     lines = [
-        f"live on {live['bus']} (factor {live['factor']:g}; here: {', '.join(live['local'])}; "
-        f"external: {', '.join(live['external']) or 'none'})",
+        f"live on {live['bus'] or 'no real bus'} (factor {live['factor']:g}; here: "
+        f"{', '.join(live['local'])}; external: {', '.join(live['external']) or 'none'})",
         f"  sampling release lateness us: p50 {us(rel['p50_ns'])}, p99 {us(rel['p99_ns'])}, "
         f"max {us(rel['max_ns'])}",
-        f"  frames out {live['frames_out']} (late against plan: p50 {us(snd['p50_ns'])} us, "
-        f"p99 {us(snd['p99_ns'])} us, {live['frames_out_late']} over "
-        f"{behind['slack_ns'] / 1000:.0f} us), in {live['frames_in']}, send failures "
-        f"{live['send_failures']}",
+    ]
+    if "send_lateness_ns" in live:
+        snd = live["send_lateness_ns"]
+        lines.append(
+            f"  frames out {live['frames_out']} (late against plan: p50 {us(snd['p50_ns'])} us, "
+            f"p99 {us(snd['p99_ns'])} us, {live['frames_out_late']} over "
+            f"{behind['slack_ns'] / 1000:.0f} us), in {live['frames_in']}, send failures "
+            f"{live['send_failures']}")
+    lines += [
         f"  behind the wall clock: {behind['count']} events in {behind['cycles']} cycles, worst "
         f"{us(behind['worst_ns'])} us",
     ]

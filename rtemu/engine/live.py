@@ -30,8 +30,8 @@ class LiveLink:
     ----------
     emu : Emulation
         The run (its medium, codec, monitor, environment).
-    bus : can.BusABC
-        The real bus.
+    bus : can.BusABC or None
+        The real bus (None: a paced run of local nodes only, on no real bus).
     bus_name : str
         Its name for the summary.
     """
@@ -41,9 +41,11 @@ class LiveLink:
         self.bus_name = bus_name
         env = emu.env
         self.plant_external = emu.plant is None
-        self.bridge = Bridge(emu.medium, bus, wall_of=env.wall_of,
-                             on_sent=self._sent if self.plant_external else None)
-        env.take_frames(self.bridge, self._inbound)
+        self.bridge = None
+        if bus is not None:
+            self.bridge = Bridge(emu.medium, bus, wall_of=env.wall_of,
+                                 on_sent=self._sent if self.plant_external else None)
+            env.take_frames(self.bridge, self._inbound)
         self.release = Lateness()
         self.armed_plant = False
         codec = emu.codec
@@ -150,7 +152,8 @@ class LiveLink:
     def close(self) -> None:
         """Shut the real bus and the plant trace."""
         try:
-            self.bridge.close()
+            if self.bridge is not None:
+                self.bridge.close()
         finally:
             if self._trace is not None:
                 self._trace.close()
@@ -168,9 +171,10 @@ class LiveLink:
             "behind": {"count": env.behind_count, "worst_ns": env.behind_ns,
                        "cycles": env.behind_cycles, "slack_ns": env._slack_ns},
             "stopped_by": emu.stopped_by,
-            **self.bridge.stats(),
-            "frames_out_late": self.bridge.send_lateness.over(env._slack_ns),
         }
+        if self.bridge is not None:
+            out.update(self.bridge.stats(),
+                       frames_out_late=self.bridge.send_lateness.over(env._slack_ns))
         if self.plant_external:
             out["armed_plant"] = self.armed_plant
             out["tracking_from"] = "encoder frames of the external plant (count midpoints)"

@@ -69,8 +69,8 @@ class Lateness:
         return min((b + 1) * self.BIN_NS, self.max_ns)
 
     def over(self, ns: int) -> int:
-        """How many values exceeded ``ns`` (to the bin)."""
-        return int(self._bins[min(self.N_BINS, max(0, ns // self.BIN_NS)):].sum())
+        """How many values exceeded ``ns`` (to the bin: those in later bins)."""
+        return int(self._bins[min(self.N_BINS, max(0, ns // self.BIN_NS + 1)):].sum())
 
     def as_dict(self) -> dict[str, int | None]:
         """``{"count", "p50_ns", "p99_ns", "max_ns"}``."""

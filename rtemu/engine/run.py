@@ -105,7 +105,7 @@ class Emulation:
         self.bus_stats = None
         try:
             self._build_nodes(s, robot, q0, codec, _host_setpoints)
-            if real_bus is not None:
+            if hasattr(self.env, "take_frames"):  # paced: a live run
                 from rtemu.engine.live import LiveLink
 
                 self.live = LiveLink(self, real_bus, bus_name)

@@ -1,0 +1,196 @@
+"""Node placement, the bridge, the lateness record and the plant's watchdog, in one process
+(python-can's ``virtual`` interface as the real bus); the cross-process tests are in
+test_live_processes.py and test_plant_process.py."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import can
+import numpy as np
+import pytest
+
+from rtemu.bus import IdealTiming, Medium
+from rtemu.engine.bridge import resolve_placement
+from rtemu.engine.frames import Codec
+from rtemu.engine.nodes import PlantNode
+from rtemu.engine.rt import Lateness
+from rtemu.engine.run import Emulation
+from rtemu.engine.system import make_robot
+from rtemu.errors import InputError
+from rtemu.plant import PlantSim
+from rtemu.scenario import load_scenario, with_overrides
+
+
+def test_placement_resolves_names_and_rejects_unknown_ones() -> None:
+    s = load_scenario("paper-1ms")
+    p = resolve_placement(s, ["plant"])
+    assert p.local == ("host", "dsp1", "dsp2", "dsp3") and p.external == ("plant",)
+    assert resolve_placement(s).external == ()
+    with pytest.raises(InputError, match=r"--external: expected node names .*found 'dsp9'"):
+        resolve_placement(s, ["dsp9"])
+    with pytest.raises(InputError, match="at least one node"):
+        resolve_placement(s, ["plant", "host", "dsp1", "dsp2", "dsp3"])
+
+
+def test_external_nodes_need_a_real_bus() -> None:
+    s = with_overrides(load_scenario("paper-1ms"), duration_s=0.002)
+    with pytest.raises(InputError, match="external: the run needs a real bus"):
+        Emulation(s, placement=resolve_placement(s, ["plant"]))
+
+
+def test_lateness_quantiles_and_maximum() -> None:
+    lat = Lateness()
+    for v in [*range(0, 100_000, 1000), 50_000_000]:  # 0..99 us, and one of 50 ms
+        lat.add(v)
+    got = lat.as_dict()
+    assert got["count"] == 101 and got["max_ns"] == 50_000_000
+    assert got["p50_ns"] == 51_000  # to the 1 us bin's upper edge
+    assert lat.quantile_ns(1.0) == 50_000_000
+    assert lat.over(98_000) == 2
+
+
+def test_brake_holds_a_joint_still_until_released() -> None:
+    robot = make_robot(load_scenario("paper-1ms"))
+    q0 = np.array([0.0, 0.785, -1.57, 0.0, 0.0, 0.0])
+    sim = PlantSim(robot, q0, active_joints=(1, 2, 3))
+    sim.advance(20_000_000)  # 0 V: joint 2 sags under gravity
+    assert abs(sim.state().q[1] - q0[1]) > 1e-4
+    sim.brake(2)
+    held = sim.state().q[1]
+    sim.set_voltage(2, 5.0, 20_000_000)  # amplifier off: a voltage does nothing
+    sim.advance(60_000_000)
+    assert sim.state().q[1] == held and sim.state().qd[1] == 0.0
+    sim.release(2)
+    sim.advance(80_000_000)
+    assert sim.state().q[1] != held
+
+
+def _plant_on(medium: Medium, s, watchdog: int = 3) -> PlantNode:
+    codec = Codec(s)
+    sim = PlantSim(make_robot(s), np.array([0.0, 0.785, -1.57, 0, 0, 0]),
+                   active_joints=s.plant.active_joints)
+    return PlantNode(medium.bus("plant"), sim, codec, period_ns=s.period_ns,
+                     deadline_ns=s.deadline_ns, policy="hold", watchdog_cycles=watchdog)
+
+
+def test_watchdog_trips_reports_and_rearms_only_on_plant_arm() -> None:
+    s = load_scenario("paper-1ms")
+    with Medium(IdealTiming(), channel="wd-test") as medium:
+        spy = medium.bus("spy")
+        plant = _plant_on(medium, s)
+        codec = plant.codec
+        period = s.period_ns
+        for k in range(6):  # no voltage at all: tripped after 3 cycles without one
+            plant.sample(k, k * period)
+            medium.advance(k * period)
+            plant.poll()
+        assert plant.sim.braked == {1, 2, 3}
+        assert [e[3] for e in plant.safety_events] == ["trip"] * 3
+        assert plant.safety_events[0][1] == 3
+        frames = [codec.fc.decode(m) for m in iter(lambda: spy.recv(0), None)]
+        safety = [v for name, v in frames if name == "PLANT_SAFETY"]
+        assert safety and safety[0]["braked"] == 0b111 and safety[0]["event"] == 1
+        # a voltage does not re-arm; PLANT_ARM for joint 2 does, joint 2 only
+        spy.send(codec.voltage_msg(6, 2, 3.0))
+        spy.send(codec.fc.encode("PLANT_ARM", {"joints": 0b010}))
+        medium.advance(6 * period + 1000)
+        plant.poll()
+        assert plant.sim.braked == {1, 3}
+        assert plant.safety_events[-1][2:] == (2, "rearm")
+
+
+def test_plant_without_voltages_in_an_emulated_run_brakes_and_stays_still(tmp_path) -> None:
+    # every frame dropped: the controllers never answer; the watchdog holds the arm
+    text = (load_scenario("paper-1ms").path.read_text()
+            .replace("duration_s = 2.0", "duration_s = 0.06")
+            .replace('log = "frames.log"', 'log = "frames.log"\ndrop_rate = 1.0')
+            .replace('trajectory = "slow"', 'trajectory = "slow"\nwatchdog_cycles = 5'))
+    path = tmp_path / "silent.toml"
+    path.write_text(text)
+    emu = Emulation(load_scenario(path))
+    q_trip = []
+    orig = emu.plant.sample
+
+    def sample(k, t):
+        orig(k, t)
+        q_trip.append(emu.sim.state().q.copy())
+
+    emu.plant.sample = sample
+    emu.run()
+    assert emu.sim.braked == {1, 2, 3}
+    assert emu.plant.safety_events[0][1] == 5  # cycles 0-4 without a voltage
+    after = np.array(q_trip[5:])
+    assert np.all(after == after[0])  # braked: not one bit of motion
+
+
+def test_watchdog_key_is_validated(tmp_path) -> None:
+    text = load_scenario("paper-1ms").path.read_text().replace(
+        'trajectory = "slow"', 'trajectory = "slow"\nwatchdog_cycles = -1')
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=r"plant\.watchdog_cycles.*>= 0.*-1"):
+        load_scenario(path)
+
+
+def _rtemu(*args: str, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "rtemu", *args], capture_output=True,
+                          text=True, timeout=120, **kw)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["run", "--live", "1", "--external", "dsp9", "--bus", "virtual:x"],
+     "--external: expected node names of scenario paper-1ms (plant, host, dsp1, dsp2, dsp3), "
+     "found 'dsp9'"),
+    (["run", "--external", "plant", "--bus", "virtual:x"],
+     "--external: expected together with --live FACTOR"),
+    (["run", "--live", "1", "--external", "plant"], "--bus: expected INTERFACE:CHANNEL"),
+    (["run", "--live", "1", "--external", "plant", "--bus", "nosuch:x"],
+     "--bus: expected a python-can interface"),
+    (["run", "--live", "1", "--external", "plant", "--bus", "vcan0"],
+     "--bus: expected INTERFACE:CHANNEL"),
+    (["plant", "--bus", "socketcan:rtemu-no-such-dev"], "--bus: cannot open socketcan:"),
+])
+def test_bad_live_input_is_one_clear_line(args, message, tmp_path) -> None:
+    env = {k: v for k, v in __import__("os").environ.items()
+           if not k.startswith("CAN_")} | {"HOME": str(tmp_path)}
+    got = _rtemu(*args, "--out", str(tmp_path / "out"), cwd=tmp_path, env=env)
+    assert got.returncode == 2, got.stderr
+    assert message in got.stderr
+    assert "Traceback" not in got.stderr
+    assert not (tmp_path / "out").exists()  # nothing started
+
+
+def test_live_run_puts_every_frame_on_the_real_bus_and_reports_pacing(tmp_path) -> None:
+    # all nodes local, the real bus a python-can virtual channel in the same process
+    s = with_overrides(load_scenario("paper-1ms"), duration_s=0.2)
+    from rtemu.cli._live import open_live, warm_up
+
+    warm_up(s)
+    live = open_live(s, factor=1.0, bus="virtual:rtemu-live-test", external=[], strict=False,
+                     want_bus=True)
+    with can.Bus(interface="virtual", channel="rtemu-live-test") as watcher:
+        summary = Emulation(s, out=tmp_path / "r", **live).run()
+        got = []
+        while (msg := watcher.recv(timeout=0.1)) is not None:
+            got.append(msg)
+    block = summary["live"]
+    assert summary["complete"] and block["factor"] == 1.0
+    assert block["frames_out"] == len(got) == summary["bus"]["frames"]
+    assert block["release_lateness_ns"]["count"] == s.n_cycles
+    assert block["behind"]["count"] >= 0 and block["stopped_by"] is None
+    written = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert written["live"]["frames_out"] == len(got)
+
+
+def test_strict_ends_a_run_that_falls_behind(tmp_path) -> None:
+    # 1000x faster than real time: behind at once
+    got = _rtemu("run", "--live", "0.001", "--strict", "--duration", "0.5", "--quiet",
+                 "--out", str(tmp_path / "r"), cwd=tmp_path)
+    assert got.returncode == 2
+    assert "behind the wall clock" in got.stderr and "Traceback" not in got.stderr
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["complete"] is False and summary["live"]["stopped_by"] == "strict"
+    assert summary["live"]["behind"]["count"] >= 1
