@@ -203,7 +203,12 @@ def write_report(run_dir: Path, out: Path | None = None) -> Path:
               "<h2>Bus load over time</h2>",
               _img(plots.plot_bus_load(run, png("bus_load")), "bus load over time"),
               "<h2>Tracking error and identification loss per joint</h2>", _joints_table(run),
-              _img(plots.plot_joints(run, png("joints")), "tracking error and loss per joint"),
-              "</body></html>"]
+              _img(plots.plot_joints(run, png("joints")), "tracking error and loss per joint")]
+    from rtemu.report.plant_trace import PLANT_TRACE, plot_plant_trace
+
+    if (run.path / PLANT_TRACE).is_file():  # a live plant run's own trace
+        parts += ["<h2>The plant's trace</h2>",
+                  _img(plot_plant_trace(run.path / PLANT_TRACE, png("plant")), "plant trace")]
+    parts.append("</body></html>")
     out.write_text("\n".join(parts))
     return out
