@@ -131,7 +131,8 @@ class Bridge:
             return
         self.send_lateness.add(time.monotonic_ns() - self._wall_of(end))
         try:
-            self.bus.send(msg, timeout=0.001)
+            # never wait: a member that does not take frames must not hold the run back
+            self.bus.send(msg, timeout=0)
             self.sent += 1
         except can.CanError as exc:  # counted and reported, never raised into the run
             self.failed += 1

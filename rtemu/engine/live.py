@@ -19,7 +19,7 @@ from rtemu.engine.rt import Lateness
 from rtemu.errors import BusError
 
 #: How long a run waits for the first encoder frame of an external plant.
-JOIN_TIMEOUT_S = 3.0
+JOIN_TIMEOUT_S = 10.0
 PLANT_TRACE = "plant_trace.csv"
 
 
@@ -48,6 +48,7 @@ class LiveLink:
             env.take_frames(self.bridge, self._inbound)
         self.release = Lateness()
         self.armed_plant = False
+        self._cpu0: float | None = None  # process CPU time at the start of the paced run
         codec = emu.codec
         joints = emu.scenario.plant.active_joints
         # encoder frames (an external plant's): id -> (decoder, modulus, joint indices)
@@ -74,6 +75,7 @@ class LiveLink:
         """With the plant external: wait for its encoder frame with counter 0 and start the
         run's cycle 0 at its arrival (so the run's cycle numbers agree with the plant's modulo
         the counter), then re-arm the plant (``PLANT_ARM``) as an operator would."""
+        self._cpu0 = time.process_time()
         if not self.plant_external:
             return
         env, bridge = self.emu.env, self.bridge
@@ -171,7 +173,10 @@ class LiveLink:
             "behind": {"count": env.behind_count, "worst_ns": env.behind_ns,
                        "cycles": env.behind_cycles, "slack_ns": env._slack_ns},
             "stopped_by": emu.stopped_by,
+            "cpu_s": None if self._cpu0 is None else time.process_time() - self._cpu0,
         }
+        n = emu.cycles_done
+        out["cpu_per_cycle_us"] = (1e6 * out["cpu_s"] / n) if n and out["cpu_s"] else None
         if self.bridge is not None:
             out.update(self.bridge.stats(),
                        frames_out_late=self.bridge.send_lateness.over(env._slack_ns))
@@ -189,29 +194,31 @@ class LiveLink:
 
 class _PlantTrace:
     """plant_trace.csv: per cycle the instant, q, qd and the applied voltage of each active
-    joint, and the braked joints (a bit mask)."""
+    joint, and the braked joints (a bit mask). Rows are held as numbers and formatted in bulk
+    at each flush (a live plant's cycle has little time to spare)."""
 
     def __init__(self, path: Path, joints: tuple[int, ...]) -> None:
-        self._f = open(path, "w", encoding="utf-8", newline="")
-        self._idx = [j - 1 for j in joints]
+        self._f = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
+        self._idx = np.array([j - 1 for j in joints])
         cols = ["t_s", "cycle", *[f"q{j}" for j in joints], *[f"qd{j}" for j in joints],
                 *[f"v{j}" for j in joints], "braked"]
         self._f.write(",".join(cols) + "\n")
-        self._rows: list[str] = []
+        self._f.flush()
+        n = len(joints)
+        self._fmt = ",".join(["%.6f", "%d", *["%.7g"] * (2 * n), *["%.6g"] * n, "%d"])
+        self._rows: list[list[float]] = []
 
     def row(self, t_ns: int, cycle: int, sim, plant) -> None:
-        st = sim.state()
-        v = sim.voltages
         idx = self._idx
-        mask = sum(1 << (j - 1) for j in sim.braked)
-        self._rows.append(",".join([f"{t_ns / 1e9:.6f}", str(cycle),
-                                    *[f"{st.q[i]:.7g}" for i in idx],
-                                    *[f"{st.qd[i]:.7g}" for i in idx],
-                                    *[f"{v[i]:.6g}" for i in idx], str(mask)]))
+        mask = 0
+        for j in sim.braked:
+            mask |= 1 << (j - 1)
+        q, qd = sim.state()
+        self._rows.append([t_ns / 1e9, cycle, *q[idx], *qd[idx], *sim.voltages[idx], mask])
 
     def flush(self) -> None:
         if self._rows:
-            self._f.write("\n".join(self._rows) + "\n")
+            np.savetxt(self._f, np.array(self._rows), fmt=self._fmt)
             self._rows.clear()
             self._f.flush()
 

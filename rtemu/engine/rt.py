@@ -45,17 +45,21 @@ class Lateness:
     N_BINS = 10_000
 
     def __init__(self) -> None:
-        self._bins = np.zeros(self.N_BINS + 1, dtype=np.int64)
+        # a list, not an array: one value is recorded per event, and a list item's
+        # increment costs a tenth of a numpy element's
+        self._bins = [0] * (self.N_BINS + 1)
         self.count = 0
         self.max_ns: int | None = None
 
     def add(self, ns: int) -> None:
         """Record one value (negative values count as 0)."""
-        b = ns // self.BIN_NS
-        self._bins[b if 0 <= b < self.N_BINS else (0 if b < 0 else self.N_BINS)] += 1
+        b = ns // 1000  # BIN_NS
+        if not 0 <= b < 10_000:  # N_BINS
+            b = 0 if b < 0 else self.N_BINS
+        self._bins[b] += 1
         self.count += 1
         if self.max_ns is None or ns > self.max_ns:
-            self.max_ns = int(ns)
+            self.max_ns = ns
 
     def quantile_ns(self, q: float) -> int | None:
         """The ``q`` quantile (0..1), to the bin's upper edge (None when empty; the maximum
@@ -63,14 +67,14 @@ class Lateness:
         if not self.count:
             return None
         rank = max(1, int(np.ceil(q * self.count)))
-        b = int(np.searchsorted(np.cumsum(self._bins), rank))
+        b = int(np.searchsorted(np.cumsum(np.array(self._bins)), rank))
         if b >= self.N_BINS:
             return self.max_ns
         return min((b + 1) * self.BIN_NS, self.max_ns)
 
     def over(self, ns: int) -> int:
         """How many values exceeded ``ns`` (to the bin: those in later bins)."""
-        return int(self._bins[min(self.N_BINS, max(0, ns // self.BIN_NS + 1)):].sum())
+        return sum(self._bins[min(self.N_BINS, max(0, ns // self.BIN_NS + 1)):])
 
     def as_dict(self) -> dict[str, int | None]:
         """``{"count", "p50_ns", "p99_ns", "max_ns"}``."""

@@ -1,0 +1,141 @@
+"""`rtemu plant` as its own process, driven by a scripted python-can controller in this test:
+encoder frames every period, the drive's sign, the watchdog, a clean stop on SIGTERM.
+
+Timing is asserted by medians and counts only (the machine is shared).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import statistics
+import time
+
+import can
+import cantools
+import pytest
+
+from live_support import DBC, KINDS, open_peer, rtemu, wait_for
+
+from rtemu.scenario import load_scenario
+
+db = cantools.database.load_file(str(DBC))
+ENC, SAFETY, ARM = (db.get_message_by_name(n) for n in ("ENC_A", "PLANT_SAFETY", "PLANT_ARM"))
+VOLT = {j: db.get_message_by_name(f"VOLT_J{j}") for j in (1, 2, 3)}
+KP = {2: 0.0110, 3: 0.0080}  # volts per count: hold joints 2 and 3 where they are
+
+
+def _frame(message, **signals) -> can.Message:
+    return can.Message(arbitration_id=message.frame_id, is_extended_id=False,
+                       data=message.encode(signals))
+
+
+def _drive(peer, cycles: int, volts: float, hold: dict) -> list[int]:
+    """Answer ``cycles`` encoder frames: ``volts`` on joint 1, joints 2 and 3 held; the joint 1
+    counts seen."""
+    counts = []
+    while len(counts) < cycles:
+        msg = wait_for(peer, ENC.frame_id, 5.0)
+        assert msg is not None, "the plant stopped sending encoder frames"
+        sig = db.decode_message(msg.arbitration_id, msg.data)
+        counts.append(sig["enc_1"])
+        for j in (2, 3):
+            hold.setdefault(j, sig[f"enc_{j}"])
+            u = max(-9.9, min(9.9, KP[j] * (hold[j] - sig[f"enc_{j}"])))
+            peer.send(_frame(VOLT[j], dac=u, cycle=sig["cycle"]))
+        peer.send(_frame(VOLT[1], dac=volts, cycle=sig["cycle"]))
+    return counts
+
+
+@pytest.fixture(scope="module", params=KINDS)
+def session(request, tmp_path_factory):
+    """One plant process through the whole script; what the script saw."""
+    kind = request.param
+    import shutil
+    import tempfile
+
+    out = tmp_path_factory.mktemp("plant")
+    chan = "vcan0" if kind == "socketcan" else tempfile.mkdtemp(prefix="rtp", dir="/tmp")
+    spec = f"{kind}:{chan}"
+    # a late voltage is still applied (and so still valid for the watchdog): a busy machine
+    # makes this script answer late now and then, which is not what these tests are about
+    scenario = out / "plant.toml"
+    scenario.write_text(load_scenario("paper-1ms").path.read_text()
+                        .replace('overrun = "hold"', 'overrun = "apply-late"')
+                        .replace('trajectory = "slow"', 'trajectory = "slow"\nwatchdog_cycles = 30'))
+    plant = rtemu("plant", str(scenario), "--bus", spec, "--duration", "60",
+                  "--out", str(out / "run"), log=out / "plant.txt")
+    peer = open_peer(spec)
+    got = {"spec": spec, "out": out / "run"}
+    try:
+        first = wait_for(peer, ENC.frame_id, 90.0)
+        assert first is not None, plant.text()
+        settle = time.monotonic() + 1.0  # past the start-up (first calls, page faults)
+        while time.monotonic() < settle:
+            peer.recv(0.1)
+        stamps = []
+        while len(stamps) < 400:
+            msg = wait_for(peer, ENC.frame_id, 5.0)
+            assert msg is not None
+            stamps.append(msg.timestamp)
+        got["intervals"] = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+        peer.send(_frame(ARM, joints=0b111))  # the plant braked itself without a controller
+        hold = {}
+        got["plus"] = _drive(peer, 250, 5.0, hold)
+        got["minus"] = _drive(peer, 350, -5.0, hold)
+        # stop answering: the watchdog must brake, and joint 1 stay where it stopped
+        frames = []
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:
+            msg = peer.recv(0.2)
+            if msg is not None:
+                frames.append(msg)
+        got["after"] = frames
+        plant.signal(signal.SIGTERM)
+        got["status"] = plant.wait(30)
+        got["summary"] = json.loads((out / "run" / "summary.json").read_text())
+        got["text"] = plant.text()
+        yield got
+    finally:
+        peer.shutdown()
+        plant.stop()
+        if kind == "unixcan":
+            shutil.rmtree(chan, ignore_errors=True)
+
+
+def test_encoder_frames_come_every_period(session) -> None:
+    median = statistics.median(session["intervals"])
+    assert abs(median - 1e-3) <= 0.02e-3, f"median interval {median * 1e3:.4f} ms"
+
+
+def test_positive_voltage_moves_counts_up_and_negative_down(session) -> None:
+    # docs/architecture.md: voltage -> counts has a positive gain on every joint
+    plus, minus = session["plus"], session["minus"]
+    assert plus[-1] - plus[0] > 20, plus[::25]
+    assert minus[-1] - plus[-1] < -20, minus[::25]
+
+
+def test_watchdog_brakes_a_joint_without_voltages_and_it_stays_still(session) -> None:
+    after = session["after"]
+    trips = [i for i, m in enumerate(after) if m.arbitration_id == SAFETY.frame_id
+             and db.decode_message(m.arbitration_id, m.data)["event"] == 1]
+    assert trips, "no PLANT_SAFETY trip frame after the voltages stopped"
+    safety = db.decode_message(SAFETY.frame_id, after[trips[0]].data)
+    assert safety["braked"] & 0b001
+    counts = [db.decode_message(m.arbitration_id, m.data)["enc_1"]
+              for m in after[trips[0] + 1:] if m.arbitration_id == ENC.frame_id]
+    assert len(counts) >= 50 and len(set(counts)) == 1, counts[:20]
+    events = session["summary"]["live"]["safety_events"]
+    assert [e["event"] for e in events if e["joint"] == 1][-1] == "trip"
+
+
+def test_sigterm_leaves_valid_logs_and_an_incomplete_summary(session) -> None:
+    s = session["summary"]
+    assert session["status"] == 130, session["text"]
+    assert s["complete"] is False and s["live"]["stopped_by"] == "interrupt"
+    frames = list(can.LogReader(str(session["out"] / "frames.log")))
+    ids = {m.arbitration_id for m in frames}
+    assert {ENC.frame_id, VOLT[1].frame_id, ARM.frame_id, SAFETY.frame_id} <= ids
+    trace = (session["out"] / "plant_trace.csv").read_text().splitlines()
+    assert trace[0].startswith("t_s,cycle,q1") and len(trace) > 1000
+    assert "Traceback" not in session["text"]
