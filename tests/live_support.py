@@ -39,9 +39,9 @@ KINDS = [
 ]
 
 
-@pytest.fixture
 def bus_spec(request):
-    """``INTERFACE:CHANNEL`` of a fresh bus of the parametrized kind."""
+    """Fixture: ``INTERFACE:CHANNEL`` of a fresh bus of the parametrized kind (a module takes
+    it with ``bus_spec = pytest.fixture(live_support.bus_spec)``)."""
     kind = request.param
     if kind == "socketcan":
         yield "socketcan:vcan0"
@@ -63,7 +63,7 @@ class Proc:
 
     def __init__(self, args: list[str], log: Path) -> None:
         self.log = log
-        self._out = open(log, "w")  # noqa: SIM115 - closed in stop()
+        self._out = open(log, "w")
         self.p = subprocess.Popen(args, stdout=self._out, stderr=subprocess.STDOUT,
                                   start_new_session=True)
 

@@ -14,7 +14,6 @@ import time
 import can
 import cantools
 import pytest
-
 from live_support import DBC, KINDS, open_peer, rtemu, wait_for
 
 from rtemu.scenario import load_scenario
@@ -60,9 +59,10 @@ def session(request, tmp_path_factory):
     # a late voltage is still applied (and so still valid for the watchdog): a busy machine
     # makes this script answer late now and then, which is not what these tests are about
     scenario = out / "plant.toml"
-    scenario.write_text(load_scenario("paper-1ms").path.read_text()
-                        .replace('overrun = "hold"', 'overrun = "apply-late"')
-                        .replace('trajectory = "slow"', 'trajectory = "slow"\nwatchdog_cycles = 30'))
+    scenario.write_text(
+        load_scenario("paper-1ms").path.read_text()
+        .replace('overrun = "hold"', 'overrun = "apply-late"')
+        .replace('trajectory = "slow"', 'trajectory = "slow"\nwatchdog_cycles = 30'))
     plant = rtemu("plant", str(scenario), "--bus", spec, "--duration", "60",
                   "--out", str(out / "run"), log=out / "plant.txt")
     peer = open_peer(spec)
@@ -74,22 +74,30 @@ def session(request, tmp_path_factory):
         while time.monotonic() < settle:
             peer.recv(0.1)
         stamps = []
-        while len(stamps) < 400:
+        while len(stamps) < 1000:
             msg = wait_for(peer, ENC.frame_id, 5.0)
             assert msg is not None
             stamps.append(msg.timestamp)
-        got["intervals"] = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+        # the interval over each run of 50 frames: a reader descheduled for a few ms (this
+        # test, on a busy machine) takes frames in bursts, which a per-frame interval shows
+        got["intervals"] = [(b - a) / 50 for a, b in zip(stamps, stamps[50:], strict=False)]
         peer.send(_frame(ARM, joints=0b111))  # the plant braked itself without a controller
         hold = {}
         got["plus"] = _drive(peer, 250, 5.0, hold)
         got["minus"] = _drive(peer, 350, -5.0, hold)
         # stop answering: the watchdog must brake, and joint 1 stay where it stopped
-        frames = []
-        end = time.monotonic() + 1.0
-        while time.monotonic() < end:
+        frames, n_enc = [], None
+        end = time.monotonic() + 10.0
+        while time.monotonic() < end and (n_enc is None or n_enc < 100):
             msg = peer.recv(0.2)
-            if msg is not None:
-                frames.append(msg)
+            if msg is None:
+                continue
+            frames.append(msg)
+            if msg.arbitration_id == SAFETY.frame_id and n_enc is None \
+                    and db.decode_message(msg.arbitration_id, msg.data)["braked"] & 1:
+                n_enc = 0
+            elif msg.arbitration_id == ENC.frame_id and n_enc is not None:
+                n_enc += 1
         got["after"] = frames
         plant.signal(signal.SIGTERM)
         got["status"] = plant.wait(30)
@@ -117,14 +125,14 @@ def test_positive_voltage_moves_counts_up_and_negative_down(session) -> None:
 
 def test_watchdog_brakes_a_joint_without_voltages_and_it_stays_still(session) -> None:
     after = session["after"]
+    # the trip's own frame (event 1), or the state the plant repeats with each heartbeat while
+    # braked (event 0), should a busy reader have lost the first
     trips = [i for i, m in enumerate(after) if m.arbitration_id == SAFETY.frame_id
-             and db.decode_message(m.arbitration_id, m.data)["event"] == 1]
-    assert trips, "no PLANT_SAFETY trip frame after the voltages stopped"
-    safety = db.decode_message(SAFETY.frame_id, after[trips[0]].data)
-    assert safety["braked"] & 0b001
+             and db.decode_message(m.arbitration_id, m.data)["braked"] & 0b001]
+    assert trips, "no PLANT_SAFETY frame with joint 1 braked after the voltages stopped"
     counts = [db.decode_message(m.arbitration_id, m.data)["enc_1"]
               for m in after[trips[0] + 1:] if m.arbitration_id == ENC.frame_id]
-    assert len(counts) >= 50 and len(set(counts)) == 1, counts[:20]
+    assert len(counts) >= 100 and len(set(counts)) == 1, counts[:20]
     events = session["summary"]["live"]["safety_events"]
     assert [e["event"] for e in events if e["joint"] == 1][-1] == "trip"
 

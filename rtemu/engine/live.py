@@ -20,6 +20,10 @@ from rtemu.errors import BusError
 
 #: How long a run waits for the first encoder frame of an external plant.
 JOIN_TIMEOUT_S = 10.0
+#: While joining an external plant (this long from cycle 0), a PLANT_SAFETY frame that still
+#: says braked makes the run send PLANT_ARM again (a first frame may precede the bus's
+#: discovery of the new member); later trips stay tripped.
+JOIN_ARM_NS = 500_000_000
 PLANT_TRACE = "plant_trace.csv"
 
 
@@ -48,6 +52,10 @@ class LiveLink:
             env.take_frames(self.bridge, self._inbound)
         self.release = Lateness()
         self.armed_plant = False
+        self._arm_msg = None
+        self._arm_sent_ns = -1 << 62
+        self._safety_id = (emu.codec.frame_id("PLANT_SAFETY")
+                           if "PLANT_SAFETY" in emu.codec.names_by_id.values() else None)
         self._cpu0: float | None = None  # process CPU time at the start of the paced run
         codec = emu.codec
         joints = emu.scenario.plant.active_joints
@@ -94,10 +102,19 @@ class LiveLink:
         env.sync(time.monotonic_ns())
         self._inbound(msg, 0)
         codec = self.emu.codec
-        if "PLANT_ARM" in {m.name for m in codec.fc.db.messages}:
-            mask = sum(1 << (j - 1) for j in self.emu.scenario.plant.active_joints)
-            bridge.bus.send(codec.fc.encode("PLANT_ARM", {"joints": mask}))
-            self.armed_plant = True
+        if "PLANT_ARM" in codec.names_by_id.values():
+            self._mask = sum(1 << (j - 1) for j in self.emu.scenario.plant.active_joints)
+            self._arm_msg = codec.fc.encode("PLANT_ARM", {"joints": self._mask})
+            self._arm(0)
+
+    def _arm(self, t_ns: int) -> None:
+        try:
+            self.bridge.bus.send(self._arm_msg, timeout=0)
+        except Exception:  # counted like any frame the bus would not take
+            self.bridge.failed += 1
+            return
+        self._arm_sent_ns = t_ns
+        self.armed_plant = True
 
     # --- the loop -----------------------------------------------------------------------------
 
@@ -117,6 +134,10 @@ class LiveLink:
             entry = None if msg.is_extended_id else self._enc.get(msg.arbitration_id)
             if entry is not None:
                 self._track(entry, msg, t_ns)
+            elif msg.arbitration_id == self._safety_id and self._arm_msg is not None \
+                    and t_ns < JOIN_ARM_NS and t_ns - self._arm_sent_ns > 50_000_000 \
+                    and len(msg.data) >= 1 and msg.data[0] & self._mask:
+                self._arm(t_ns)  # still braked while joining: the first PLANT_ARM was lost
         self.bridge.deliver(msg, t_ns)
         self.emu._advance_bus(t_ns)
 
@@ -198,7 +219,7 @@ class _PlantTrace:
     at each flush (a live plant's cycle has little time to spare)."""
 
     def __init__(self, path: Path, joints: tuple[int, ...]) -> None:
-        self._f = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115 - closed in close()
+        self._f = open(path, "w", encoding="utf-8", newline="")
         self._idx = np.array([j - 1 for j in joints])
         cols = ["t_s", "cycle", *[f"q{j}" for j in joints], *[f"qd{j}" for j in joints],
                 *[f"v{j}" for j in joints], "braked"]

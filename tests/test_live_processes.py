@@ -1,0 +1,162 @@
+"""Live runs across processes, as a user starts them: `rtemu plant` in one, `rtemu run paper-1ms
+--live 1 --external plant` in another, python-can's own `can.logger` in a third; signals and a
+killed controller. Over unixcan always, socketcan:vcan0 where the kernel has it.
+
+The machine is shared: timing is asserted by counts, and the tracking bound only when both
+processes kept up with the wall clock; when one did not, its summary must say so.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import sys
+import time
+
+import can
+import cantools
+import live_support
+import pytest
+from live_support import (
+    DBC,
+    KINDS,
+    Proc,
+    open_peer,
+    rtemu,
+    wait_for,
+)
+
+from rtemu.engine.run import Emulation
+from rtemu.scenario import load_scenario, with_overrides
+
+db = cantools.database.load_file(str(DBC))
+ENC, SAFETY = db.get_message_by_name("ENC_A"), db.get_message_by_name("PLANT_SAFETY")
+VOLT1 = db.get_message_by_name("VOLT_J1")
+#: a run counts as keeping up when at most this share of its cycles fell behind
+KEPT_UP = 0.02
+
+bus_spec = pytest.fixture(live_support.bus_spec)
+
+
+def _plant(spec: str, tmp_path, name: str = "plant") -> Proc:
+    return rtemu("plant", "--bus", spec, "--duration", "120", "--out", str(tmp_path / name),
+                 "--quiet", log=tmp_path / f"{name}.txt")
+
+
+def _ready(peer, proc: Proc) -> None:
+    assert wait_for(peer, ENC.frame_id, 90.0) is not None, proc.text()
+
+
+def _summary(path) -> dict:
+    return json.loads((path / "summary.json").read_text())
+
+
+def _kept_up(summary: dict) -> bool:
+    live = summary["live"]
+    return live["behind"]["cycles"] <= KEPT_UP * max(summary["cycles"], 1)
+
+
+@pytest.mark.parametrize("bus_spec", KINDS, indirect=True)
+def test_emulated_controller_tracks_against_the_plant_process(bus_spec, tmp_path) -> None:
+    interface, _, channel = bus_spec.partition(":")
+    plant = _plant(bus_spec, tmp_path)
+    logger = Proc([sys.executable, "-m", "can.logger", "-i", interface, "-c", channel,
+                   "-f", str(tmp_path / "traffic.log")], tmp_path / "logger.txt")
+    peer = open_peer(bus_spec)
+    try:
+        _ready(peer, plant)
+        ctl = rtemu("run", "paper-1ms", "--live", "1", "--external", "plant", "--bus", bus_spec,
+                    "--duration", "3", "--out", str(tmp_path / "ctl"), "--quiet",
+                    log=tmp_path / "ctl.txt")
+        status = ctl.wait(180)
+        time.sleep(0.2)
+        for p in (logger, plant):
+            p.signal(signal.SIGINT)
+        plant.wait(30)
+        logger.wait(30)
+    finally:
+        peer.shutdown()
+        for p in (plant, logger):
+            p.stop()
+    assert status in (0, 1), ctl.text()
+    c, p = _summary(tmp_path / "ctl"), _summary(tmp_path / "plant")
+    assert c["complete"] and c["live"]["external"] == ["plant"]
+    assert c["live"]["frames_in"] >= 2500  # the plant's encoder frames came in
+    emulated = Emulation(with_overrides(load_scenario("paper-1ms"), duration_s=3.0)).run()
+    rms = {j: (c["joints"][j]["rms_tracking_error_rad"],
+               emulated["joints"][j]["rms_tracking_error_rad"]) for j in ("1", "2", "3")}
+    report = ", ".join(f"joint {j}: live {a * 1e3:.3f} mrad, emulated {b * 1e3:.3f} mrad"
+                       for j, (a, b) in rms.items())
+    print(f"\nRMS tracking error {report}")
+    if _kept_up(c) and _kept_up(p):
+        for live, emu in rms.values():
+            assert live <= 1.5 * emu, report
+        assert p["misses_by_cause"]["lost"] == 0, p["misses_by_cause"]
+    else:  # a busy machine: the lag must be on record, never absorbed
+        assert c["live"]["behind"]["count"] + p["live"]["behind"]["count"] > 0
+    # both processes' logs read back through python-can, and the third process's log
+    # decodes with the shipped DBC
+    for run in ("ctl", "plant"):
+        frames = list(can.LogReader(str(tmp_path / run / "frames.log")))
+        assert {ENC.frame_id, VOLT1.frame_id} <= {m.arbitration_id for m in frames}, run
+    logged = [m for m in can.LogReader(str(tmp_path / "traffic.log"))]
+    names = {db.get_message_by_frame_id(m.arbitration_id).name for m in logged}
+    assert {"ENC_A", "VOLT_J1", "SYNC", "SP_J1"} <= names
+    volts = [db.decode_message(m.arbitration_id, m.data) for m in logged
+             if m.arbitration_id == VOLT1.frame_id]
+    assert len(volts) >= 500 and all(-10 <= v["dac"] <= 10 for v in volts)
+
+
+@pytest.mark.parametrize("bus_spec", KINDS, indirect=True)
+def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
+        bus_spec, tmp_path) -> None:
+    plant = _plant(bus_spec, tmp_path)
+    peer = open_peer(bus_spec)
+    ctl = {}
+    try:
+        _ready(peer, plant)
+        for name, sig in (("ctl_int", signal.SIGINT), ("ctl_kill", signal.SIGKILL)):
+            ctl[name] = rtemu("run", "paper-1ms", "--live", "1", "--external", "plant",
+                              "--bus", bus_spec, "--duration", "60", "--out",
+                              str(tmp_path / name), "--quiet", log=tmp_path / f"{name}.txt")
+            # the controller is closing the loop: its voltages reach the bus
+            assert wait_for(peer, VOLT1.frame_id, 90.0) is not None, ctl[name].text()
+            time.sleep(1.0)
+            ctl[name].signal(sig)
+            ctl[name].wait(30)
+            # the plant has no voltages any more: within its watchdog's cycles it brakes
+            end = time.monotonic() + 10.0
+            braked = None
+            while braked is None and time.monotonic() < end:
+                msg = peer.recv(0.2)
+                if msg is not None and msg.arbitration_id == SAFETY.frame_id and \
+                        db.decode_message(msg.arbitration_id, msg.data)["braked"] == 0b111:
+                    braked = msg
+            assert braked is not None, f"{name}: the plant did not brake"
+        plant.signal(signal.SIGTERM)
+        plant_status = plant.wait(30)
+    finally:
+        peer.shutdown()
+        for p in (plant, *ctl.values()):
+            p.stop()
+    assert ctl["ctl_int"].p.returncode == 130, ctl["ctl_int"].text()
+    assert ctl["ctl_kill"].p.returncode == -signal.SIGKILL
+    assert plant_status == 130
+    s = _summary(tmp_path / "ctl_int")
+    assert s["complete"] is False and s["live"]["stopped_by"] == "interrupt"
+    p = _summary(tmp_path / "plant")
+    assert p["complete"] is False and p["live"]["stopped_by"] == "interrupt"
+    events = [e["event"] for e in p["live"]["safety_events"] if e["joint"] == 1]
+    # braked with no controller, re-armed by each controller as it joined, braked when it
+    # stopped or died (and, on a machine too busy for the controller to keep its deadlines,
+    # in between: the controller re-arms while joining)
+    assert events[0] == "trip" and events[-1] == "trip", events
+    assert events.count("rearm") >= 2 and all(a != b for a, b in zip(events, events[1:],
+                                                                      strict=False)), events
+    assert p["live"]["braked_at_end"] == [1, 2, 3]
+    # every log reads back up to its last flushed record, the killed controller's too
+    for run in ("ctl_int", "ctl_kill", "plant"):
+        frames = list(can.LogReader(str(tmp_path / run / "frames.log")))
+        assert frames, run
+    killed = json.loads((tmp_path / "ctl_kill" / "summary.json").read_text())
+    assert killed["complete"] is False  # no verdict: the run never finished
