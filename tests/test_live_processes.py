@@ -8,6 +8,7 @@ processes kept up with the wall clock; when one did not, its summary must say so
 
 from __future__ import annotations
 
+import itertools
 import json
 import signal
 import sys
@@ -151,8 +152,8 @@ def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
     # stopped or died (and, on a machine too busy for the controller to keep its deadlines,
     # in between: the controller re-arms while joining)
     assert events[0] == "trip" and events[-1] == "trip", events
-    assert events.count("rearm") >= 2 and all(a != b for a, b in zip(events, events[1:],
-                                                                      strict=False)), events
+    assert events.count("rearm") >= 2, events
+    assert all(a != b for a, b in itertools.pairwise(events)), events
     assert p["live"]["braked_at_end"] == [1, 2, 3]
     # every log reads back up to its last flushed record, the killed controller's too
     for run in ("ctl_int", "ctl_kill", "plant"):
