@@ -2,7 +2,7 @@
 
 On every encoder frame (ENC_A, counter k mod 16) it computes u_j = kp_j (ref_j - c_j) - kd_j c'_j
 in encoder counts for joints 1-3 and answers with VOLT_J1..3, echoing k in the cycle field. It
-holds the pose it finds, or moves joint 1 by --move rad; PLANT_ARM first re-arms a braked plant.
+holds the pose it finds, or moves joint 1 by --move rad; PLANT_ARM re-arms a braked plant.
     python examples/pd_controller.py --bus socketcan:vcan0 --duration 10 --move 0.05
 """
 import argparse
@@ -36,14 +36,15 @@ def main() -> int:
     cpr1 = -9964.866  # counts per rad of joint 1 (signed: the encoder is on the motor)
     ref, last, sent = {}, {}, 0
     try:
-        bus.send(can.Message(arbitration_id=arm.frame_id, is_extended_id=False,
-                             data=arm.encode({"joints": 0b111})))
         t0 = time.monotonic()
         while time.monotonic() - t0 < args.duration:
             msg = bus.recv(0.1)
             if msg is None:
                 continue
             sig = db.decode_message(msg.arbitration_id, msg.data)
+            if not ref:  # the plant is there: re-arm it (its watchdog braked it meanwhile)
+                bus.send(can.Message(arbitration_id=arm.frame_id, is_extended_id=False,
+                                     data=arm.encode({"joints": 0b111})))
             for j in KP:
                 c = sig[f"enc_{j}"]
                 if j not in ref:

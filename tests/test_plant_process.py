@@ -147,3 +147,41 @@ def test_sigterm_leaves_valid_logs_and_an_incomplete_summary(session) -> None:
     trace = (session["out"] / "plant_trace.csv").read_text().splitlines()
     assert trace[0].startswith("t_s,cycle,q1") and len(trace) > 1000
     assert "Traceback" not in session["text"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_example_pd_controller_closes_the_loop(kind, tmp_path) -> None:
+    # examples/pd_controller.py as a user runs it: python-can, cantools and the DBC only
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    chan = "vcan0" if kind == "socketcan" else tempfile.mkdtemp(prefix="rte", dir="/tmp")
+    spec = f"{kind}:{chan}"
+    plant = rtemu("plant", "--bus", spec, "--duration", "60", "--out", str(tmp_path / "run"),
+                  "--quiet", log=tmp_path / "plant.txt")
+    peer = open_peer(spec)
+    try:
+        assert wait_for(peer, ENC.frame_id, 90.0) is not None, plant.text()
+        example = Path(__file__).parents[1] / "examples" / "pd_controller.py"
+        got = subprocess.run([sys.executable, str(example), "--bus", spec, "--duration", "3",
+                              "--move", "0.05"], capture_output=True, text=True, timeout=60)
+        plant.signal(signal.SIGINT)
+        plant.wait(30)
+    finally:
+        peer.shutdown()
+        plant.stop()
+        if kind == "unixcan":
+            shutil.rmtree(chan, ignore_errors=True)
+    assert got.returncode == 0, got.stderr
+    assert "import rtemu" not in example.read_text() and "from rtemu" not in example.read_text()
+    events = json.loads((tmp_path / "run" / "summary.json").read_text())["live"]["safety_events"]
+    assert "rearm" in [e["event"] for e in events if e["joint"] == 1]
+    rows = (tmp_path / "run" / "plant_trace.csv").read_text().splitlines()
+    head = rows[0].split(",")
+    q = [dict(zip(head, map(float, r.split(",")), strict=True)) for r in rows[1:]
+         if len(r.split(",")) == len(head)]
+    moved = max(r["q1"] for r in q)
+    assert 0.02 < moved < 0.1, moved  # towards the +0.05 rad the example commands

@@ -87,7 +87,7 @@ def _do_plant(args: argparse.Namespace) -> int:
     try:
         warm_up(scenario)
         emu = Emulation(scenario, out=out, progress=notices,
-                        progress_every=max(1, 10_000_000 // scenario.period_ns), **live)
+                        progress_every=max(1, 100_000_000 // scenario.period_ns), **live)
     except BaseException:
         bus = live["real_bus"]
         if not getattr(bus, "_is_shutdown", False):
