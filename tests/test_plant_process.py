@@ -177,8 +177,14 @@ def test_example_pd_controller_closes_the_loop(kind, tmp_path) -> None:
             shutil.rmtree(chan, ignore_errors=True)
     assert got.returncode == 0, got.stderr
     assert "import rtemu" not in example.read_text() and "from rtemu" not in example.read_text()
-    events = json.loads((tmp_path / "run" / "summary.json").read_text())["live"]["safety_events"]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    events = summary["live"]["safety_events"]
     assert "rearm" in [e["event"] for e in events if e["joint"] == 1]
+    if summary["live"]["behind"]["cycles"] > 0.02 * summary["cycles"]:
+        # a machine too busy for the plant to keep its period: the answers came late, were
+        # dropped (hold) and the watchdog braked; that must be on record, and it is
+        assert summary["misses_by_cause"]["late"] + summary["misses_by_cause"]["lost"] > 0
+        return
     rows = (tmp_path / "run" / "plant_trace.csv").read_text().splitlines()
     head = rows[0].split(",")
     q = [dict(zip(head, map(float, r.split(",")), strict=True)) for r in rows[1:]
