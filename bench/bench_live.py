@@ -1,0 +1,137 @@
+"""Live timing across processes: `rtemu plant` and `rtemu run paper-1ms --live 1 --external plant`
+on one real bus; a markdown table of what the two run directories say.
+
+    python bench/bench_live.py                          # unixcan, in a fresh directory
+    python bench/bench_live.py --bus socketcan:vcan0    # the same on a virtual SocketCAN bus
+
+Figures: sampling release lateness (each process), voltage arrival at the plant after t_k per
+joint and the round trip (encoder frame sent by the plant to voltage frame received by it), both
+from the plant's frames.log, and CPU per cycle in each process. Timing is not asserted anywhere:
+it depends on the machine and its load (the load average is printed with the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+
+PERIOD_NS = 1_000_000
+ENC_A, VOLT = 0x020, {0x030: 1, 0x031: 2, 0x032: 3}
+
+
+def _rtemu(*args: str, log: Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "rtemu", *args], stdout=open(log, "w"),
+                            stderr=subprocess.STDOUT, start_new_session=True)
+
+
+def _wait_for_plant(spec: str, timeout: float = 90.0) -> None:
+    interface, _, channel = spec.partition(":")
+    with can.Bus(interface=interface, channel=channel) as bus:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            msg = bus.recv(0.5)
+            if msg is not None and msg.arbitration_id == ENC_A:
+                return
+    raise SystemExit(f"no encoder frame from rtemu plant on {spec} within {timeout:g} s")
+
+
+def _arrivals(log: Path) -> tuple[dict[int, np.ndarray], np.ndarray]:
+    """Per joint: voltage arrival after t_k (ns); and the round trips (ns), from the plant's
+    frames.log (timestamps: the plant's instants, wall clock from its start)."""
+    enc_at: dict[int, int] = {}
+    after: dict[int, list[int]] = {j: [] for j in VOLT.values()}
+    trips = []
+    for msg in can.LogReader(str(log)):
+        t = round(msg.timestamp * 1e9)
+        if msg.arbitration_id == ENC_A:
+            enc_at[t // PERIOD_NS] = t
+        elif msg.arbitration_id in VOLT:
+            joint = VOLT[msg.arbitration_id]
+            counter = msg.data[2] % 16
+            ref = t // PERIOD_NS
+            k = ref - ((ref - counter) % 16)  # the latest cycle with this counter
+            after[joint].append(t - k * PERIOD_NS)
+            if k in enc_at:
+                trips.append(t - enc_at[k])
+    return {j: np.array(v) for j, v in after.items()}, np.array(trips)
+
+
+def _us(a: np.ndarray) -> str:
+    if a.size == 0:
+        return "- / - / -"
+    p50, p99, mx = np.percentile(a, 50), np.percentile(a, 99), a.max()
+    return f"{p50 / 1e3:.0f} / {p99 / 1e3:.0f} / {mx / 1e3:.0f}"
+
+
+def _lat(block: dict) -> str:
+    r = block["release_lateness_ns"]
+    fmt = lambda v: "-" if v is None else f"{v / 1e3:.0f}"  # noqa: E731
+    return f"{fmt(r['p50_ns'])} / {fmt(r['p99_ns'])} / {fmt(r['max_ns'])}"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--bus", help="INTERFACE:CHANNEL (default unixcan in a fresh directory)")
+    ap.add_argument("--duration", type=float, default=10.0, help="controller seconds")
+    args = ap.parse_args()
+    work = Path(tempfile.mkdtemp(prefix="rtemu-bench-live-"))
+    chan = None
+    spec = args.bus
+    if spec is None:
+        chan = tempfile.mkdtemp(prefix="rbl", dir="/tmp")
+        spec = f"unixcan:{chan}"
+    plant = _rtemu("plant", "--bus", spec, "--duration", str(args.duration + 120), "--out",
+                   str(work / "plant"), "--quiet", log=work / "plant.txt")
+    try:
+        _wait_for_plant(spec)
+        ctl = _rtemu("run", "paper-1ms", "--live", "1", "--external", "plant", "--bus", spec,
+                     "--duration", str(args.duration), "--out", str(work / "ctl"), "--quiet",
+                     log=work / "ctl.txt")
+        ctl.wait(args.duration + 300)
+        plant.send_signal(signal.SIGINT)
+        plant.wait(60)
+    finally:
+        if plant.poll() is None:
+            plant.kill()
+        if chan is not None:
+            shutil.rmtree(chan, ignore_errors=True)
+    c = json.loads((work / "ctl" / "summary.json").read_text())
+    p = json.loads((work / "plant" / "summary.json").read_text())
+    # the controller's cycles only: from its cycle 0 (its first voltage) on
+    after, trips = _arrivals(work / "plant" / "frames.log")
+    load = os.getloadavg()[0]
+    print(f"bus {spec}, paper-1ms controller for {args.duration:g} s, load average {load:.1f}, "
+          f"run directories in {work}\n")
+    print("| figure | plant process | controller process |")
+    print("|---|---|---|")
+    print(f"| sampling release lateness p50 / p99 / max (µs) | {_lat(p['live'])} | "
+          f"{_lat(c['live'])} |")
+    print(f"| cycles behind the wall clock (> {p['live']['behind']['slack_ns'] / 1e3:.0f} µs) | "
+          f"{p['live']['behind']['cycles']} of {p['cycles']} | "
+          f"{c['live']['behind']['cycles']} of {c['cycles']} |")
+    print(f"| CPU per cycle (µs) | {p['live']['cpu_per_cycle_us']:.0f} | "
+          f"{c['live']['cpu_per_cycle_us']:.0f} |")
+    for j, a in after.items():
+        print(f"| voltage J{j} arrival at the plant after t_k, p50 / p99 / max (µs) | "
+              f"{_us(a)} ({a.size} frames) | |")
+    print(f"| round trip, encoder frame out to voltage frame in, p50 / p99 / max (µs) | "
+          f"{_us(trips)} | |")
+    print(f"| plant's misses (late / lost) | {p['misses_by_cause'].get('late', 0)} / "
+          f"{p['misses_by_cause']['lost']} | |")
+    print(f"| controller verdict, misses | | {c['verdict']}, {c['misses']} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
