@@ -1,0 +1,363 @@
+"""The python-can interface ``unixcan``: a vcan-like bus shared by the processes of one machine.
+
+A channel is a directory; each member binds one AF_UNIX datagram socket file in it and sends
+every frame to every other member's file. There is no server and nothing leaves the machine.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import select
+import socket
+import stat
+import struct
+import tempfile
+import threading
+import time
+from typing import Any
+
+import can
+from can import CanProtocol
+
+from rtemu.errors import BusError
+
+_LOG = logging.getLogger(__name__)
+
+#: Suffix of a member's socket file in the channel directory.
+SUFFIX = ".ucan"
+# version, flags, dlc, data length, arbitration id, sender token; then the data bytes
+_HEADER = struct.Struct("<BBBBIQ")
+_VERSION = 1
+_EXT, _RTR, _ERR, _FD, _BRS, _ESI = 1, 2, 4, 8, 16, 32
+_MAX_DATAGRAM = _HEADER.size + 64
+_SUN_PATH_MAX = 107  # Linux: 108 bytes of sun_path including the terminating NUL
+# A directory's mtime may be coarse (a timer tick): a member that joins in the same tick as
+# the last re-scan leaves the mtime unchanged. Until a scan sees an mtime this old, senders
+# keep re-scanning (at most once per _RESCAN_NS) so that such a member is found quickly.
+_SETTLE_NS = 50_000_000
+_RESCAN_NS = 1_000_000
+_DONTWAIT = socket.MSG_DONTWAIT
+
+
+def default_channel() -> str:
+    """The channel used when none is given: ``<tmp>/unixcan-<uid>/can0``."""
+    return os.path.join(_base_dir(), "can0")
+
+
+def _base_dir() -> str:
+    return os.path.join(tempfile.gettempdir(), f"unixcan-{os.getuid()}")
+
+
+class _Peer:
+    """Another member: a datagram socket connected to its file, and its drop count."""
+
+    __slots__ = ("congested", "dropped", "name", "sock")
+
+    def __init__(self, name: str, sock: socket.socket) -> None:
+        self.name, self.sock = name, sock
+        self.congested = False
+        self.dropped = 0
+
+
+class UnixCanBus(can.BusABC):
+    """A member of a machine-local CAN bus whose channel is a directory.
+
+    Every member receives every frame another member sends, as on a Linux ``vcan``.
+
+    Parameters
+    ----------
+    channel : str or os.PathLike, optional
+        The bus's directory, created if missing; ``<tmp>/unixcan-<uid>/can0`` when omitted.
+    can_filters : list of dict, optional
+        python-can filters, applied by python-can in ``recv``.
+    receive_own_messages : bool
+        Also receive this member's own frames (``is_rx=False``), through the same socket.
+    peer_wait : float
+        Seconds ``send`` waits for room when a member's receive queue is full (the kernel
+        holds only ``net.unix.max_dgram_qlen`` datagrams per socket, often 10). A member that
+        is still full after that wait is marked congested: its frames are dropped and counted
+        without waiting until it takes one again, so a stopped or dead process costs a sender
+        at most one wait, as a dead node on a real bus costs nothing.
+    **kwargs
+        Further python-can arguments (ignored, as python-can's ``virtual`` does).
+
+    Attributes
+    ----------
+    tx_dropped : int
+        Frames (per receiving member) this member could not deliver.
+
+    Raises
+    ------
+    BusError
+        The directory cannot be created or used, or its path is too long for a socket address.
+    """
+
+    def __init__(
+        self,
+        channel: Any = None,
+        can_filters: can.typechecking.CanFilters | None = None,
+        *,
+        receive_own_messages: bool = False,
+        peer_wait: float = 0.02,
+        **kwargs: object,
+    ) -> None:
+        path = default_channel() if channel is None else os.fspath(channel)
+        if not isinstance(path, str) or not path:
+            raise BusError(f"unixcan channel: expected a directory path, found {channel!r}")
+        self._dir = os.path.abspath(path)
+        self._token = int.from_bytes(os.urandom(8), "little")
+        self._name = f"{os.getpid()}-{self._token:016x}{SUFFIX}"
+        self._path = os.path.join(self._dir, self._name)
+        if len(os.fsencode(self._path)) > _SUN_PATH_MAX:
+            raise BusError(
+                f"unixcan channel {path!r}: the directory path is too long for an AF_UNIX "
+                f"socket address ({len(os.fsencode(self._path))} bytes with the member's file "
+                f"name, at most {_SUN_PATH_MAX}); choose a shorter directory"
+            )
+        try:
+            os.makedirs(self._dir, exist_ok=True)
+            rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        except OSError as exc:
+            raise BusError(f"unixcan channel {path!r}: cannot create the directory: {exc}") from exc
+        try:
+            rx.bind(self._path)
+            rx.setblocking(False)
+            own = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            own.connect(self._path)
+            own.setblocking(False)
+        except OSError as exc:
+            rx.close()
+            raise BusError(f"unixcan channel {path!r}: cannot bind a socket there: {exc}") from exc
+        self._rx, self._own = rx, own
+        self.channel = path
+        self.channel_info = f"unixcan directory {path!r}"
+        self._can_protocol = CanProtocol.CAN_FD
+        self.receive_own_messages = bool(receive_own_messages)
+        self.peer_wait = float(peer_wait)
+        self.tx_dropped = 0
+        self._lock = threading.Lock()
+        self._peers: dict[str, _Peer] = {}
+        self._peer_list: tuple[_Peer, ...] = ()
+        self._seen_mtime = -1
+        self._unsettled = False
+        self._last_scan = 0
+        self._closed = False
+        super().__init__(channel=path, can_filters=can_filters, **kwargs)
+
+    # --- membership ------------------------------------------------------------------------
+
+    @property
+    def peers(self) -> list[str]:
+        """File names of the other members this member currently sends to."""
+        with self._lock:
+            self._refresh()
+            return sorted(self._peers)
+
+    def _refresh(self) -> None:
+        """Re-scan the directory when its mtime changed (or may hide a change)."""
+        try:
+            mtime = os.stat(self._dir).st_mtime_ns
+        except OSError:
+            return
+        if mtime != self._seen_mtime or (
+            self._unsettled and time.monotonic_ns() - self._last_scan >= _RESCAN_NS
+        ):
+            self._rescan(mtime)
+
+    def _rescan(self, mtime: int) -> None:
+        self._seen_mtime = mtime
+        self._unsettled = time.time_ns() - mtime < _SETTLE_NS
+        self._last_scan = time.monotonic_ns()
+        try:
+            with os.scandir(self._dir) as entries:
+                names = {e.name for e in entries if e.name.endswith(SUFFIX)}
+        except OSError:
+            return
+        names.discard(self._name)
+        for name in [n for n in self._peers if n not in names]:
+            self._peers.pop(name).sock.close()
+        for name in names.difference(self._peers):
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            try:
+                sock.connect(os.path.join(self._dir, name))
+            except ConnectionRefusedError:  # a file left by a killed process
+                sock.close()
+                self._remove_stale(name)
+                continue
+            except OSError as exc:  # vanished meanwhile, or not ours to use
+                sock.close()
+                if not isinstance(exc, FileNotFoundError):
+                    _LOG.debug("unixcan %s: skipping %s: %s", self.channel, name, exc)
+                continue
+            sock.setblocking(False)
+            self._peers[name] = _Peer(name, sock)
+        self._peer_list = tuple(self._peers.values())
+
+    def _remove_stale(self, name: str) -> None:
+        path = os.path.join(self._dir, name)
+        try:
+            if stat.S_ISSOCK(os.lstat(path).st_mode):
+                os.unlink(path)
+        except OSError:
+            pass  # another member removed it first, or it is not ours to remove
+
+    def _drop_peer(self, peer: _Peer, stale: bool) -> None:
+        self._peers.pop(peer.name, None)
+        self._peer_list = tuple(self._peers.values())
+        peer.sock.close()
+        if stale:
+            self._remove_stale(peer.name)
+
+    # --- python-can verbs ------------------------------------------------------------------
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """Send ``msg`` to every other member (and to this one with ``receive_own_messages``).
+
+        Never blocks on a member longer than ``timeout`` (``peer_wait`` when None); frames a
+        member cannot take are counted in ``tx_dropped``, not raised.
+        """
+        if self._closed:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        data = _encode(msg, self._token)
+        wait = self.peer_wait if timeout is None else max(0.0, float(timeout))
+        with self._lock:
+            self._refresh()
+            for peer in self._peer_list:
+                self._send_to(peer, data, wait)
+            if self.receive_own_messages:
+                try:
+                    self._own.send(data, _DONTWAIT)
+                except OSError:  # our own queue is full: nobody reads it now, do not wait
+                    self.tx_dropped += 1
+
+    def _send_to(self, peer: _Peer, data: bytes, wait: float) -> None:
+        sock = peer.sock
+        try:
+            sock.send(data, _DONTWAIT)
+            peer.congested = False
+            return
+        except BlockingIOError:
+            pass
+        except (ConnectionRefusedError, FileNotFoundError):  # the member is gone
+            self._drop_peer(peer, stale=True)
+            return
+        except OSError as exc:
+            _LOG.debug("unixcan %s: send to %s failed: %s", self.channel, peer.name, exc)
+            self._count_drop(peer)
+            return
+        if not peer.congested and wait > 0:
+            select.select([], [sock], [], wait)
+            try:
+                sock.send(data, _DONTWAIT)
+                return
+            except BlockingIOError:
+                peer.congested = True
+            except (ConnectionRefusedError, FileNotFoundError):
+                self._drop_peer(peer, stale=True)
+                return
+            except OSError:
+                pass
+        self._count_drop(peer)
+
+    def _count_drop(self, peer: _Peer) -> None:
+        peer.dropped += 1
+        self.tx_dropped += 1
+        if peer.dropped == 1:
+            _LOG.warning("unixcan %s: member %s does not take frames; dropping them",
+                         self.channel, peer.name)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        if self._closed:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        sock = self._rx
+        try:
+            data = sock.recv(_MAX_DATAGRAM)
+        except BlockingIOError:
+            if timeout is not None and timeout <= 0:
+                return None, False
+            try:
+                ready, _, _ = select.select([sock], [], [], timeout)
+                if not ready:
+                    return None, False
+                data = sock.recv(_MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                return None, False
+            except (OSError, ValueError) as exc:  # closed by shutdown() in another thread
+                raise can.CanOperationError(f"{self.channel_info}: {exc}") from exc
+        return self._decode(data), False
+
+    def _decode(self, data: bytes) -> can.Message | None:
+        if len(data) < _HEADER.size:
+            return None
+        version, flags, dlc, length, ident, sender = _HEADER.unpack_from(data)
+        if version != _VERSION or len(data) != _HEADER.size + length:
+            return None
+        return can.Message(
+            timestamp=time.time(),
+            arbitration_id=ident,
+            is_extended_id=bool(flags & _EXT),
+            is_remote_frame=bool(flags & _RTR),
+            is_error_frame=bool(flags & _ERR),
+            channel=self.channel,
+            dlc=dlc,
+            data=data[_HEADER.size:],
+            is_fd=bool(flags & _FD),
+            is_rx=sender != self._token,
+            bitrate_switch=bool(flags & _BRS),
+            error_state_indicator=bool(flags & _ESI),
+            check=False,
+        )
+
+    def fileno(self) -> int:
+        """The receiving socket's descriptor (readable when a frame waits)."""
+        return self._rx.fileno()
+
+    def shutdown(self) -> None:
+        """Leave the bus: remove this member's socket file and close its sockets."""
+        if self._closed:
+            return
+        self._closed = True
+        super().shutdown()
+        try:
+            os.unlink(self._path)
+        except OSError:
+            pass
+        with self._lock:
+            for peer in self._peer_list:
+                peer.sock.close()
+            self._peers.clear()
+            self._peer_list = ()
+        self._own.close()
+        self._rx.close()
+
+    @staticmethod
+    def _detect_available_configs() -> list[dict[str, Any]]:
+        """The default channel and every directory under its parent that has a member."""
+        base = _base_dir()
+        found = {default_channel()}
+        try:
+            with os.scandir(base) as entries:
+                for entry in entries:
+                    if entry.is_dir() and any(n.endswith(SUFFIX) for n in os.listdir(entry.path)):
+                        found.add(entry.path)
+        except OSError:
+            pass
+        return [{"interface": "unixcan", "channel": c} for c in sorted(found)]
+
+
+def _encode(msg: can.Message, token: int) -> bytes:
+    data = bytes(msg.data) if msg.data else b""
+    if len(data) > 64:
+        raise ValueError(f"unixcan: a frame carries at most 64 data bytes, found {len(data)}")
+    flags = (
+        (_EXT if msg.is_extended_id else 0)
+        | (_RTR if msg.is_remote_frame else 0)
+        | (_ERR if msg.is_error_frame else 0)
+        | (_FD if msg.is_fd else 0)
+        | (_BRS if msg.bitrate_switch else 0)
+        | (_ESI if msg.error_state_indicator else 0)
+    )
+    dlc = msg.dlc if msg.dlc is not None else len(data)
+    return _HEADER.pack(_VERSION, flags, dlc & 0xFF, len(data), msg.arbitration_id & 0xFFFFFFFF,
+                        token) + data
