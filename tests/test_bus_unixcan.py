@@ -193,6 +193,8 @@ class TestUnixCanContract(BusContract):
 
     def test_fileno_readable_when_a_frame_waits(self, make) -> None:
         a, b = make(), make()
+        assert a.peers  # a connects to b
+        assert b.recv(0) is None  # b accepts the connections: readable for those, no frame
         assert select.select([b], [], [], 0)[0] == []
         a.send(can.Message(arbitration_id=5))
         assert select.select([b], [], [], RECV)[0] == [b]
@@ -294,13 +296,13 @@ def test_member_that_dies_after_joining(chan: str) -> None:
 
 def test_full_receiver_drops_and_never_blocks_the_sender(chan: str) -> None:
     with UnixCanBus(chan, peer_wait=0.01) as a, UnixCanBus(chan) as deaf:
-        n = 100
+        n = 3000  # more than a connection holds (about 270 frames)
         for i in range(n):
             a.send(can.Message(arbitration_id=i))
         got = []
         while (m := deaf.recv(0.1)) is not None:
             got.append(m.arbitration_id)
-        assert 0 < len(got) < n  # the kernel queue holds only a few frames per member
+        assert 100 < len(got) < n  # a connection holds a vcan socket's worth of frames
         assert a.tx_dropped == n - len(got)  # every lost frame is counted
         assert got == list(range(len(got)))  # the first ones, in order
         a.send(can.Message(arbitration_id=500))  # a reader that drained is served again

@@ -1,7 +1,8 @@
 """The python-can interface ``unixcan``: a vcan-like bus shared by the processes of one machine.
 
-A channel is a directory; each member binds one AF_UNIX datagram socket file in it and sends
-every frame to every other member's file. There is no server and nothing leaves the machine.
+A channel is a directory; each member listens on one AF_UNIX socket file in it and holds a
+connection to every other member's file, over which it sends each frame. No server, nothing
+leaves the machine.
 """
 
 from __future__ import annotations
@@ -26,18 +27,20 @@ _LOG = logging.getLogger(__name__)
 
 #: Suffix of a member's socket file in the channel directory.
 SUFFIX = ".ucan"
-# version, flags, dlc, data length, arbitration id, sender token; then the data bytes
-_HEADER = struct.Struct("<BBBBIQ")
+# version, flags, dlc, data length, arbitration id, sender token, send instant
+# (CLOCK_MONOTONIC, one clock for the whole machine); then the data bytes
+_HEADER = struct.Struct("<BBBBIQQ")
 _VERSION = 1
 _EXT, _RTR, _ERR, _FD, _BRS, _ESI = 1, 2, 4, 8, 16, 32
-_MAX_DATAGRAM = _HEADER.size + 64
+_MAX_RECORD = _HEADER.size + 64
 _SUN_PATH_MAX = 107  # Linux: 108 bytes of sun_path including the terminating NUL
 # A directory's mtime may be coarse (a timer tick): a member that joins in the same tick as
 # the last re-scan leaves the mtime unchanged. Until a scan sees an mtime this old, senders
 # keep re-scanning (at most once per _RESCAN_NS) so that such a member is found quickly.
 _SETTLE_NS = 50_000_000
 _RESCAN_NS = 1_000_000
-_DONTWAIT = socket.MSG_DONTWAIT
+_SEND_FLAGS = socket.MSG_DONTWAIT | socket.MSG_NOSIGNAL
+_GONE = (BrokenPipeError, ConnectionResetError, ConnectionRefusedError, FileNotFoundError)
 
 
 def default_channel() -> str:
@@ -49,8 +52,14 @@ def _base_dir() -> str:
     return os.path.join(tempfile.gettempdir(), f"unixcan-{os.getuid()}")
 
 
+def _seqpacket() -> socket.socket:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    sock.setblocking(False)
+    return sock
+
+
 class _Peer:
-    """Another member: a datagram socket connected to its file, and its drop count."""
+    """Another member: our connection to its socket file, and the frames it did not take."""
 
     __slots__ = ("congested", "dropped", "name", "sock")
 
@@ -72,13 +81,13 @@ class UnixCanBus(can.BusABC):
     can_filters : list of dict, optional
         python-can filters, applied by python-can in ``recv``.
     receive_own_messages : bool
-        Also receive this member's own frames (``is_rx=False``), through the same socket.
+        Also receive this member's own frames (``is_rx=False``), through the same path.
     peer_wait : float
-        Seconds ``send`` waits for room when a member's receive queue is full (the kernel
-        holds only ``net.unix.max_dgram_qlen`` datagrams per socket, often 10). A member that
-        is still full after that wait is marked congested: its frames are dropped and counted
-        without waiting until it takes one again, so a stopped or dead process costs a sender
-        at most one wait, as a dead node on a real bus costs nothing.
+        Seconds ``send`` waits for room when a member's queue is full (each connection
+        holds about 270 frames by default, like a vcan socket's receive buffer). A member
+        still full after that wait is marked congested: its frames are dropped and counted
+        without waiting until it takes one again, so a stopped or dead process costs a
+        sender at most one wait, as a dead node on a real bus costs nothing.
     **kwargs
         Further python-can arguments (ignored, as python-can's ``virtual`` does).
 
@@ -91,6 +100,12 @@ class UnixCanBus(can.BusABC):
     ------
     BusError
         The directory cannot be created or used, or its path is too long for a socket address.
+
+    Notes
+    -----
+    Frames from one sender arrive in order; frames of several senders waiting at once are
+    taken in the order they were sent. ``fileno`` is an epoll descriptor: readable when a
+    frame (or a new member's connection) waits.
     """
 
     def __init__(
@@ -109,27 +124,30 @@ class UnixCanBus(can.BusABC):
         self._token = int.from_bytes(os.urandom(8), "little")
         self._name = f"{os.getpid()}-{self._token:016x}{SUFFIX}"
         self._path = os.path.join(self._dir, self._name)
-        if len(os.fsencode(self._path)) > _SUN_PATH_MAX:
+        size = len(os.fsencode(self._path))
+        if size > _SUN_PATH_MAX:
             raise BusError(
                 f"unixcan channel {path!r}: the directory path is too long for an AF_UNIX "
-                f"socket address ({len(os.fsencode(self._path))} bytes with the member's file "
-                f"name, at most {_SUN_PATH_MAX}); choose a shorter directory"
+                f"socket address ({size} bytes with the member's file name, at most "
+                f"{_SUN_PATH_MAX}); choose a shorter directory"
             )
         try:
             os.makedirs(self._dir, exist_ok=True)
-            rx = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         except OSError as exc:
             raise BusError(f"unixcan channel {path!r}: cannot create the directory: {exc}") from exc
+        listener = _seqpacket()
         try:
-            rx.bind(self._path)
-            rx.setblocking(False)
-            own = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+            listener.bind(self._path)
+            listener.listen(128)
+            own = _seqpacket()
             own.connect(self._path)
-            own.setblocking(False)
         except OSError as exc:
-            rx.close()
-            raise BusError(f"unixcan channel {path!r}: cannot bind a socket there: {exc}") from exc
-        self._rx, self._own = rx, own
+            listener.close()
+            raise BusError(f"unixcan channel {path!r}: cannot listen there: {exc}") from exc
+        self._listener, self._own = listener, own
+        self._ep = select.epoll()
+        self._ep.register(listener.fileno(), select.EPOLLIN)
+        self._conns: dict[int, socket.socket] = {}  # fd -> accepted connection
         self.channel = path
         self.channel_info = f"unixcan directory {path!r}"
         self._can_protocol = CanProtocol.CAN_FD
@@ -178,21 +196,28 @@ class UnixCanBus(can.BusABC):
         for name in [n for n in self._peers if n not in names]:
             self._peers.pop(name).sock.close()
         for name in names.difference(self._peers):
-            sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-            try:
-                sock.connect(os.path.join(self._dir, name))
-            except ConnectionRefusedError:  # a file left by a killed process
-                sock.close()
-                self._remove_stale(name)
-                continue
-            except OSError as exc:  # vanished meanwhile, or not ours to use
-                sock.close()
-                if not isinstance(exc, FileNotFoundError):
-                    _LOG.debug("unixcan %s: skipping %s: %s", self.channel, name, exc)
-                continue
-            sock.setblocking(False)
-            self._peers[name] = _Peer(name, sock)
+            sock = self._connect(name)
+            if sock is not None:
+                self._peers[name] = _Peer(name, sock)
         self._peer_list = tuple(self._peers.values())
+
+    def _connect(self, name: str) -> socket.socket | None:
+        """A connection to member ``name``; None (and its file removed if stale) if it is gone."""
+        sock = _seqpacket()
+        try:
+            sock.connect(os.path.join(self._dir, name))
+            return sock
+        except ConnectionRefusedError:  # a file left by a killed process
+            sock.close()
+            self._remove_stale(name)
+        except BlockingIOError:  # its backlog is full (it has not accepted for long): later
+            sock.close()
+            self._unsettled = True
+        except OSError as exc:  # vanished meanwhile, or not ours to use
+            sock.close()
+            if not isinstance(exc, FileNotFoundError):
+                _LOG.debug("unixcan %s: skipping %s: %s", self.channel, name, exc)
+        return None
 
     def _remove_stale(self, name: str) -> None:
         path = os.path.join(self._dir, name)
@@ -202,12 +227,15 @@ class UnixCanBus(can.BusABC):
         except OSError:
             pass  # another member removed it first, or it is not ours to remove
 
-    def _drop_peer(self, peer: _Peer, stale: bool) -> None:
+    def _lose_peer(self, peer: _Peer) -> None:
+        """The member closed our connection: forget it, and remove its file if nobody listens."""
         self._peers.pop(peer.name, None)
         self._peer_list = tuple(self._peers.values())
         peer.sock.close()
-        if stale:
-            self._remove_stale(peer.name)
+        probe = self._connect(peer.name)  # refused (stale file removed) unless it came back
+        if probe is not None:
+            self._peers[peer.name] = _Peer(peer.name, probe)
+            self._peer_list = tuple(self._peers.values())
 
     # --- python-can verbs ------------------------------------------------------------------
 
@@ -227,20 +255,20 @@ class UnixCanBus(can.BusABC):
                 self._send_to(peer, data, wait)
             if self.receive_own_messages:
                 try:
-                    self._own.send(data, _DONTWAIT)
+                    self._own.send(data, _SEND_FLAGS)
                 except OSError:  # our own queue is full: nobody reads it now, do not wait
                     self.tx_dropped += 1
 
     def _send_to(self, peer: _Peer, data: bytes, wait: float) -> None:
         sock = peer.sock
         try:
-            sock.send(data, _DONTWAIT)
+            sock.send(data, _SEND_FLAGS)
             peer.congested = False
             return
         except BlockingIOError:
             pass
-        except (ConnectionRefusedError, FileNotFoundError):  # the member is gone
-            self._drop_peer(peer, stale=True)
+        except _GONE:
+            self._lose_peer(peer)
             return
         except OSError as exc:
             _LOG.debug("unixcan %s: send to %s failed: %s", self.channel, peer.name, exc)
@@ -249,12 +277,12 @@ class UnixCanBus(can.BusABC):
         if not peer.congested and wait > 0:
             select.select([], [sock], [], wait)
             try:
-                sock.send(data, _DONTWAIT)
+                sock.send(data, _SEND_FLAGS)
                 return
             except BlockingIOError:
                 peer.congested = True
-            except (ConnectionRefusedError, FileNotFoundError):
-                self._drop_peer(peer, stale=True)
+            except _GONE:
+                self._lose_peer(peer)
                 return
             except OSError:
                 pass
@@ -268,29 +296,70 @@ class UnixCanBus(can.BusABC):
                          self.channel, peer.name)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        if self._closed:
-            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
-        sock = self._rx
-        try:
-            data = sock.recv(_MAX_DATAGRAM)
-        except BlockingIOError:
-            if timeout is not None and timeout <= 0:
-                return None, False
+        deadline = None if timeout is None else time.monotonic() + timeout
+        listen_fd = self._listener.fileno() if not self._closed else -1
+        while True:
+            if self._closed:
+                raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+            wait = -1.0 if deadline is None else max(0.0, deadline - time.monotonic())
             try:
-                ready, _, _ = select.select([sock], [], [], timeout)
-                if not ready:
-                    return None, False
-                data = sock.recv(_MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                return None, False
+                events = self._ep.poll(wait)
             except (OSError, ValueError) as exc:  # closed by shutdown() in another thread
                 raise can.CanOperationError(f"{self.channel_info}: {exc}") from exc
-        return self._decode(data), False
+            ready = []
+            for fd, _ in events:
+                if fd == listen_fd:
+                    self._accept()
+                else:
+                    ready.append(fd)
+            if ready:
+                data = self._take(ready)
+                if data is not None:
+                    return self._decode(data), False
+            elif not events and wait == 0.0:
+                return None, False
+
+    def _accept(self) -> None:
+        while True:
+            try:
+                conn, _ = self._listener.accept()
+            except (BlockingIOError, OSError):
+                return
+            conn.setblocking(False)
+            self._conns[conn.fileno()] = conn
+            self._ep.register(conn.fileno(), select.EPOLLIN)
+
+    def _take(self, ready: list[int]) -> bytes | None:
+        """Read the earliest-sent record waiting on the ready connections."""
+        if len(ready) > 1:  # several senders wait: take them in the order they sent
+            stamps = []
+            for fd in ready:
+                try:
+                    head = self._conns[fd].recv(_HEADER.size, socket.MSG_PEEK)
+                except OSError:
+                    head = b""
+                stamp = _HEADER.unpack(head)[6] if len(head) == _HEADER.size else -1
+                stamps.append((stamp, fd))
+            ready = [min(stamps)[1]]
+        fd = ready[0]
+        conn = self._conns[fd]
+        try:
+            data = conn.recv(_MAX_RECORD)
+        except BlockingIOError:
+            return None
+        except OSError:
+            data = b""
+        if not data:  # the sender left
+            self._ep.unregister(fd)
+            del self._conns[fd]
+            conn.close()
+            return None
+        return data
 
     def _decode(self, data: bytes) -> can.Message | None:
         if len(data) < _HEADER.size:
             return None
-        version, flags, dlc, length, ident, sender = _HEADER.unpack_from(data)
+        version, flags, dlc, length, ident, sender, _ = _HEADER.unpack_from(data)
         if version != _VERSION or len(data) != _HEADER.size + length:
             return None
         return can.Message(
@@ -310,8 +379,8 @@ class UnixCanBus(can.BusABC):
         )
 
     def fileno(self) -> int:
-        """The receiving socket's descriptor (readable when a frame waits)."""
-        return self._rx.fileno()
+        """An epoll descriptor, readable when a frame (or a new member) waits."""
+        return self._ep.fileno()
 
     def shutdown(self) -> None:
         """Leave the bus: remove this member's socket file and close its sockets."""
@@ -328,8 +397,12 @@ class UnixCanBus(can.BusABC):
                 peer.sock.close()
             self._peers.clear()
             self._peer_list = ()
+        for conn in self._conns.values():
+            conn.close()
+        self._conns.clear()
         self._own.close()
-        self._rx.close()
+        self._listener.close()
+        self._ep.close()
 
     @staticmethod
     def _detect_available_configs() -> list[dict[str, Any]]:
@@ -360,4 +433,4 @@ def _encode(msg: can.Message, token: int) -> bytes:
     )
     dlc = msg.dlc if msg.dlc is not None else len(data)
     return _HEADER.pack(_VERSION, flags, dlc & 0xFF, len(data), msg.arbitration_id & 0xFFFFFFFF,
-                        token) + data
+                        token, time.monotonic_ns()) + data
