@@ -338,3 +338,21 @@ def test_detect_available_configs_lists_used_channels(monkeypatch, chan: str) ->
     assert {"interface": "unixcan", "channel": sub} in configs
     assert {"interface": "unixcan",
             "channel": os.path.join(chan, f"unixcan-{os.getuid()}", "can0")} in configs
+
+
+def test_frames_of_several_senders_are_taken_in_send_order(chan: str) -> None:
+    with UnixCanBus(chan) as a, UnixCanBus(chan) as b, UnixCanBus(chan) as c:
+        for i in range(12):
+            (a if i % 2 == 0 else c).send(can.Message(arbitration_id=i))
+        got = [b.recv(RECV).arbitration_id for _ in range(12)]
+        assert got == list(range(12))
+
+
+def test_a_burst_waits_in_the_receiver_like_on_vcan(chan: str) -> None:
+    # a vcan socket's receive buffer holds a few hundred frames; so does a unixcan member
+    with UnixCanBus(chan, receive_own_messages=True) as a, UnixCanBus(chan) as b:
+        for i in range(200):
+            a.send(can.Message(arbitration_id=i, is_fd=True, data=bytes(64)))
+        assert a.tx_dropped == 0
+        assert [b.recv(RECV).arbitration_id for _ in range(200)] == list(range(200))
+        assert [a.recv(RECV).arbitration_id for _ in range(200)] == list(range(200))
