@@ -345,7 +345,13 @@ class _Reader:
                                 backplane) from None
         mirror = t.get("mirror")
         m_iface = m_chan = None
-        if mirror is not None:
+        if isinstance(mirror, str):  # the --bus form, INTERFACE:CHANNEL
+            m_iface, sep, m_chan = mirror.partition(":")
+            if not (sep and m_iface.strip() and m_chan):
+                raise self.fail(f"{p}.mirror", "INTERFACE:CHANNEL (e.g. \"socketcan:vcan0\") "
+                                "or a table {interface, channel}", mirror)
+            m_iface = m_iface.strip()
+        elif mirror is not None:
             mt = self.table(mirror, f"{p}.mirror", {"interface", "channel"})
             m_iface = self.get(mt, "interface", f"{p}.mirror", "str")
             m_chan = self.get(mt, "channel", f"{p}.mirror", "str")

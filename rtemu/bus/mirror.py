@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import logging
 
-import can
-
-from rtemu.errors import BusError
+from rtemu.bus.realbus import BusAddress, check_interface, open_bus
 
 _LOG = logging.getLogger(__name__)
 
@@ -21,22 +19,17 @@ class Mirror:
     Parameters
     ----------
     interface : str
-        python-can interface name (``socketcan``, ``virtual``, ...).
+        python-can interface name (``socketcan``, ``unixcan``, ``virtual``, ...).
     channel : object
-        Channel of that interface (``vcan0``, a virtual channel name, ...).
+        Channel of that interface (``vcan0``, a unixcan directory, a virtual channel name).
     **kwargs
         Further python-can bus arguments.
     """
 
     def __init__(self, interface: str, channel: object, **kwargs: object) -> None:
         self.interface, self.channel = interface, channel
-        try:
-            self._bus = can.Bus(interface=interface, channel=channel, **kwargs)
-        except Exception as exc:  # python-can raises many kinds here (ImportError, OSError, ...)
-            raise BusError(
-                f"mirror: cannot open python-can bus interface={interface!r} "
-                f"channel={channel!r}: {exc}"
-            ) from exc
+        check_interface(interface, "mirror")
+        self._bus = open_bus(BusAddress(interface, channel, "mirror"), **kwargs)
         self.sent = 0
         self.failed = 0
         self._closed = False

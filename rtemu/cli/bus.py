@@ -70,10 +70,16 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_do_rta, command="bus rta")
 
     p = sub.add_parser("replay", help="replay a log onto a python-can bus (like canplayer)",
-                       description="Send every frame of a log on a python-can bus.")
+                       description="Send every frame of a log on a python-can bus. The bus is "
+                                   "--bus INTERFACE:CHANNEL, or --interface/--channel; what is "
+                                   "not given comes from python-can's configuration "
+                                   "(CAN_INTERFACE, CAN_CHANNEL, ~/.canrc).")
     p.add_argument("file", type=Path, metavar="FILE")
-    p.add_argument("--interface", required=True, help="python-can interface (socketcan, ...)")
-    p.add_argument("--channel", required=True, help="channel of that interface (vcan0, ...)")
+    p.add_argument("--bus", metavar="BUS",
+                   help="INTERFACE:CHANNEL, e.g. socketcan:vcan0, unixcan:/tmp/can0, virtual:foo "
+                        "(default: python-can's configuration)")
+    p.add_argument("--interface", help="python-can interface (socketcan, unixcan, ...)")
+    p.add_argument("--channel", help="channel of that interface (vcan0, a directory, ...)")
     p.add_argument("--realtime", action="store_true",
                    help="keep the log's time gaps (default: as fast as possible)")
     p.set_defaults(func=_do_replay, command="bus replay")
@@ -232,17 +238,12 @@ def _scenario_rta_args(args: argparse.Namespace) -> None:
 def _do_replay(args: argparse.Namespace) -> int:
     import time
 
-    import can
-
     from rtemu.bus.logstats import read_log
-    from rtemu.errors import BusError
+    from rtemu.bus.realbus import open_bus, resolve_bus
 
+    address = resolve_bus(args.bus, interface=args.interface, channel=args.channel)
     messages = read_log(args.file)
-    try:
-        bus = can.Bus(interface=args.interface, channel=args.channel)
-    except Exception as exc:
-        raise BusError(f"--interface {args.interface!r} --channel {args.channel!r}: "
-                       f"cannot open: {exc}") from exc
+    bus = open_bus(address)
     sent = 0
     try:
         t0_wall = time.perf_counter()
@@ -257,5 +258,5 @@ def _do_replay(args: argparse.Namespace) -> int:
             sent += 1
     finally:
         bus.shutdown()
-    print(f"replayed {sent} frames from {args.file} onto {args.interface}:{args.channel}")
+    print(f"replayed {sent} frames from {args.file} onto {address}")
     return 0
