@@ -9,7 +9,7 @@ import can
 import pytest
 from conftest import leaked_buses
 
-from rtemu.bus import CanFdTiming, CanTiming, Medium, RtemuBus
+from rtemu.bus import CanFdTiming, CanTiming, Medium, RtemuBus, get_medium
 from rtemu.errors import BusError
 
 
@@ -40,9 +40,11 @@ def test_detect_available_configs_lists_open_media(medium):
     assert {"interface": "rtemu", "channel": "iface"} in can.detect_available_configs(["rtemu"])
 
 
-def test_unknown_channel_is_a_clear_error():
+def test_unknown_channel_is_a_clear_error_for_a_lookup():
+    # can.Bus(interface="rtemu") creates a medium on first use (tests/test_bus_interface_auto.py);
+    # looking one up by name still fails clearly
     with pytest.raises(BusError, match="no rtemu medium named 'nowhere'"):
-        can.Bus(interface="rtemu", channel="nowhere")
+        get_medium("nowhere")
 
 
 def test_fd_medium_reports_fd_protocol():
@@ -188,7 +190,7 @@ def test_medium_close_shuts_down_its_buses():
     with pytest.raises(BusError, match="closed"):
         m.advance(1)
     with pytest.raises(BusError, match="no rtemu medium"):
-        can.Bus(interface="rtemu", channel="closing")
+        get_medium("closing")  # the name is free again
 
 
 def test_leak_check_reports_and_closes_open_media():

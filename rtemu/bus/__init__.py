@@ -22,7 +22,7 @@ _EXPORTS = {
     "Medium": "medium",
     "Delivery": "medium",
     "get_medium": "medium",
-    "RtemuBus": "interface",
+    "RtemuBus": "node",
     "BusStats": "stats",
     "IdStats": "stats",
     "RtaFrame": "rta",

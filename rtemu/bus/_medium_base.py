@@ -5,19 +5,17 @@ and the medium's per-frame helpers (arbitration key, frame copy, receive-queue p
 from __future__ import annotations
 
 import threading
+from collections import deque
 from dataclasses import dataclass
 from operator import attrgetter
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import can
 
 from rtemu.errors import BusError
 
-if TYPE_CHECKING:
-    from rtemu.bus.interface import RtemuBus
-    from rtemu.bus.medium import Medium
-
-_MEDIA: dict[str, Medium] = {}
+#: Open media by channel name (each a :class:`rtemu.bus.medium.Medium`, which registers itself).
+_MEDIA: dict[str, Any] = {}
 _MEDIA_LOCK = threading.Lock()
 
 #: :attr:`Medium.next_ns` when nothing is queued or in flight (the engine's ``core.NEVER``).
@@ -53,19 +51,20 @@ class Delivery:
     dropped: bool
 
 
-def open_media() -> list[Medium]:
+def open_media() -> list[Any]:
     """Every medium not yet closed (the tests' leak check uses this)."""
     with _MEDIA_LOCK:
         return list(_MEDIA.values())
 
 
-def get_medium(channel: str) -> Medium:
+def get_medium(channel: str) -> Any:
     """Return the open medium registered under ``channel``.
 
     Raises
     ------
     BusError
-        If no medium exists under that channel name (media are never created implicitly).
+        If no medium exists under that channel name (this only looks up; the python-can
+        interface ``rtemu`` creates a medium on first use).
     """
     with _MEDIA_LOCK:
         medium = _MEDIA.get(channel)
@@ -117,7 +116,16 @@ def _copy_frame(msg: can.Message, channel: object, timestamp: float,
     return out
 
 
-def _put(bus: RtemuBus, msg: can.Message, ready: list | None) -> None:
+class _Receiver(Protocol):
+    """What the medium's delivery needs of a node bus (:class:`rtemu.bus.node.RtemuBus`)."""
+
+    _queue: deque[can.Message]
+    _waiting: int
+
+    def _wake(self) -> None: ...
+
+
+def _put(bus: _Receiver, msg: can.Message, ready: list | None) -> None:
     # into a node's receive queue; listed as ready when its queue was empty; a reader
     # waiting in recv(timeout > 0) is woken
     if ready is not None and not bus._queue:

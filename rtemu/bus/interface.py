@@ -1,177 +1,180 @@
-"""The python-can interface ``rtemu``: one node's bus on an emulated :class:`~rtemu.bus.Medium`.
+"""The python-can interface ``rtemu``: ``can.Bus(interface="rtemu", channel=NAME)`` joins the
+emulated medium NAME, creating it on first use as python-can's ``virtual`` creates a channel.
 
-``can.Bus(interface="rtemu", channel=NAME)`` attaches to the open medium registered under NAME
-(``rtemu.bus.Medium(timing, channel=NAME)``); there is no implicit medium creation.
+A medium created this way has nobody to drive it, so it follows the wall clock: every ``send``
+and ``recv`` of its nodes moves its emulated time to the wall time since its creation, and a
+``recv`` with a timeout sleeps until the next frame completes. It closes when its last node
+leaves. A medium opened with ``rtemu.bus.Medium`` (the engine's) moves only by ``advance``.
 """
 
 from __future__ import annotations
 
-import itertools
 import threading
-from collections import deque
+import time
+import weakref
 from typing import Any
 
 import can
-from can import CanProtocol
 
-from rtemu.errors import BusError
+from rtemu.bus._medium_base import _MEDIA, _MEDIA_LOCK, NEVER, _copy_frame, open_media
+from rtemu.bus.medium import Medium
+from rtemu.bus.node import RtemuBus as _NodeBus
+from rtemu.bus.node import timing_for
 
-_auto_names = itertools.count(1)
+_CREATE_LOCK = threading.Lock()
+_CLOCKS: weakref.WeakKeyDictionary[Medium, WallClock] = weakref.WeakKeyDictionary()
 
 
-class RtemuBus(can.BusABC):
-    """A node on an emulated medium.
+class WallClock:
+    """Moves a medium's emulated time along the wall clock (``time.monotonic_ns``).
+
+    Parameters
+    ----------
+    medium : Medium
+        The medium; its emulated 0 is now.
+
+    Attributes
+    ----------
+    epoch : float
+        ``time.time()`` at emulated 0: a received frame's timestamp is ``epoch`` plus its
+        emulated completion instant, a wall time like python-can's other interfaces give.
+    """
+
+    def __init__(self, medium: Medium) -> None:
+        self.medium = medium
+        self.t0 = time.monotonic_ns()
+        self.epoch = time.time()
+        self.changed = threading.Condition()
+        self.generation = 0  # counts sends and deliveries: a sleeping reader re-plans on change
+
+    def sync(self) -> None:
+        """Advance the medium to the wall time since its creation, delivering what finished."""
+        medium = self.medium
+        with medium._lock:
+            if medium.closed:
+                return
+            t = time.monotonic_ns() - self.t0
+            finished = medium.advance(t if t > medium.now_ns else medium.now_ns)
+        if finished:
+            self.bump()
+
+    def bump(self) -> None:
+        """Wake the readers waiting for a change (a frame queued or delivered, a node left)."""
+        with self.changed:
+            self.generation += 1
+            self.changed.notify_all()
+
+
+class RtemuBus(_NodeBus):
+    """python-can's ``rtemu`` interface: a node on the medium named ``channel``.
 
     Parameters
     ----------
     channel : str
-        Name of the medium to join.
-    can_filters : list of dict, optional
-        python-can filters (``can_id``, ``can_mask``, optional ``extended``), applied at
-        delivery like a controller's acceptance filter.
-    medium : Medium, optional
-        The medium itself (``Medium.bus`` passes it); looked up by ``channel`` otherwise.
-    node_name : str, optional
-        Name of the node in deliveries and statistics; ``node<N>`` when omitted.
-    receive_own_messages : bool
-        Also deliver this node's own frames to it (``is_rx=False``).
+        Name of the medium; created if no medium of that name is open.
+    bitrate, data_bitrate : float, optional
+        Timing of a medium created here: ``bitrate`` gives classic CAN (``CanTiming``), both
+        give CAN FD (``CanFdTiming``), neither an ideal medium (``IdealTiming``). When the
+        medium exists they must match its timing.
+    **kwargs
+        As :class:`rtemu.bus.node.RtemuBus` (``node_name``, ``receive_own_messages``,
+        ``can_filters``, ``medium``).
 
-    Notes
-    -----
-    ``recv`` timeouts are wall-clock seconds, as everywhere in python-can; emulated time moves
-    only through ``Medium.advance``. A single-threaded script advances the medium and then
-    calls ``recv(timeout=0)``.
+    Examples
+    --------
+    >>> import can
+    >>> with can.Bus(interface="rtemu", channel="doc-auto", bitrate=500_000) as a, \\
+    ...         can.Bus(interface="rtemu", channel="doc-auto") as b:
+    ...     a.send(can.Message(arbitration_id=0x123, is_extended_id=False, data=b"hi"))
+    ...     b.recv(timeout=1.0).data
+    bytearray(b'hi')
     """
 
-    def __init__(
-        self,
-        channel: Any = None,
-        can_filters: can.typechecking.CanFilters | None = None,
-        *,
-        medium: Any = None,
-        node_name: str | None = None,
-        receive_own_messages: bool = False,
-        **kwargs: object,
-    ) -> None:
-        if medium is None:
-            from rtemu.bus.medium import get_medium
-
-            if channel is None:
-                raise BusError("channel: expected the name of an rtemu medium, found None")
-            medium = get_medium(str(channel))
-        self._medium = medium
-        self.channel = medium.channel
-        self.node_name = node_name if node_name is not None else f"node{next(_auto_names)}"
-        self._receive_own = bool(receive_own_messages)
-        self.channel_info = f"rtemu medium {self.channel!r}, node {self.node_name!r}"
-        self._queue: deque[can.Message] = deque()
-        self._cond = threading.Condition()
-        self._waiting = 0
-        self._filter_list: list[tuple[int, int, bool | None]] | None = None
-        from rtemu.bus.timing import CanFdTiming
-
-        fd = isinstance(medium.timing, CanFdTiming)
-        self._can_protocol = CanProtocol.CAN_FD if fd else CanProtocol.CAN_20
-        medium._check_attach(self.node_name)  # fail before python-can marks the bus open
-        super().__init__(channel=self.channel, can_filters=can_filters, **kwargs)
-        medium._attach(self)
-
-    # --- filters (applied by the medium at delivery) ---------------------------------------
-
-    def _apply_filters(self, filters: can.typechecking.CanFilters | None) -> None:
-        if not filters:
-            self._filter_list = None
-        else:
-            self._filter_list = [
-                (int(f["can_id"]), int(f["can_mask"]), f.get("extended")) for f in filters
-            ]
-        self._medium._routes_changed()
+    def __init__(self, channel: Any = None, can_filters: can.typechecking.CanFilters | None = None,
+                 *, medium: Any = None, bitrate: float | None = None,
+                 data_bitrate: float | None = None, **kwargs: Any) -> None:
+        created = False
+        with _CREATE_LOCK:
+            if medium is None and channel is not None:
+                with _MEDIA_LOCK:
+                    medium = _MEDIA.get(str(channel))
+                if medium is None:
+                    medium = Medium(timing_for(bitrate, data_bitrate), channel=str(channel))
+                    _CLOCKS[medium] = WallClock(medium)
+                    created = True
+            try:
+                super().__init__(channel, can_filters, medium=medium, bitrate=bitrate,
+                                 data_bitrate=data_bitrate, **kwargs)
+            except BaseException:
+                if created:
+                    medium.close()
+                raise
+        self._clock = _CLOCKS.get(self._medium)
 
     @property
-    def receive_own_messages(self) -> bool:
-        """Whether this node also receives its own frames (``is_rx=False``)."""
-        return self._receive_own
-
-    @receive_own_messages.setter
-    def receive_own_messages(self, value: bool) -> None:
-        self._receive_own = bool(value)
-        self._medium._routes_changed()
-
-    def _accepts(self, msg: can.Message) -> bool:
-        ident = msg.arbitration_id
-        for can_id, mask, ext in self._filter_list or ():
-            if ext is not None and ext != msg.is_extended_id:
-                continue
-            if (can_id ^ ident) & mask == 0:
-                return True
-        return False
-
-    # --- python-can verbs ----------------------------------------------------------------
+    def follows_wall_clock(self) -> bool:
+        """True on a medium this interface created (its time follows the wall clock)."""
+        return self._clock is not None
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Queue ``msg`` for transmission at the medium's current emulated time."""
-        if self._is_shutdown:
-            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
-        self._medium._send(self, msg)
-
-    def _wake(self) -> None:
-        # The medium appended to the queue while a reader waits in recv(timeout > 0).
-        with self._cond:
-            self._cond.notify_all()
+        """Queue ``msg``; on a wall-clock medium at the current wall instant."""
+        clock = self._clock
+        if clock is None:
+            return super().send(msg, timeout)
+        clock.sync()
+        super().send(msg, timeout)
+        clock.sync()  # on an ideal medium the frame is complete already
+        clock.bump()  # a reader sleeping until the next completion re-plans
+        return None
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
-        """Return the next received frame, or None after ``timeout`` wall-clock seconds.
+        """The next received frame, or None after ``timeout`` seconds (wall clock).
 
-        Filters were applied at delivery, so a queued frame is returned at once (this fast path
-        skips python-can's generic loop); otherwise python-can's ``recv`` waits.
+        On a wall-clock medium this moves the medium along while it waits.
         """
-        if self._queue:
-            return self._queue.popleft()
-        if timeout == 0 and not self._is_shutdown:
-            return None
-        return super().recv(timeout)
+        clock = self._clock
+        if clock is None:
+            return super().recv(timeout)
+        deadline = None if timeout is None else time.monotonic_ns() + int(timeout * 1e9)
+        queue = self._queue
+        while True:
+            seen = clock.generation
+            clock.sync()
+            if queue:
+                msg = queue.popleft()
+                return _copy_frame(msg, msg.channel, msg.timestamp + clock.epoch, msg.is_rx)
+            if self._is_shutdown:
+                raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+            now = time.monotonic_ns()
+            if deadline is not None and now >= deadline:
+                return None
+            wake = deadline
+            due = self._medium.next_ns
+            if due != NEVER:
+                at = clock.t0 + due
+                wake = at if wake is None or at < wake else wake
+            with clock.changed:
+                if clock.generation == seen:  # nothing happened since this loop looked
+                    clock.changed.wait(None if wake is None else max(0, wake - now) / 1e9)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        queue = self._queue
-        if queue:
-            return queue.popleft(), True
-        if self._is_shutdown:
-            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
-        if timeout is not None and timeout <= 0:
-            return None, True
-        # Wait (wall clock) for another thread to advance the medium.
-        with self._cond:
-            self._waiting += 1
-            try:
-                while not queue and not self._is_shutdown:
-                    if not self._cond.wait(timeout):
-                        break
-            finally:
-                self._waiting -= 1
-        if queue:
-            return queue.popleft(), True
-        return None, True
-
-    def flush_tx_buffer(self) -> None:
-        """Discard this node's frames that have not started transmission."""
-        self._medium._flush_node(self)
+        if self._clock is None:
+            return super()._recv_internal(timeout)
+        return self.recv(timeout), True
 
     def shutdown(self) -> None:
-        """Leave the medium; queued received frames are discarded. Safe to call twice."""
+        """Leave the medium; a medium this interface created closes with its last node."""
         if self._is_shutdown:
             return
         super().shutdown()
-        self._medium._detach(self)
-        with self._cond:
-            self._cond.notify_all()
+        clock = self._clock
+        if clock is not None:
+            with _CREATE_LOCK:
+                medium = self._medium
+                if not medium.nodes and not medium.closed:
+                    medium.close()
+            clock.bump()
 
     @staticmethod
     def _detect_available_configs() -> list[dict[str, Any]]:
-        from rtemu.bus.medium import open_media
-
         return [{"interface": "rtemu", "channel": m.channel} for m in open_media()]
-
-    @property
-    def medium(self) -> Any:
-        """The :class:`~rtemu.bus.Medium` this node is attached to."""
-        return self._medium

@@ -1,7 +1,7 @@
 """The emulated medium: arbitration, non-preemptive transmission and delivery in emulated time.
 
 One :class:`Medium` per channel name; nodes join it as python-can buses
-(:mod:`rtemu.bus.interface`).
+(:mod:`rtemu.bus.node`, :mod:`rtemu.bus.interface`).
 Nothing moves unless :meth:`Medium.advance` is called (by the engine or a script).
 """
 
@@ -33,11 +33,11 @@ from rtemu.bus._medium_base import (
 
 __all__ = ["JOURNAL_FIELDS", "NEVER", "Delivery", "Medium", "get_medium", "open_media"]
 from rtemu.bus.frame import check_identifier
+from rtemu.bus.node import RtemuBus
 from rtemu.bus.stats import FOLD_EVERY, StatsCollector
 from rtemu.errors import BusError, InputError
 
 if TYPE_CHECKING:
-    from rtemu.bus.interface import RtemuBus
     from rtemu.bus.stats import BusStats
     from rtemu.bus.timing import TimingModel
 
@@ -154,8 +154,6 @@ class Medium:
 
         ``kwargs`` are python-can bus arguments (``receive_own_messages``, ``can_filters``).
         """
-        from rtemu.bus.interface import RtemuBus
-
         return RtemuBus(self.channel, medium=self, node_name=node_name, **kwargs)
 
     @property
