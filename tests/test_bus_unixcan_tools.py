@@ -1,5 +1,6 @@
 """python-can's own tools, unchanged, on a ``unixcan`` bus: can.logger records what a test sends
-(read back with can.LogReader, decoded by cantools with the shipped DBC), can.viewer shows it."""
+(read back with can.LogReader, decoded by cantools with the shipped DBC); can.viewer and
+cantools monitor (in a private tmux server) show it."""
 
 from __future__ import annotations
 
@@ -77,10 +78,14 @@ def test_can_logger_records_and_cantools_decodes(chan: str, tmp_path: Path) -> N
 
 
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
-def test_can_viewer_shows_a_frame(chan: str) -> None:
+@pytest.mark.parametrize("tool, shows", [
+    (["-m", "can.viewer", "-i", "unixcan", "-c"], ["0x030", "CD 00 01"]),
+    (["-m", "cantools", "monitor", "-i", "unixcan", str(DBC), "-c"], ["VOLT_J1", "dac: 1.0"]),
+], ids=["can.viewer", "cantools-monitor"])
+def test_terminal_tools_show_a_frame(chan: str, tool: list, shows: list) -> None:
     server = f"rtemu-uc-{os.getpid()}"  # a private tmux server, never the user's
     tmux = ["tmux", "-L", server]
-    cmd = f"{sys.executable} -m can.viewer -i unixcan -c {chan}"
+    cmd = " ".join([sys.executable, *tool, chan])
     env = {**os.environ, "TERM": "xterm"}
     subprocess.run([*tmux, "new-session", "-d", "-s", "v", "-x", "150", "-y", "30", cmd],
                    check=True, env=env, timeout=60)
@@ -88,16 +93,16 @@ def test_can_viewer_shows_a_frame(chan: str) -> None:
         with UnixCanBus(chan) as bus:
             end = time.monotonic() + 60
             while not bus.peers:
-                assert time.monotonic() < end, "can.viewer never joined the bus"
+                assert time.monotonic() < end, f"{tool[1]} never joined the bus"
                 time.sleep(0.05)
             bus.send(can.Message(arbitration_id=0x30, is_extended_id=False,
                                  data=b"\xcd\x00\x01"))
             screen = ""
             end = time.monotonic() + 30
-            while "CD 00 01" not in screen and time.monotonic() < end:
+            while not all(s in screen for s in shows) and time.monotonic() < end:
                 time.sleep(0.1)
                 screen = subprocess.run([*tmux, "capture-pane", "-p", "-t", "v"],
                                         capture_output=True, text=True, timeout=30).stdout
-        assert "0x030" in screen and "CD 00 01" in screen, screen
+        assert all(s in screen for s in shows), screen
     finally:
         subprocess.run([*tmux, "kill-server"], capture_output=True, timeout=30)
