@@ -12,7 +12,6 @@ import os
 import select
 import socket
 import stat
-import struct
 import tempfile
 import threading
 import time
@@ -21,24 +20,22 @@ from typing import Any
 import can
 from can import CanProtocol
 
+from rtemu.bus._unixcan_wire import HEADER_SIZE, MAX_RECORD, decode, encode, sent_at
 from rtemu.errors import BusError
 
 _LOG = logging.getLogger(__name__)
 
 #: Suffix of a member's socket file in the channel directory.
 SUFFIX = ".ucan"
-# version, flags, dlc, data length, arbitration id, sender token, send instant
-# (CLOCK_MONOTONIC, one clock for the whole machine); then the data bytes
-_HEADER = struct.Struct("<BBBBIQQ")
-_VERSION = 1
-_EXT, _RTR, _ERR, _FD, _BRS, _ESI = 1, 2, 4, 8, 16, 32
-_MAX_RECORD = _HEADER.size + 64
 _SUN_PATH_MAX = 107  # Linux: 108 bytes of sun_path including the terminating NUL
 # A directory's mtime may be coarse (a timer tick): a member that joins in the same tick as
 # the last re-scan leaves the mtime unchanged. Until a scan sees an mtime this old, senders
 # keep re-scanning (at most once per _RESCAN_NS) so that such a member is found quickly.
 _SETTLE_NS = 50_000_000
 _RESCAN_NS = 1_000_000
+# A sender looks at the directory's mtime at most this often (a stat per frame would cost
+# more than the send itself): a member that joins during a burst misses at most this much.
+_CHECK_NS = 500_000
 _SEND_FLAGS = socket.MSG_DONTWAIT | socket.MSG_NOSIGNAL
 _GONE = (BrokenPipeError, ConnectionResetError, ConnectionRefusedError, FileNotFoundError)
 
@@ -160,6 +157,7 @@ class UnixCanBus(can.BusABC):
         self._seen_mtime = -1
         self._unsettled = False
         self._last_scan = 0
+        self._last_check = -_CHECK_NS
         self._closed = False
         super().__init__(channel=path, can_filters=can_filters, **kwargs)
 
@@ -169,18 +167,20 @@ class UnixCanBus(can.BusABC):
     def peers(self) -> list[str]:
         """File names of the other members this member currently sends to."""
         with self._lock:
-            self._refresh()
+            self._refresh(force=True)
             return sorted(self._peers)
 
-    def _refresh(self) -> None:
+    def _refresh(self, force: bool = False) -> None:
         """Re-scan the directory when its mtime changed (or may hide a change)."""
+        now = time.monotonic_ns()
+        if not force and now - self._last_check < _CHECK_NS:
+            return
+        self._last_check = now
         try:
             mtime = os.stat(self._dir).st_mtime_ns
         except OSError:
             return
-        if mtime != self._seen_mtime or (
-            self._unsettled and time.monotonic_ns() - self._last_scan >= _RESCAN_NS
-        ):
+        if mtime != self._seen_mtime or (self._unsettled and now - self._last_scan >= _RESCAN_NS):
             self._rescan(mtime)
 
     def _rescan(self, mtime: int) -> None:
@@ -247,7 +247,7 @@ class UnixCanBus(can.BusABC):
         """
         if self._closed:
             raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
-        data = _encode(msg, self._token)
+        data = encode(msg, self._token)
         wait = self.peer_wait if timeout is None else max(0.0, float(timeout))
         with self._lock:
             self._refresh()
@@ -315,7 +315,7 @@ class UnixCanBus(can.BusABC):
             if ready:
                 data = self._take(ready)
                 if data is not None:
-                    return self._decode(data), False
+                    return decode(data, self._token, self.channel), False
             elif not events and wait == 0.0:
                 return None, False
 
@@ -335,16 +335,15 @@ class UnixCanBus(can.BusABC):
             stamps = []
             for fd in ready:
                 try:
-                    head = self._conns[fd].recv(_HEADER.size, socket.MSG_PEEK)
+                    head = self._conns[fd].recv(HEADER_SIZE, socket.MSG_PEEK)
                 except OSError:
                     head = b""
-                stamp = _HEADER.unpack(head)[6] if len(head) == _HEADER.size else -1
-                stamps.append((stamp, fd))
+                stamps.append((sent_at(head), fd))
             ready = [min(stamps)[1]]
         fd = ready[0]
         conn = self._conns[fd]
         try:
-            data = conn.recv(_MAX_RECORD)
+            data = conn.recv(MAX_RECORD)
         except BlockingIOError:
             return None
         except OSError:
@@ -355,28 +354,6 @@ class UnixCanBus(can.BusABC):
             conn.close()
             return None
         return data
-
-    def _decode(self, data: bytes) -> can.Message | None:
-        if len(data) < _HEADER.size:
-            return None
-        version, flags, dlc, length, ident, sender, _ = _HEADER.unpack_from(data)
-        if version != _VERSION or len(data) != _HEADER.size + length:
-            return None
-        return can.Message(
-            timestamp=time.time(),
-            arbitration_id=ident,
-            is_extended_id=bool(flags & _EXT),
-            is_remote_frame=bool(flags & _RTR),
-            is_error_frame=bool(flags & _ERR),
-            channel=self.channel,
-            dlc=dlc,
-            data=data[_HEADER.size:],
-            is_fd=bool(flags & _FD),
-            is_rx=sender != self._token,
-            bitrate_switch=bool(flags & _BRS),
-            error_state_indicator=bool(flags & _ESI),
-            check=False,
-        )
 
     def fileno(self) -> int:
         """An epoll descriptor, readable when a frame (or a new member) waits."""
@@ -418,19 +395,3 @@ class UnixCanBus(can.BusABC):
             pass
         return [{"interface": "unixcan", "channel": c} for c in sorted(found)]
 
-
-def _encode(msg: can.Message, token: int) -> bytes:
-    data = bytes(msg.data) if msg.data else b""
-    if len(data) > 64:
-        raise ValueError(f"unixcan: a frame carries at most 64 data bytes, found {len(data)}")
-    flags = (
-        (_EXT if msg.is_extended_id else 0)
-        | (_RTR if msg.is_remote_frame else 0)
-        | (_ERR if msg.is_error_frame else 0)
-        | (_FD if msg.is_fd else 0)
-        | (_BRS if msg.bitrate_switch else 0)
-        | (_ESI if msg.error_state_indicator else 0)
-    )
-    dlc = msg.dlc if msg.dlc is not None else len(data)
-    return _HEADER.pack(_VERSION, flags, dlc & 0xFF, len(data), msg.arbitration_id & 0xFFFFFFFF,
-                        token, time.monotonic_ns()) + data
