@@ -64,14 +64,23 @@ def test_two_buses_in_a_script_as_with_virtual() -> None:
 
 
 def test_frames_are_arbitrated_by_identifier() -> None:
-    with can.Bus(interface="rtemu", channel="arb", bitrate=125_000) as a, \
+    with can.Bus(interface="rtemu", channel="arb", bitrate=10_000) as a, \
             can.Bus(interface="rtemu", channel="arb") as b, \
             can.Bus(interface="rtemu", channel="arb") as rx:
-        a.send(_msg(0x300))  # starts at once: the bus was idle
+        done = []
+        a.medium.add_listener(done.append)
+        a.send(_msg(0x300))  # takes the idle bus (13.5 ms on the wire at 10 kbit/s)
         a.send(_msg(0x200))
-        b.send(_msg(0x100))  # queued while 0x300 is on the wire: wins over 0x200
+        b.send(_msg(0x100))  # queued while 0x300 is on the wire: beats 0x200
         got = [rx.recv(timeout=5.0).arbitration_id for _ in range(3)]
-    assert got == [0x300, 0x100, 0x200]
+    assert got == [d.msg.arbitration_id for d in done]
+    # the rule, whatever the machine's pauses: when a frame started, no frame already queued
+    # and started later had a lower identifier
+    for d in done:
+        assert not [e for e in done if e.queued_ns <= d.start_ns < e.start_ns
+                    and e.msg.arbitration_id < d.msg.arbitration_id]
+    if done[2].queued_ns <= done[1].start_ns:  # both waited for 0x300 (the usual case)
+        assert got == [0x300, 0x100, 0x200]
 
 
 def test_recv_waits_for_the_next_completion_and_notifier_works() -> None:
