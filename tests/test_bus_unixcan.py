@@ -304,6 +304,7 @@ def test_full_receiver_drops_and_never_blocks_the_sender(chan: str) -> None:
             got.append(m.arbitration_id)
         assert 100 < len(got) < n  # a connection holds a vcan socket's worth of frames
         assert a.tx_dropped == n - len(got)  # every lost frame is counted
+        assert a.unread() == 0  # the deaf member took what it holds
         assert got == list(range(len(got)))  # the first ones, in order
         a.send(can.Message(arbitration_id=500))  # a reader that drained is served again
         assert deaf.recv(RECV).arbitration_id == 500
@@ -338,6 +339,19 @@ def test_detect_available_configs_lists_used_channels(monkeypatch, chan: str) ->
     assert {"interface": "unixcan", "channel": sub} in configs
     assert {"interface": "unixcan",
             "channel": os.path.join(chan, f"unixcan-{os.getuid()}", "can0")} in configs
+
+
+def test_unread_counts_what_members_have_not_taken(chan: str) -> None:
+    with UnixCanBus(chan) as a, UnixCanBus(chan) as b:
+        assert a.unread() == 0
+        a.send(can.Message(arbitration_id=1))
+        a.send(can.Message(arbitration_id=2))
+        pending = a.unread()
+        assert pending > 0
+        b.recv(RECV)
+        assert 0 < a.unread() < pending
+        b.recv(RECV)
+        assert a.unread() == 0
 
 
 def test_frames_of_several_senders_are_taken_in_send_order(chan: str) -> None:

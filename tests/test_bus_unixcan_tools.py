@@ -60,7 +60,10 @@ def test_can_logger_records_and_cantools_decodes(chan: str, tmp_path: Path) -> N
             for msg in sent:
                 bus.send(msg)
             assert bus.tx_dropped == 0
-            time.sleep(0.5)  # let the logger's notifier write them
+            end = time.monotonic() + 60
+            while bus.unread():  # until the logger has taken every frame
+                assert time.monotonic() < end, "the logger never read the frames"
+                time.sleep(0.01)
     finally:
         logger.send_signal(signal.SIGINT)
         out, err = logger.communicate(timeout=60)

@@ -7,12 +7,15 @@ leaves the machine.
 
 from __future__ import annotations
 
+import fcntl
 import logging
 import os
 import select
 import socket
 import stat
+import struct
 import tempfile
+import termios
 import threading
 import time
 from typing import Any
@@ -47,6 +50,11 @@ def default_channel() -> str:
 
 def _base_dir() -> str:
     return os.path.join(tempfile.gettempdir(), f"unixcan-{os.getuid()}")
+
+
+def _outq(sock: socket.socket) -> int:
+    # SIOCOUTQ (= TIOCOUTQ): an AF_UNIX socket's bytes sent and not yet read by its peer
+    return struct.unpack("i", fcntl.ioctl(sock, termios.TIOCOUTQ, b"\0\0\0\0"))[0]
 
 
 def _seqpacket() -> socket.socket:
@@ -169,6 +177,18 @@ class UnixCanBus(can.BusABC):
         with self._lock:
             self._refresh(force=True)
             return sorted(self._peers)
+
+    def unread(self) -> int:
+        """Bytes of this member's frames that some member has not read yet (0 once every
+        member took every frame this one sent): a sender can wait for its readers with it."""
+        with self._lock:
+            total = 0
+            for peer in self._peer_list:
+                try:
+                    total += _outq(peer.sock)
+                except OSError:
+                    pass
+            return total
 
     def _refresh(self, force: bool = False) -> None:
         """Re-scan the directory when its mtime changed (or may hide a change)."""
