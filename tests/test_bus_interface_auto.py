@@ -130,6 +130,8 @@ def test_an_explicit_medium_does_not_follow_the_wall_clock() -> None:
 @pytest.mark.parametrize("kwargs, message", [
     ({"data_bitrate": 2_000_000}, "data_bitrate=2000000: expected it with a bitrate"),
     ({"bitrate": -5}, "bitrate=-5"),
+    ({"bitrate": 500_000, "fd": True}, "fd=True: expected a data_bitrate too"),
+    ({"fd": False, "bitrate": 500_000, "data_bitrate": 2e6}, "fd=False with data_bitrate"),
 ])
 def test_bad_timing_arguments(kwargs: dict, message: str) -> None:
     with pytest.raises(BusError, match=message):
@@ -139,6 +141,8 @@ def test_bad_timing_arguments(kwargs: dict, message: str) -> None:
 
 def test_joining_with_another_bitrate_is_an_error() -> None:
     with can.Bus(interface="rtemu", channel="rates", bitrate=500_000):
+        with pytest.raises(BusError, match="channel 'rates': fd=True, but the medium's timing"):
+            can.Bus(interface="rtemu", channel="rates", fd=True)
         with pytest.raises(BusError, match=r"channel 'rates': the medium's timing is "
                                            r"CanTiming\(bitrate=500000.*bitrate=250000"):
             can.Bus(interface="rtemu", channel="rates", bitrate=250_000)

@@ -75,7 +75,8 @@ class RtemuBus(_NodeBus):
     bitrate, data_bitrate : float, optional
         Timing of a medium created here: ``bitrate`` gives classic CAN (``CanTiming``), both
         give CAN FD (``CanFdTiming``), neither an ideal medium (``IdealTiming``). When the
-        medium exists they must match its timing.
+        medium exists they must match its timing. ``fd`` (python-can's switch), when given,
+        must agree: ``fd=True`` needs ``data_bitrate``.
     **kwargs
         As :class:`rtemu.bus.node.RtemuBus` (``node_name``, ``receive_own_messages``,
         ``can_filters``, ``medium``).
@@ -92,19 +93,21 @@ class RtemuBus(_NodeBus):
 
     def __init__(self, channel: Any = None, can_filters: can.typechecking.CanFilters | None = None,
                  *, medium: Any = None, bitrate: float | None = None,
-                 data_bitrate: float | None = None, **kwargs: Any) -> None:
+                 data_bitrate: float | None = None, fd: bool | None = None,
+                 **kwargs: Any) -> None:
         created = False
         with _CREATE_LOCK:
             if medium is None and channel is not None:
                 with _MEDIA_LOCK:
                     medium = _MEDIA.get(str(channel))
                 if medium is None:
-                    medium = Medium(timing_for(bitrate, data_bitrate), channel=str(channel))
+                    medium = Medium(timing_for(bitrate, data_bitrate, fd),
+                                    channel=str(channel))
                     _CLOCKS[medium] = WallClock(medium)
                     created = True
             try:
                 super().__init__(channel, can_filters, medium=medium, bitrate=bitrate,
-                                 data_bitrate=data_bitrate, **kwargs)
+                                 data_bitrate=data_bitrate, fd=fd, **kwargs)
             except BaseException:
                 if created:
                     medium.close()

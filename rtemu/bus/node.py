@@ -37,6 +37,8 @@ class RtemuBus(can.BusABC):
     bitrate, data_bitrate : float, optional
         python-can's timing arguments: when given, they must match the medium's timing
         (``bitrate`` a classic CAN medium's, both a CAN FD medium's); a mismatch is an error.
+    fd : bool, optional
+        python-can's CAN FD switch: when given, it must say whether the medium is CAN FD.
 
     Notes
     -----
@@ -55,13 +57,14 @@ class RtemuBus(can.BusABC):
         receive_own_messages: bool = False,
         bitrate: float | None = None,
         data_bitrate: float | None = None,
+        fd: bool | None = None,
         **kwargs: object,
     ) -> None:
         if medium is None:
             if channel is None:
                 raise BusError("channel: expected the name of an rtemu medium, found None")
             medium = get_medium(str(channel))
-        check_timing(medium, bitrate, data_bitrate)
+        check_timing(medium, bitrate, data_bitrate, fd)
         self._medium = medium
         self.channel = medium.channel
         self.node_name = node_name if node_name is not None else f"node{next(_auto_names)}"
@@ -172,12 +175,18 @@ class RtemuBus(can.BusABC):
         return self._medium
 
 
-def timing_for(bitrate: float | None, data_bitrate: float | None) -> Any:
+def timing_for(bitrate: float | None, data_bitrate: float | None,
+               fd: bool | None = None) -> Any:
     """The timing model python-can's arguments name: ``bitrate`` classic CAN, ``bitrate`` and
     ``data_bitrate`` CAN FD, neither an ideal medium (frames take no time)."""
     if data_bitrate is not None and bitrate is None:
         raise BusError(f"data_bitrate={data_bitrate!r}: expected it with a bitrate (the "
                        f"arbitration phase's), found no bitrate")
+    if fd and data_bitrate is None:
+        raise BusError(f"fd=True: expected a data_bitrate too (the data phase's), found "
+                       f"bitrate={bitrate!r} alone")
+    if fd is False and data_bitrate is not None:
+        raise BusError(f"fd=False with data_bitrate={data_bitrate!r}: a data bitrate is CAN FD's")
     if bitrate is None:
         return IdealTiming()
     try:
@@ -188,12 +197,16 @@ def timing_for(bitrate: float | None, data_bitrate: float | None) -> Any:
         raise BusError(f"bitrate={bitrate!r} data_bitrate={data_bitrate!r}: {exc}") from None
 
 
-def check_timing(medium: Any, bitrate: float | None, data_bitrate: float | None) -> None:
+def check_timing(medium: Any, bitrate: float | None, data_bitrate: float | None,
+                 fd: bool | None = None) -> None:
     """Raise unless python-can's timing arguments (when given) describe ``medium``'s timing."""
+    have = medium.timing
+    if fd is not None and bool(fd) != isinstance(have, CanFdTiming):
+        raise BusError(f"channel {medium.channel!r}: fd={fd!r}, but the medium's timing is "
+                       f"{have!r}")
     if bitrate is None and data_bitrate is None:
         return
-    want = timing_for(bitrate, data_bitrate)
-    have = medium.timing
+    want = timing_for(bitrate, data_bitrate, fd)
     same = type(want) is type(have) and all(
         float(getattr(want, k)) == float(getattr(have, k))
         for k in ("bitrate", "data_bitrate") if hasattr(want, k))
