@@ -152,6 +152,15 @@ class BusContract:
             notifier.stop()
         assert [m.arbitration_id for m in got] == list(range(5))
 
+    def test_send_periodic(self, make) -> None:
+        a, b = make(), make()
+        task = a.send_periodic(can.Message(arbitration_id=0x77, is_extended_id=False), 0.01)
+        try:
+            got = [b.recv(RECV) for _ in range(3)]
+        finally:
+            task.stop()
+        assert [m.arbitration_id for m in got] == [0x77] * 3
+
     def test_send_after_shutdown_raises(self, make) -> None:
         a = make()
         a.shutdown()

@@ -1,6 +1,6 @@
 """python-can's own tools, unchanged, on a ``unixcan`` bus: can.logger records what a test sends
-(read back with can.LogReader, decoded by cantools with the shipped DBC); can.viewer and
-cantools monitor (in a private tmux server) show it."""
+(read back with can.LogReader, decoded by cantools with the shipped DBC), can.player replays
+a log onto it, can.viewer and cantools monitor (in a private tmux server) show it."""
 
 from __future__ import annotations
 
@@ -78,6 +78,22 @@ def test_can_logger_records_and_cantools_decodes(chan: str, tmp_path: Path) -> N
     assert "VOLT_J1(dac: 1.25 V, cycle: 10)" in decoded
     assert "VOLT_J3(dac: 3.75 V, cycle: 12)" in decoded
     assert [n for n in os.listdir(chan) if n.endswith(SUFFIX)] == []  # the logger left cleanly
+
+
+def test_can_player_replays_a_log_onto_it(chan: str, tmp_path: Path) -> None:
+    log = tmp_path / "in.log"
+    sent = _voltage_frames()
+    with can.Logger(str(log)) as writer:
+        for k, msg in enumerate(sent):
+            msg.timestamp = 1.0 + k * 1e-3
+            writer(msg)
+    with UnixCanBus(chan) as watcher:
+        got = subprocess.run([sys.executable, "-m", "can.player", "-i", "unixcan", "-c", chan,
+                              str(log)], capture_output=True, text=True, timeout=120)
+        assert got.returncode == 0, got.stderr
+        frames = [watcher.recv(5.0) for _ in sent]
+    assert [(m.arbitration_id, bytes(m.data)) for m in frames] == [
+        (m.arbitration_id, bytes(m.data)) for m in sent]
 
 
 @pytest.mark.skipif(shutil.which("tmux") is None, reason="tmux is not installed")
