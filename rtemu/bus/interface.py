@@ -101,8 +101,9 @@ class RtemuBus(_NodeBus):
                 with _MEDIA_LOCK:
                     medium = _MEDIA.get(str(channel))
                 if medium is None:
+                    # one-second load windows: a script may run for hours
                     medium = Medium(timing_for(bitrate, data_bitrate, fd),
-                                    channel=str(channel))
+                                    channel=str(channel), stats_window_ns=1_000_000_000)
                     _CLOCKS[medium] = WallClock(medium)
                     created = True
             try:
