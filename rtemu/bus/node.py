@@ -44,7 +44,8 @@ class RtemuBus(can.BusABC):
     -----
     ``recv`` timeouts are wall-clock seconds, as everywhere in python-can; emulated time moves
     only through ``Medium.advance``. A single-threaded script advances the medium and then
-    calls ``recv(timeout=0)``.
+    calls ``recv(timeout=0)``. (A medium that ``can.Bus(interface="rtemu")`` created follows
+    the wall clock instead: :mod:`rtemu.bus.interface`.)
     """
 
     def __init__(
