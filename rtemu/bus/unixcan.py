@@ -88,8 +88,9 @@ class UnixCanBus(can.BusABC):
     receive_own_messages : bool
         Also receive this member's own frames (``is_rx=False``), through the same path.
     peer_wait : float
-        Seconds ``send`` waits for room when a member's queue is full (each connection
-        holds about 270 frames by default, like a vcan socket's receive buffer). A member
+        Seconds ``send`` waits for room when a member's queue is full (a member holds about
+        270 unread frames from each sender, as many as a vcan socket's receive buffer);
+        ``send(msg, timeout=T)`` waits ``T`` instead (0: never). A member
         still full after that wait is marked congested: its frames are dropped and counted
         without waiting until it takes one again, so a stopped or dead process costs a
         sender at most one wait, as a dead node on a real bus costs nothing.
