@@ -146,12 +146,13 @@ def _rtemu(*args: str, **kw) -> subprocess.CompletedProcess:
      "found 'dsp9'"),
     (["run", "--external", "plant", "--bus", "virtual:x"],
      "--external: expected together with --live FACTOR"),
-    (["run", "--live", "1", "--external", "plant"], "--bus: expected INTERFACE:CHANNEL"),
+    (["run", "--live", "1", "--external", "plant"], "no bus given: pass --bus INTERFACE:CHANNEL"),
     (["run", "--live", "1", "--external", "plant", "--bus", "nosuch:x"],
-     "--bus: expected a python-can interface"),
+     "--bus 'nosuch:x': cannot open: unknown python-can interface 'nosuch'"),
     (["run", "--live", "1", "--external", "plant", "--bus", "vcan0"],
-     "--bus: expected INTERFACE:CHANNEL"),
-    (["plant", "--bus", "socketcan:rtemu-no-such-dev"], "--bus: cannot open socketcan:"),
+     "--bus 'vcan0': expected INTERFACE:CHANNEL"),
+    (["plant", "--bus", "socketcan:rtemu-no-such-dev"],
+     "--bus 'socketcan:rtemu-no-such-dev': cannot open interface 'socketcan'"),
 ])
 def test_bad_live_input_is_one_clear_line(args, message, tmp_path) -> None:
     env = {k: v for k, v in __import__("os").environ.items()

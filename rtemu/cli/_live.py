@@ -27,35 +27,22 @@ def split_nodes(text: str | None) -> list[str]:
     return [n.strip() for n in (text or "").split(",") if n.strip()]
 
 
-def _python_can_configured() -> bool:
-    import can
-
-    try:  # python-can's own sources, as can.Bus reads them (files, then the environment)
-        config = {**can.util.load_file_config(), **can.util.load_environment_config()}
-    except Exception:  # a broken config file: can.Bus will say what is wrong
-        return True
-    return bool(config.get("interface"))
-
-
 def open_live(scenario, *, factor: float, bus: str | None, external: list[str],
               strict: bool, want_bus: bool) -> dict[str, Any]:
     """Resolve the placement and open the real bus (both fail here, before the run); return
     the :class:`~rtemu.engine.run.Emulation` keyword arguments of the live run."""
-    from rtemu.engine.bridge import open_real_bus, resolve_placement
+    from rtemu.bus.realbus import open_bus, resolve_bus
+    from rtemu.engine.bridge import resolve_placement
     from rtemu.engine.rt import RealtimeEnvironment
-    from rtemu.errors import InputError
 
     placement = resolve_placement(scenario, external)
-    real = None
+    real = name = None
     if want_bus or placement.external:
-        if bus is None and not _python_can_configured():
-            raise InputError("--bus: expected INTERFACE:CHANNEL (e.g. socketcan:vcan0) for the "
-                             "external nodes, found none (and no python-can configuration: "
-                             "~/.canrc, CAN_INTERFACE)")
-        real = open_real_bus(bus)
+        address = resolve_bus(bus)  # the spec, else python-can's configuration
+        real = open_bus(address)
+        name = str(address)
     env = RealtimeEnvironment(factor=factor, strict=strict, cycle_ns=scenario.period_ns,
                               slack_ns=scenario.period_ns // 4)
-    name = bus if bus is not None else ("python-can configuration" if real else None)
     return {"env": env, "placement": placement, "real_bus": real, "bus_name": name}
 
 

@@ -165,27 +165,3 @@ class Bridge:
         if not self._closed:
             self._closed = True
             self.bus.shutdown()
-
-
-def open_real_bus(spec: str | None, **kwargs: object) -> can.BusABC:
-    """Open the real bus ``INTERFACE:CHANNEL`` (python-can's configuration when ``spec`` is
-    None), with one clear error when it cannot be opened."""
-    from rtemu.errors import BusError
-
-    interface = channel = None
-    if spec is not None:
-        interface, sep, channel = spec.partition(":")
-        if not sep or not interface or not channel:
-            raise InputError(f"--bus: expected INTERFACE:CHANNEL (e.g. socketcan:vcan0, "
-                             f"unixcan:/tmp/bus), found {spec!r}")
-        if interface not in can.interfaces.VALID_INTERFACES:
-            raise InputError(f"--bus: expected a python-can interface "
-                             f"({', '.join(sorted(can.interfaces.VALID_INTERFACES))}), found "
-                             f"{interface!r}")
-    try:
-        if spec is None:
-            return can.Bus(**kwargs)
-        return can.Bus(interface=interface, channel=channel, **kwargs)
-    except Exception as exc:  # python-can raises many kinds (CanError, OSError, ImportError)
-        where = spec if spec is not None else "python-can's configuration"
-        raise BusError(f"--bus: cannot open {where}: {exc}") from None
