@@ -120,8 +120,16 @@ def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
             ctl[name] = rtemu("run", "paper-1ms", "--live", "1", "--external", "plant",
                               "--bus", bus_spec, "--duration", "60", "--out",
                               str(tmp_path / name), "--quiet", log=tmp_path / f"{name}.txt")
-            # the controller is closing the loop: its voltages reach the bus
-            assert wait_for(peer, VOLT1.frame_id, 90.0) is not None, ctl[name].text()
+            # the controller joined: the plant says it re-armed (PLANT_SAFETY event 2); its
+            # voltages on the bus could be an earlier controller's still in the peer's queue
+            end = time.monotonic() + 90.0
+            joined = None
+            while joined is None and time.monotonic() < end:
+                msg = peer.recv(0.2)
+                if msg is not None and msg.arbitration_id == SAFETY.frame_id and \
+                        db.decode_message(msg.arbitration_id, msg.data)["event"] == 2:
+                    joined = msg
+            assert joined is not None, ctl[name].text()
             time.sleep(1.0)
             ctl[name].signal(sig)
             ctl[name].wait(30)

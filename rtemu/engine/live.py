@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from rtemu.engine.bridge import Bridge
+from rtemu.engine.core import PRIO_BUS
 from rtemu.engine.frames import encoder_message, nearest_cycle
 from rtemu.engine.rt import Lateness
 from rtemu.errors import BusError
@@ -57,6 +58,8 @@ class LiveLink:
         self._safety_id = (emu.codec.frame_id("PLANT_SAFETY")
                            if "PLANT_SAFETY" in emu.codec.names_by_id.values() else None)
         self._cpu0: float | None = None  # process CPU time at the start of the paced run
+        self.stale = 0  # frames on the real bus before the run started, discarded
+        self._early: list[tuple[int, int, int, float]] = []  # voltages ahead of their cycle
         codec = emu.codec
         joints = emu.scenario.plant.active_joints
         # encoder frames (an external plant's): id -> (decoder, modulus, joint indices)
@@ -84,10 +87,18 @@ class LiveLink:
         run's cycle 0 at its arrival (so the run's cycle numbers agree with the plant's modulo
         the counter), then re-arm the plant (``PLANT_ARM``) as an operator would."""
         self._cpu0 = time.process_time()
+        bridge = self.bridge
+        if bridge is not None:
+            # frames queued while this process started up (seconds, on a busy machine) are
+            # history: delivered now they would all arrive at once, at cycle 0
+            while bridge.bus.recv(0) is not None:
+                self.stale += 1
         if not self.plant_external:
             return
-        env, bridge = self.emu.env, self.bridge
+        env = self.emu.env
         end = time.monotonic() + JOIN_TIMEOUT_S
+        period_wall = self.emu.period * env.factor
+        first = None  # (frame with counter 0, its arrival)
         while True:
             left = end - time.monotonic()
             msg = bridge.recv(max(left, 0.0)) if left > 0 else None
@@ -95,12 +106,20 @@ class LiveLink:
                 raise BusError(f"--external plant: no encoder frame from the plant on "
                                f"{self.bus_name} within {JOIN_TIMEOUT_S:g} s (is `rtemu plant "
                                f"--bus {self.bus_name}` running?)")
+            now = time.monotonic_ns()
             entry = None if msg.is_extended_id else self._enc.get(msg.arbitration_id)
             values = entry[0](msg.data) if entry is not None else None
-            if values is not None and values[0] == 0:
-                break
-        env.sync(time.monotonic_ns())
-        self._inbound(msg, 0)
+            if values is None:
+                continue
+            if first is not None and values[0] == 1 and now - first[1] > period_wall // 2:
+                break  # counter 0, then 1 a period later: the plant is on its clock
+            # counter 0 (again), or 1 right behind it: a plant catching up sends bursts, and
+            # cycle 0 must start at its sampling instant, not in a burst
+            first = (msg, now) if values[0] == 0 else None
+        env.sync(first[1])
+        self._inbound(first[0], 0)
+        t1 = max(0, env.emulated_of(now))  # the counter-1 frame, at its own arrival
+        env.schedule(t1, PRIO_BUS, lambda: self._inbound(msg, t1))
         codec = self.emu.codec
         if "PLANT_ARM" in codec.names_by_id.values():
             self._mask = sum(1 << (j - 1) for j in self.emu.scenario.plant.active_joints)
@@ -123,6 +142,13 @@ class LiveLink:
         emu = self.emu
         self.release.add(emu.env.last_lag_ns)
         emu._sample()
+        if self._early:
+            early, self._early = self._early, []
+            for end_ns, joint, cycle, volts in early:
+                if cycle < emu.cycles_done:
+                    emu._on_voltage(end_ns, joint, cycle, volts, True)
+                else:
+                    self._early.append((end_ns, joint, cycle, volts))
         if self._trace is not None:
             self._trace.row(emu.env.now, emu.cycles_done - 1, emu.sim, emu.plant)
             if emu.cycles_done % emu.progress_every == 0:
@@ -168,6 +194,11 @@ class LiveLink:
         values = emu.codec.decode(msg)[2]
         cycle = nearest_cycle(int(values["cycle"]), end_ns // emu.period,
                               emu.codec.modulus[name])
+        if cycle >= emu.cycles_done:
+            # before this run's own t_k of that cycle (the plant's encoder frame came a little
+            # ahead of it): judged once the cycle's expectation exists
+            self._early.append((end_ns, joint, cycle, float(values["dac"])))
+            return
         emu._on_voltage(end_ns, joint, cycle, float(values["dac"]), True)
 
     # --- the end ------------------------------------------------------------------------------
@@ -199,7 +230,7 @@ class LiveLink:
         n = emu.cycles_done
         out["cpu_per_cycle_us"] = (1e6 * out["cpu_s"] / n) if n and out["cpu_s"] else None
         if self.bridge is not None:
-            out.update(self.bridge.stats(),
+            out.update(self.bridge.stats(), frames_before_start=self.stale,
                        frames_out_late=self.bridge.send_lateness.over(env._slack_ns))
         if self.plant_external:
             out["armed_plant"] = self.armed_plant
