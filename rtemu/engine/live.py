@@ -196,8 +196,10 @@ class LiveLink:
                               emu.codec.modulus[name])
         if cycle >= emu.cycles_done:
             # before this run's own t_k of that cycle (the plant's encoder frame came a little
-            # ahead of it): judged once the cycle's expectation exists
-            self._early.append((end_ns, joint, cycle, float(values["dac"])))
+            # ahead of it): judged once the cycle's expectation exists; far ahead (this run far
+            # behind the plant), it never will be: its miss stays on record as lost
+            if cycle < emu.cycles_done + 16:
+                self._early.append((end_ns, joint, cycle, float(values["dac"])))
             return
         emu._on_voltage(end_ns, joint, cycle, float(values["dac"]), True)
 
