@@ -130,6 +130,16 @@ def main() -> int:
     print(f"| plant's misses (late / lost) | {p['misses_by_cause'].get('late', 0)} / "
           f"{p['misses_by_cause']['lost']} | |")
     print(f"| controller verdict, misses | | {c['verdict']}, {c['misses']} |")
+    # the same controller in emulated time, in this process, for the CPU figure's scale
+    from rtemu.engine.run import Emulation
+    from rtemu.scenario import load_scenario, with_overrides
+
+    emu = Emulation(with_overrides(load_scenario("paper-1ms"), duration_s=2.0))
+    cpu = time.process_time()
+    emu.run()
+    cpu = (time.process_time() - cpu) / emu.cycles_done * 1e6
+    print(f"| CPU per cycle of the whole computer emulated (plant, host, boards; no run "
+          f"directory, no pacing), for scale (µs) | {cpu:.0f} | |")
     return 0
 
 
