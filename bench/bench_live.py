@@ -80,11 +80,32 @@ def _lat(block: dict) -> str:
     return f"{fmt(r['p50_ns'])} / {fmt(r['p99_ns'])} / {fmt(r['max_ns'])}"
 
 
+def _deadline_loop(n: int) -> int:
+    # the deadline loop of rtemu.engine.rt without the engine: the floor of what pacing gives
+    lat = []
+    t0 = time.monotonic_ns()
+    for k in range(1, n + 1):
+        target = t0 + k * PERIOD_NS
+        while (rem := target - time.monotonic_ns()) > 0:
+            if rem > 300_000:
+                time.sleep((rem - 300_000) / 1e9)
+        lat.append(time.monotonic_ns() - target)
+    p = np.percentile(lat, [50, 90, 99, 100]) / 1e3
+    print(f"{n} deadlines of 1 ms, load average {os.getloadavg()[0]:.1f}: lateness p50 "
+          f"{p[0]:.1f} us, p90 {p[1]:.1f} us, p99 {p[2]:.1f} us, max {p[3]:.1f} us")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--bus", help="INTERFACE:CHANNEL (default unixcan in a fresh directory)")
     ap.add_argument("--duration", type=float, default=10.0, help="controller seconds")
+    ap.add_argument("--deadline-loop", type=int, metavar="N",
+                    help="only time N bare 1 ms deadlines of the pacing loop (sleep, then spin "
+                         "the last 300 us), no rtemu, and print their lateness")
     args = ap.parse_args()
+    if args.deadline_loop:
+        return _deadline_loop(args.deadline_loop)
     work = Path(tempfile.mkdtemp(prefix="rtemu-bench-live-"))
     chan = None
     spec = args.bus
