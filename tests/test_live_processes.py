@@ -127,7 +127,8 @@ def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
             while joined is None and time.monotonic() < end:
                 msg = peer.recv(0.2)
                 if msg is not None and msg.arbitration_id == SAFETY.frame_id and \
-                        db.decode_message(msg.arbitration_id, msg.data)["event"] == 2:
+                        db.decode_message(msg.arbitration_id, msg.data,
+                                          decode_choices=False)["event"] == 2:
                     joined = msg
             assert joined is not None, ctl[name].text()
             time.sleep(1.0)

@@ -41,8 +41,9 @@ def open_live(scenario, *, factor: float, bus: str | None, external: list[str],
         address = resolve_bus(bus)  # the spec, else python-can's configuration
         real = open_bus(address)
         name = str(address)
+    # behind: an event more than a quarter period late, in wall time
     env = RealtimeEnvironment(factor=factor, strict=strict, cycle_ns=scenario.period_ns,
-                              slack_ns=scenario.period_ns // 4)
+                              slack_ns=int(scenario.period_ns * factor) // 4)
     return {"env": env, "placement": placement, "real_bus": real, "bus_name": name}
 
 
