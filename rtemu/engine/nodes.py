@@ -1,4 +1,5 @@
-"""The nodes of the emulated computer: the plant, the host and the DSP boards.
+"""The nodes of the emulated computer: the host and the DSP boards; the plant node lives in
+:mod:`rtemu.engine.plant_node` and is re-exported here.
 
 Each node holds its own python-can bus object and talks to the others only through it (the
 plant node could as well run in another process on vcan0). The engine only wakes nodes up:
