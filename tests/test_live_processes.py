@@ -120,9 +120,14 @@ def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
             ctl[name] = rtemu("run", "paper-1ms", "--live", "1", "--external", "plant",
                               "--bus", bus_spec, "--duration", "60", "--out",
                               str(tmp_path / name), "--quiet", log=tmp_path / f"{name}.txt")
-            # the controller joined: the plant says it re-armed (PLANT_SAFETY event 2); its
-            # voltages on the bus could be an earlier controller's still in the peer's queue
+            # the controller joined: its run directory exists (it is past its start-up), and
+            # then the plant says it re-armed (PLANT_SAFETY event 2); what the peer holds from
+            # before (an earlier controller's frames) says nothing about this one
             end = time.monotonic() + 90.0
+            while not (tmp_path / name / "frames.log").exists() and time.monotonic() < end:
+                peer.recv(0.1)
+            while peer.recv(0) is not None:
+                pass
             joined = None
             while joined is None and time.monotonic() < end:
                 msg = peer.recv(0.2)
