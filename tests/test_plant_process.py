@@ -191,3 +191,15 @@ def test_example_pd_controller_closes_the_loop(kind, tmp_path) -> None:
          if len(r.split(",")) == len(head)]
     moved = max(r["q1"] for r in q)
     assert 0.02 < moved < 0.1, moved  # towards the +0.05 rad the example commands
+
+
+def test_report_draws_the_plant_trace(session) -> None:
+    import subprocess
+    import sys
+
+    got = subprocess.run([sys.executable, "-m", "rtemu", "report", str(session["out"])],
+                         capture_output=True, text=True, timeout=120)
+    assert got.returncode == 0, got.stderr
+    html = (session["out"] / "report.html").read_text()
+    assert "The plant's trace" in html
+    assert (session["out"] / "report_plant.png").stat().st_size > 10_000
