@@ -195,3 +195,28 @@ def test_strict_ends_a_run_that_falls_behind(tmp_path) -> None:
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["complete"] is False and summary["live"]["stopped_by"] == "strict"
     assert summary["live"]["behind"]["count"] >= 1
+
+
+def test_bridge_sends_local_frames_and_delivers_real_ones_at_their_instant() -> None:
+    from rtemu.bus import CanTiming
+    from rtemu.engine.bridge import Bridge
+
+    with Medium(CanTiming(1_000_000), channel="bridge-test") as medium, \
+            can.Bus(interface="virtual", channel="bridge-test-real") as outside:
+        real = can.Bus(interface="virtual", channel="bridge-test-real")
+        local, other = medium.bus("local"), medium.bus("other")
+        bridge = Bridge(medium, real, wall_of=lambda t: 0)
+        local.send(can.Message(arbitration_id=0x30, is_extended_id=False, data=b"\x01"))
+        medium.advance(1_000_000)
+        assert outside.recv(1.0).arbitration_id == 0x30  # out when its transmission ended
+        assert other.recv(0).arbitration_id == 0x30
+        # a frame from outside: at its instant, no bus time, to every local node, not back out
+        medium.advance(2_000_000)
+        bridge.deliver(can.Message(arbitration_id=0x20, is_extended_id=False, data=b"\x02"),
+                       2_500_000)
+        got = [local.recv(0), other.recv(0)]
+        assert [m.arbitration_id for m in got] == [0x20, 0x20]
+        assert [round(m.timestamp * 1e9) for m in got] == [2_500_000, 2_500_000]
+        assert outside.recv(0.1) is None
+        assert bridge.sent == 1 and bridge.stats()["frames_out"] == 1
+        bridge.close()
