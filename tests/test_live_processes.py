@@ -102,7 +102,9 @@ def test_emulated_controller_tracks_against_the_plant_process(bus_spec, tmp_path
         assert {ENC.frame_id, VOLT1.frame_id} <= {m.arbitration_id for m in frames}, run
     logged = [m for m in can.LogReader(str(tmp_path / "traffic.log"))]
     names = {db.get_message_by_frame_id(m.arbitration_id).name for m in logged}
-    assert {"ENC_A", "VOLT_J1", "SYNC", "SP_J1"} <= names
+    assert {"ENC_A", "VOLT_J1", "SYNC"} <= names
+    # the setpoints go from the host to the boards, both local: they stay on the medium
+    assert "SP_J1" not in names and c["live"]["frames_kept_local"] >= 3 * 2500
     volts = [db.decode_message(m.arbitration_id, m.data) for m in logged
              if m.arbitration_id == VOLT1.frame_id]
     assert len(volts) >= 500 and all(-10 <= v["dac"] <= 10 for v in volts)

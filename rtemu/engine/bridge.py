@@ -100,6 +100,9 @@ class Bridge:
         Sender name of the frames that come in (frames.log, statistics).
     on_sent : callable, optional
         ``on_sent(msg, end_ns)`` after each local frame went onto the real bus.
+    forward : set of int, optional
+        Identifiers (standard) of the frames that cross to the real bus: those an external
+        node receives (:func:`crossing_ids`); every frame when None.
 
     Attributes
     ----------
@@ -110,13 +113,15 @@ class Bridge:
     """
 
     def __init__(self, medium, bus: can.BusABC, *, wall_of: Callable[[int], int],
-                 name: str = "external", on_sent: Callable[[can.Message, int], None] | None = None
-                 ) -> None:
+                 name: str = "external", on_sent: Callable[[can.Message, int], None] | None = None,
+                 forward: set[int] | None = None) -> None:
         self.medium = medium
         self.bus = bus
         self.edge = _Edge(name)
         self._wall_of = wall_of
         self._on_sent = on_sent
+        self._forward = forward
+        self.kept = 0  # local frames no external node receives: they stay on the medium
         self.sent = 0
         self.failed = 0
         self.received = 0
@@ -128,6 +133,10 @@ class Bridge:
     def _out(self, msg, sender, queued, start, end, attempts, dropped) -> None:
         # a frame finished on the medium (now = its end): local ones go out at once
         if dropped or sender == self.edge.node_name or self._closed:
+            return
+        if self._forward is not None and msg.arbitration_id not in self._forward \
+                and not msg.is_extended_id:
+            self.kept += 1
             return
         self.send_lateness.add(time.monotonic_ns() - self._wall_of(end))
         try:
@@ -156,7 +165,8 @@ class Bridge:
 
     def stats(self) -> dict[str, object]:
         """Counts and send lateness, for the summary's ``live`` block."""
-        return {"frames_out": self.sent, "frames_in": self.received,
+        return {"frames_out": self.sent, "frames_kept_local": self.kept,
+                "frames_in": self.received,
                 "send_failures": self.failed, "first_send_error": self.first_error,
                 "send_lateness_ns": self.send_lateness.as_dict()}
 
@@ -165,3 +175,26 @@ class Bridge:
         if not self._closed:
             self._closed = True
             self.bus.shutdown()
+
+
+def dbc_node(scenario, name: str) -> str:
+    """The frame database's name of node ``name``: PLANT, HOST, DSP<i> for the i-th board."""
+    if name == PLANT:
+        return "PLANT"
+    if name == scenario.host.name:
+        return "HOST"
+    return f"DSP{[b.name for b in scenario.boards].index(name) + 1}"
+
+
+def crossing_ids(scenario, db, external: Iterable[str]) -> set[int]:
+    """Identifiers of the messages that an ``external`` node receives, per the frame
+    database (``db``, a cantools database): what a live run puts on the real bus. The rest is
+    traffic between local nodes, which stays on the emulated medium as it would stay on the
+    controller's own backplane (a scenario's ``bus.mirror`` copies all of it)."""
+    ext = {dbc_node(scenario, n) for n in external}
+    out = set()
+    for m in db.messages:
+        receivers = set(m.receivers) | {r for sig in m.signals for r in sig.receivers}
+        if receivers & ext or not receivers:
+            out.add(m.frame_id)
+    return out

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from rtemu.engine.bridge import Bridge
+from rtemu.engine.bridge import Bridge, crossing_ids
 from rtemu.engine.core import PRIO_BUS
 from rtemu.engine.frames import encoder_message, nearest_cycle
 from rtemu.engine.rt import Lateness
@@ -48,8 +48,12 @@ class LiveLink:
         self.plant_external = emu.plant is None
         self.bridge = None
         if bus is not None:
+            place = emu.placement
+            forward = (crossing_ids(emu.scenario, emu.codec.fc.db, place.external)
+                       if place.external else None)
             self.bridge = Bridge(emu.medium, bus, wall_of=env.wall_of,
-                                 on_sent=self._sent if self.plant_external else None)
+                                 on_sent=self._sent if self.plant_external else None,
+                                 forward=forward)
             env.take_frames(self.bridge, self._inbound)
         self.release = Lateness()
         self.armed_plant = False
