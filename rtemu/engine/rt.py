@@ -21,6 +21,8 @@ _now_ns = time.monotonic_ns
 
 #: The deadline loop spins (instead of sleeping) for this long before an event is due.
 SPIN_NS = 300_000
+#: Behind the wall clock, the real bus is read at most this often (wall ns).
+POLL_NS = 50_000
 
 
 class FellBehind(RtemuError, RuntimeError):
@@ -110,7 +112,8 @@ class RealtimeEnvironment(Environment):
         Worst lag of the wall clock behind the schedule (wall ns).
     """
 
-    __slots__ = ("_behind_cycle", "_cycle_ns", "_factor", "_inbox", "_on_frame", "_slack_ns",
+    __slots__ = ("_behind_cycle", "_cycle_ns", "_factor", "_inbox", "_on_frame", "_polled",
+                 "_slack_ns",
                  "_spin_ns", "_strict", "_wall0", "behind_count", "behind_cycles", "behind_ns",
                  "last_lag_ns", "lateness")
 
@@ -134,6 +137,7 @@ class RealtimeEnvironment(Environment):
         self._spin_ns = int(spin_ns)
         self._wall0 = _now_ns() - int(initial_ns * self._factor)
         self._inbox = None
+        self._polled = 0  # when the inbox was last read (wall ns)
         self._on_frame: Callable[[object, int], None] | None = None
         self.lateness = Lateness()
         self.last_lag_ns = 0
@@ -171,15 +175,22 @@ class RealtimeEnvironment(Environment):
         # Returns a frame that arrived first, or None at target.
         inbox, spin = self._inbox, self._spin_ns
         while True:
-            rem = target - _now_ns()
+            now = _now_ns()
+            rem = target - now
             if rem <= 0:
-                # due (or behind): a frame that came in meanwhile still goes first
-                return None if inbox is None else inbox.recv(0)
+                # due (or behind): a frame that came in meanwhile still goes first; behind,
+                # events run back to back, and the inbox is looked at every POLL_NS only (a
+                # look costs a system call, and its frames arrive at the same instant anyway)
+                if inbox is None or now - self._polled < POLL_NS:
+                    return None
+                self._polled = now
+                return inbox.recv(0)
             if inbox is None:
                 if rem > spin:
                     time.sleep((rem - spin) / 1e9)
                 continue
             msg = inbox.recv((rem - spin) / 1e9 if rem > spin else 0)
+            self._polled = _now_ns()
             if msg is not None:
                 return msg
 
