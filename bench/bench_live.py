@@ -80,19 +80,21 @@ def _lat(block: dict) -> str:
     return f"{fmt(r['p50_ns'])} / {fmt(r['p99_ns'])} / {fmt(r['max_ns'])}"
 
 
-def _deadline_loop(n: int) -> int:
+def _deadline_loop(n: int, spin_ns: int) -> int:
     # the deadline loop of rtemu.engine.rt without the engine: the floor of what pacing gives
     lat = []
-    t0 = time.monotonic_ns()
+    t0, cpu = time.monotonic_ns(), time.process_time()
     for k in range(1, n + 1):
         target = t0 + k * PERIOD_NS
         while (rem := target - time.monotonic_ns()) > 0:
-            if rem > 300_000:
-                time.sleep((rem - 300_000) / 1e9)
+            if rem > spin_ns:
+                time.sleep((rem - spin_ns) / 1e9)
         lat.append(time.monotonic_ns() - target)
+    cpu = (time.process_time() - cpu) / n * 1e6
     p = np.percentile(lat, [50, 90, 99, 100]) / 1e3
-    print(f"{n} deadlines of 1 ms, load average {os.getloadavg()[0]:.1f}: lateness p50 "
-          f"{p[0]:.1f} us, p90 {p[1]:.1f} us, p99 {p[2]:.1f} us, max {p[3]:.1f} us")
+    print(f"{n} deadlines of 1 ms, spin {spin_ns / 1e3:g} us, load average "
+          f"{os.getloadavg()[0]:.1f}: lateness p50 {p[0]:.1f} us, p90 {p[1]:.1f} us, p99 "
+          f"{p[2]:.1f} us, max {p[3]:.1f} us; CPU {cpu:.0f} us per deadline")
     return 0
 
 
@@ -103,9 +105,11 @@ def main() -> int:
     ap.add_argument("--deadline-loop", type=int, metavar="N",
                     help="only time N bare 1 ms deadlines of the pacing loop (sleep, then spin "
                          "the last 300 us), no rtemu, and print their lateness")
+    ap.add_argument("--spin-us", type=float, default=150.0,
+                    help="with --deadline-loop: spin this long before each deadline")
     args = ap.parse_args()
     if args.deadline_loop:
-        return _deadline_loop(args.deadline_loop)
+        return _deadline_loop(args.deadline_loop, int(args.spin_us * 1000))
     work = Path(tempfile.mkdtemp(prefix="rtemu-bench-live-"))
     chan = None
     spec = args.bus

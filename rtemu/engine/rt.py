@@ -19,8 +19,11 @@ from rtemu.errors import InputError, RtemuError
 
 _now_ns = time.monotonic_ns
 
-#: The deadline loop spins (instead of sleeping) for this long before an event is due.
-SPIN_NS = 300_000
+#: The deadline loop spins (instead of sleeping) for this long before an event is due. On this
+#: 2-core machine (`bench/bench_live.py --deadline-loop 2000 --spin-us N`, load 2.9) 300 us and
+#: 150 us gave the same lateness (p50 1.5-1.6 us) for 191 and 81 us of CPU per 1 ms; 80 us let
+#: the sleep's overshoot through (p50 29 us). The CPU a spin costs is the other live process's.
+SPIN_NS = 150_000
 #: Behind the wall clock, the real bus is read at most this often (wall ns).
 POLL_NS = 50_000
 
