@@ -104,7 +104,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=10.0, help="controller seconds")
     ap.add_argument("--deadline-loop", type=int, metavar="N",
                     help="only time N bare 1 ms deadlines of the pacing loop (sleep, then spin "
-                         "the last 300 us), no rtemu, and print their lateness")
+                         "the last --spin-us), no rtemu, and print their lateness")
     ap.add_argument("--spin-us", type=float, default=150.0,
                     help="with --deadline-loop: spin this long before each deadline")
     args = ap.parse_args()
