@@ -33,12 +33,17 @@ from rtemu.resources import dbc_path
 class _Reader:
     """Walks the raw TOML tables, checking each key against what it may hold."""
 
-    def __init__(self, path: Path, check_deps: bool) -> None:
+    def __init__(self, path: Path, check_deps: bool, label: str | None = None) -> None:
         self.path = path
         self.check_deps = check_deps
+        #: what error messages name: the file, or the caller's label for a scenario that
+        #: was built in memory (a sweep point); relative paths still resolve from ``path``
+        self.label = label if label is not None else str(path)
 
     def fail(self, key: str, expected: str, found: object) -> ScenarioError:
-        return ScenarioError(f"{self.path}: {key}: expected {expected}, found {found!r}")
+        exc = ScenarioError(f"{self.label}: {key}: expected {expected}, found {found!r}")
+        exc.key = key  # the key path alone, for callers that attribute the error (sweeps)
+        return exc
 
     def table(self, raw: Mapping, key: str, allowed: set[str]) -> dict:
         if not isinstance(raw, Mapping):
@@ -204,7 +209,7 @@ class _Reader:
         clock = self.get(t, "clock_mhz", p, "number", None, lo=0, lo_open=True, hi=1000)
         processor = self.get(t, "processor", p, "str", default_processor)
         if self.check_deps:
-            load_model(processor, clock, where=f"{self.path}: {p}")
+            load_model(processor, clock, where=f"{self.label}: {p}")
         return NodeSpec(
             name=self.get(t, "name", p, "str", default_name),
             processor=processor,

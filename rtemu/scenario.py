@@ -10,6 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +38,8 @@ from rtemu.resources import scenario_dir
 __all__ = [
     "CONTROL_LAWS", "DEFAULT_SCENARIO", "JOINTS", "OVERRUN_POLICIES", "STUFFING", "THETA0",
     "TIMING_MODELS", "TRAJECTORIES", "BusSpec", "ControlSpec", "IdentSpec", "NodeSpec",
-    "PlantSpec", "Scenario", "load_model", "load_scenario", "resolve", "scenario_names",
-    "with_overrides",
+    "PlantSpec", "Scenario", "load_model", "load_scenario", "resolve", "scenario_from_dict",
+    "scenario_names", "with_overrides",
 ]
 
 
@@ -96,12 +97,42 @@ def load_scenario(
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc}") from None
-    scenario = _Reader(path, check_deps).scenario(raw)
+    return scenario_from_dict(raw, path=path, check_deps=check_deps)
+
+
+def scenario_from_dict(raw: Mapping[str, Any], *, path: str | Path, check_deps: bool = True,
+                       label: str | None = None) -> Scenario:
+    """Validate a scenario given as its parsed TOML tables (the same checks as a file's).
+
+    Parameters
+    ----------
+    raw : mapping
+        What :func:`tomllib.loads` returns for a scenario file.
+    path : str or Path
+        The file the scenario stands for: relative ``bus.dbc`` and ``plant.trajectory_file``
+        resolve from its directory, and its stem is the default name.
+    check_deps : bool
+        As for :func:`load_scenario`.
+    label : str, optional
+        What error messages name instead of ``path`` (for example a sweep file and point).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        Naming ``label`` (or ``path``), the key path, the expectation and what was found; the
+        exception's ``key`` attribute holds the key path when the reader knows it.
+    """
+    reader = _Reader(Path(path), check_deps, label)
+    scenario = reader.scenario(raw)
     if check_deps:
         from rtemu.bus.layouts import check_dbc  # here: the rest of the module is stdlib only
 
         check_dbc(scenario.bus.dbc, scenario.plant.active_joints, len(scenario.boards),
-                  where=f"{scenario.path}: bus.dbc")
+                  where=f"{reader.label}: bus.dbc")
     return scenario
 
 

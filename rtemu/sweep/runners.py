@@ -1,0 +1,136 @@
+"""Where the points run: a local process pool or a ``dask.distributed`` cluster, same function.
+
+Both runners map one picklable function over :class:`~rtemu.sweep.point.PointTask` objects and
+yield ``(task, result)`` as points complete (``as_completed``), warming each worker's compiled
+kernels once before its first point. An exception outside the point function (a worker that
+died) becomes an error row; it never ends the sweep.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+from collections.abc import Callable, Iterator
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from rtemu.errors import InputError
+from rtemu.sweep.point import PointTask, run_point, warm
+
+PointFn = Callable[[PointTask], dict[str, Any]]
+#: how many times a point is resubmitted after its worker process died under it
+_RETRIES = 1
+
+
+def default_jobs() -> int:
+    """The number of cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def error_row(task: PointTask, message: str) -> dict[str, Any]:
+    """The row of a point whose worker failed outside the point function."""
+    return {"verdict": "error", "error": message, "mode": task.mode, "wall_s": None}
+
+
+def _init_worker(warm_tasks: list[PointTask]) -> None:
+    # Ctrl-C is the parent's to handle (it stops the pool); a worker must not die mid-row
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    warm(warm_tasks)
+
+
+def run_pool(tasks: list[PointTask], *, jobs: int, warm_tasks: list[PointTask],
+             point_fn: PointFn = run_point) -> Iterator[tuple[PointTask, dict[str, Any]]]:
+    """Run the tasks on a local process pool of ``jobs`` workers; yield as they complete."""
+    import multiprocessing
+
+    pending = list(tasks)
+    attempts: dict[str, int] = {}
+    ctx = multiprocessing.get_context("spawn")  # a fresh interpreter: no state inherited
+    while pending:
+        pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(pending))), mp_context=ctx,
+                                   initializer=_init_worker, initargs=(warm_tasks,))
+        futures = {pool.submit(point_fn, t): t for t in pending}
+        pending = []
+        try:
+            remaining = set(futures)
+            while remaining:
+                done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    task = futures[fut]
+                    try:
+                        yield task, fut.result()
+                    except BrokenProcessPool:
+                        attempts[task.key] = attempts.get(task.key, 0) + 1
+                        if attempts[task.key] > _RETRIES:
+                            yield task, error_row(task, "worker process died while running "
+                                                  "this point (twice)")
+                        else:
+                            pending.append(task)
+                    except Exception as exc:
+                        yield task, error_row(task, f"{type(exc).__name__}: {exc}")
+        finally:
+            _stop(pool)
+
+
+def _stop(pool: ProcessPoolExecutor) -> None:
+    """Stop a pool now: queued points are cancelled and running workers ended."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    terminate = getattr(pool, "terminate_workers", None)  # Python 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        if proc.is_alive():
+            proc.terminate()
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.join(timeout=5)
+
+
+def run_dask(tasks: list[PointTask], *, address: str, jobs: int | None,
+             warm_tasks: list[PointTask], point_fn: PointFn = run_point,
+             log: Callable[[str], None] = lambda s: None
+             ) -> Iterator[tuple[PointTask, dict[str, Any]]]:
+    """Run the tasks on a Dask cluster (``address``, or ``local`` for a LocalCluster of ``jobs``
+    single-threaded worker processes); yield as they complete."""
+    try:
+        from dask.distributed import Client, LocalCluster, as_completed
+
+        from rtemu.sweep._dask_plugin import WarmPlugin
+    except ImportError as exc:
+        raise InputError(f"--dask: expected dask.distributed to be installed (pip install "
+                         f"'rtemu[sweep]'), found it missing ({exc})") from None
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(n_workers=jobs or default_jobs(), threads_per_worker=1,
+                               processes=True, dashboard_address=":0")
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout=30)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"--dask: expected a reachable dask scheduler address "
+                             f"(tcp://HOST:8786) or 'local', found {address!r} ({exc})") from None
+    log(f"dask: {len(client.scheduler_info().get('workers', {}))} workers, "
+        f"dashboard {client.dashboard_link}")
+    futures = []
+    try:
+        client.register_plugin(WarmPlugin(warm_tasks), name=WarmPlugin.name)
+        futures = client.map(point_fn, tasks, key=[f"rtemu-point-{t.key}-{t.mode}"
+                                                   for t in tasks], pure=False)
+        by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
+        for fut in as_completed(futures):
+            task = by_key[fut.key]
+            try:
+                yield task, fut.result()
+            except Exception as exc:  # KilledWorker, a lost connection: a row, not the end
+                yield task, error_row(task, f"{type(exc).__name__}: {exc}")
+    finally:
+        if futures:
+            client.cancel(futures)
+        client.close()
+        if cluster is not None:
+            cluster.close()
