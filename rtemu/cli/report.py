@@ -17,7 +17,9 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
             "response times per task, bus load over time, tracking error and loss per joint."
         ),
     )
-    p.add_argument("run_dir", metavar="RUN_DIR", type=Path, help="a directory written by rtemu run")
+    p.add_argument("run_dir", metavar="RUN_DIR", type=Path,
+                   help="a directory written by rtemu run, or by rtemu sweep (then: the map "
+                        "redrawn, counts and every row)")
     p.add_argument("--out", type=Path, default=None,
                    help="HTML file to write (default RUN_DIR/report.html)")
     p.set_defaults(func=_do_report, command="report")
@@ -25,7 +27,13 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
 def _do_report(args: argparse.Namespace) -> int:
     from rtemu.report.html import write_report
+    from rtemu.sweep.outputs import is_sweep_dir
 
+    if is_sweep_dir(args.run_dir):  # a directory written by `rtemu sweep`
+        from rtemu.sweep.report import write_sweep_report
+
+        print(f"report: {write_sweep_report(args.run_dir, args.out)}")
+        return 0
     path = write_report(args.run_dir, args.out)
     print(f"report: {path}")
     return 0

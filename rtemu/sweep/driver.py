@@ -210,8 +210,8 @@ class _Progress:
         ran = self.done - self.start_done
         rate = ran / (now - self.t0) if now > self.t0 else 0.0
         eta = (self.total - self.done) / rate if rate else 0.0
-        text = (f"sweep: {self.done}/{self.total} points, {self.failed} failed, "
-                f"{60 * rate:.1f} points/min, ETA {_duration(eta)}")
+        text = (f"sweep: {self.done}/{self.total} scenarios, {self.failed} failed, "
+                f"{60 * rate:.1f}/min, ETA {_duration(eta)}")
         if self.tty:
             self.stream.write("\r" + text.ljust(78))
         else:
