@@ -160,7 +160,7 @@ def failing_point(task: PointTask) -> dict:
 
 def test_a_worker_that_raises_gives_an_error_row_and_the_others_finish(
         small: tuple[Path, Path], tmp_path: Path) -> None:
-    path, full = small
+    path, _ = small
     result = run_sweep(load_sweep(path), tmp_path / "out", jobs=2, point_fn=failing_point,
                        draw=False, stderr=None)
     assert result.complete and len(result.rows) == 4 and result.errors == 2

@@ -108,6 +108,7 @@ def run_sweep(sweep: Sweep, out: str | Path, *, mode: str = "emulate", jobs: int
     warm_tasks = _warm_set(tasks)
     t0 = time.perf_counter()
     complete = False
+    stream = None
     try:
         if tasks:
             if dask is not None:
@@ -123,6 +124,8 @@ def run_sweep(sweep: Sweep, out: str | Path, *, mode: str = "emulate", jobs: int
                 progress.step(outputs.has_result(result))
         complete = True
     finally:
+        if stream is not None:
+            stream.close()  # stops the workers now (a Ctrl-C must not wait for them)
         rowlog.close()
         progress.finish()
         rows = [_row(p, results[p.key], sweep.axes) for p in sweep.points if p.key in results]

@@ -1,0 +1,102 @@
+"""Sweep throughput: points per minute on 1 and 2 local processes and on a local Dask cluster,
+Dask's per-point overhead against the pool, and --static for the whole shipped grid.
+
+Run as ``python bench/bench_sweep.py [--points N] [--duration S] [--jobs J]``. The points are
+an even sample of the distinct scenarios of ``sweeps/design-space.toml`` (at the file's
+duration unless ``--duration``). Each runner is timed on its own from the first submit:
+``end-to-end`` includes starting and warming the workers; ``steady`` counts the points that
+finish after every worker has delivered one, over the time since then, so start-up is left
+out. The per-point overhead is what the runner adds to the work measured inside the worker
+(``wall_s``): ``workers * steady seconds per point - mean wall_s``. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+
+
+def _sample(n: int, duration: float | None):
+    from rtemu.sweep import PointTask, load_sweep
+
+    sweep = load_sweep("design-space", duration_s=duration)
+    unique = list({p.key: p for p in sweep.points}.values())
+    step = max(1, len(unique) // n)
+    chosen = unique[::step][:n]
+    tasks = [PointTask(p.key, p.raw, str(sweep.base)) for p in chosen]
+    return sweep, tasks
+
+
+def _time(stream, jobs: int) -> dict:
+    t0 = time.perf_counter()
+    stamps, walls, verdicts = [], [], []
+    for _, row in stream:
+        stamps.append(time.perf_counter() - t0)
+        walls.append(row.get("wall_s") or 0.0)
+        verdicts.append(row.get("verdict"))
+    total = stamps[-1]
+    first_all = stamps[min(jobs, len(stamps)) - 1]
+    steady_n = len(stamps) - min(jobs, len(stamps))
+    steady_s = total - first_all
+    per_point = steady_s / steady_n if steady_n else float("nan")
+    return {"n": len(stamps), "total_s": total, "e2e_ppm": 60 * len(stamps) / total,
+            "steady_ppm": 60 / per_point if steady_n else float("nan"),
+            "mean_wall_s": statistics.fmean(walls),
+            "overhead_s": jobs * per_point - statistics.fmean(walls),
+            "errors": sum(v not in ("meets", "misses") for v in verdicts)}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--points", type=int, default=24)
+    parser.add_argument("--duration", type=float, default=None)
+    parser.add_argument("--jobs", type=int, default=2)
+    parser.add_argument("--skip-static", action="store_true")
+    args = parser.parse_args()
+
+    from rtemu.sweep import run_sweep
+    from rtemu.sweep.driver import _warm_set
+    from rtemu.sweep.runners import run_dask, run_pool
+
+    load = os.getloadavg()
+    t0 = time.perf_counter()
+    sweep, tasks = _sample(args.points, args.duration)
+    load_s = time.perf_counter() - t0
+    warm = _warm_set(tasks)
+    results = {}
+    results["pool, --jobs 1"] = _time(run_pool(tasks, jobs=1, warm_tasks=warm), 1)
+    results[f"pool, --jobs {args.jobs}"] = _time(run_pool(tasks, jobs=args.jobs,
+                                                          warm_tasks=warm), args.jobs)
+    results[f"--dask local ({args.jobs} workers)"] = _time(
+        run_dask(tasks, address="local", jobs=args.jobs, warm_tasks=warm), args.jobs)
+    one = results["pool, --jobs 1"]
+    print(f"load average at start {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "
+          f"{os.cpu_count()} cores; {len(tasks)} points of design-space, "
+          f"{sweep.points[0].scenario.duration_s:g} s emulated each; validating the whole "
+          f"sweep ({len(sweep.points)} points): {load_s:.1f} s\n")
+    print("| runner | points | end-to-end s | points/min end-to-end | points/min steady | "
+          "x jobs 1 (steady) | mean wall_s per point | overhead per point s | errors |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, r in results.items():
+        print(f"| {name} | {r['n']} | {r['total_s']:.1f} | {r['e2e_ppm']:.1f} | "
+              f"{r['steady_ppm']:.1f} | {r['steady_ppm'] / one['steady_ppm']:.2f} | "
+              f"{r['mean_wall_s']:.3f} | {r['overhead_s']:.3f} | {r['errors']} |")
+    if not args.skip_static:
+        from rtemu.sweep import load_sweep
+
+        t0 = time.perf_counter()
+        full = load_sweep("design-space")
+        t1 = time.perf_counter()
+        with tempfile.TemporaryDirectory() as d:
+            res = run_sweep(full, d, mode="static", jobs=args.jobs, draw=True, stderr=None)
+        t2 = time.perf_counter()
+        print(f"\n--static, whole grid: {len(full.points)} points "
+              f"({res.ran} distinct scenarios) in {t2 - t0:.1f} s with --jobs {args.jobs} "
+              f"(validation {t1 - t0:.1f} s, budgets, tables and map {t2 - t1:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
