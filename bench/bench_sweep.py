@@ -43,6 +43,8 @@ def _time(stream, jobs: int) -> dict:
     steady_s = total - first_all
     per_point = steady_s / steady_n if steady_n else float("nan")
     return {"n": len(stamps), "total_s": total, "e2e_ppm": 60 * len(stamps) / total,
+            # until the first row, less that row's own work: spawn, imports, warm-up
+            "startup_s": stamps[0] - walls[0],
             "steady_ppm": 60 / per_point if steady_n else float("nan"),
             "mean_wall_s": statistics.fmean(walls),
             "overhead_s": jobs * per_point - statistics.fmean(walls),
@@ -77,11 +79,13 @@ def main() -> None:
           f"{os.cpu_count()} cores; {len(tasks)} points of design-space, "
           f"{sweep.points[0].scenario.duration_s:g} s emulated each; validating the whole "
           f"sweep ({len(sweep.points)} points): {load_s:.1f} s\n")
-    print("| runner | points | end-to-end s | points/min end-to-end | points/min steady | "
-          "x jobs 1 (steady) | mean wall_s per point | overhead per point s | errors |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| runner | points | end-to-end s | start-up s | points/min end-to-end | "
+          "points/min steady | x jobs 1 (steady) | mean wall_s per point | "
+          "overhead per point s | errors |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
-        print(f"| {name} | {r['n']} | {r['total_s']:.1f} | {r['e2e_ppm']:.1f} | "
+        print(f"| {name} | {r['n']} | {r['total_s']:.1f} | {r['startup_s']:.1f} | "
+              f"{r['e2e_ppm']:.1f} | "
               f"{r['steady_ppm']:.1f} | {r['steady_ppm'] / one['steady_ppm']:.2f} | "
               f"{r['mean_wall_s']:.3f} | {r['overhead_s']:.3f} | {r['errors']} |")
     if not args.skip_static:

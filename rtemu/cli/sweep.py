@@ -47,7 +47,7 @@ def add_subparser(subparsers) -> None:
                         help="run on a dask.distributed scheduler (tcp://HOST:8786), or 'local' "
                              "for a LocalCluster (needs the extra: pip install 'rtemu[sweep]')")
     parser.add_argument("--out", metavar="DIR",
-                        help="sweep directory (default sweeps-out/<sweep name>)")
+                        help="sweep directory (default runs/sweep-<sweep name>)")
     parser.add_argument("--static", action="store_true",
                         help="only the static budget of each point (rtemu budget), no emulation")
     parser.add_argument("--resume", action="store_true",
@@ -81,7 +81,7 @@ def _do_sweep(args: argparse.Namespace) -> int:
     sweep = load_sweep(args.sweep, duration_s=args.duration)
     map_axes = (check_map_axes(args.map, sweep.axes, where="--map") if args.map
                 else sweep.map_axes)
-    out = Path(args.out) if args.out else Path("sweeps-out") / sweep.name
+    out = Path(args.out) if args.out else Path("runs") / f"sweep-{sweep.name}"
     mode = "static" if args.static else "emulate"
     n_unique = len({p.key for p in sweep.points})
     where = f"dask {args.dask}" if args.dask else f"{args.jobs or 'all'} local jobs"

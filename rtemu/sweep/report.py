@@ -27,7 +27,7 @@ def sweep_summary(rows: list[dict[str, Any]], manifest: dict[str, Any]) -> str:
     if meets:
         r = meets[0]
         lines.append("tightest point that meets (chain / deadline "
-                     f"{r['chain_ratio']:.2f}): " + _values(r, axes))
+                     f"{r['chain_ratio']:.3f}): " + _values(r, axes))
     errors = [r for r in rows if r.get("verdict") == "error"]
     for r in errors[:5]:
         lines.append(f"error at {_values(r, axes)}: {r.get('error')}")
