@@ -13,6 +13,7 @@ out. The per-point overhead is what the runner adds to the work measured inside 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import statistics
 import tempfile
@@ -28,6 +29,22 @@ def _sample(n: int, duration: float | None):
     chosen = unique[::step][:n]
     tasks = [PointTask(p.key, p.raw, str(sweep.base)) for p in chosen]
     return sweep, tasks
+
+
+def noop_point(task) -> dict:
+    """A point that does no work: what is left of its time is the runner's dispatch."""
+    return {"verdict": "meets", "wall_s": 0.0}
+
+
+def _dispatch(run, tasks, jobs: int) -> float:
+    """Seconds of runner time per point, from no-op points after the workers are up."""
+    t0 = None
+    n = 0
+    for _ in run(tasks):
+        n += 1
+        if n == jobs:
+            t0 = time.perf_counter()
+    return (time.perf_counter() - t0) * jobs / (n - jobs)
 
 
 def _time(stream, jobs: int) -> dict:
@@ -61,7 +78,7 @@ def main() -> None:
 
     from rtemu.sweep import run_sweep
     from rtemu.sweep.driver import _warm_set
-    from rtemu.sweep.runners import run_dask, run_pool
+    from rtemu.sweep.runners import DaskTarget, run_dask, run_pool
 
     load = os.getloadavg()
     t0 = time.perf_counter()
@@ -72,8 +89,20 @@ def main() -> None:
     results["pool, --jobs 1"] = _time(run_pool(tasks, jobs=1, warm_tasks=warm), 1)
     results[f"pool, --jobs {args.jobs}"] = _time(run_pool(tasks, jobs=args.jobs,
                                                           warm_tasks=warm), args.jobs)
-    results[f"--dask local ({args.jobs} workers)"] = _time(
-        run_dask(tasks, address="local", jobs=args.jobs, warm_tasks=warm), args.jobs)
+    t0 = time.perf_counter()
+    target = DaskTarget("local", args.jobs)
+    cluster_s = time.perf_counter() - t0
+    try:
+        results[f"--dask local ({args.jobs} workers)"] = _time(
+            run_dask(tasks, target=target, warm_tasks=warm), args.jobs)
+        # dispatch alone: 400 no-op points (distinct keys) on the same two runners
+        noop = [dataclasses.replace(tasks[i % len(tasks)], key=f"noop{i}") for i in range(400)]
+        dask_dispatch = _dispatch(lambda t: run_dask(t, target=target, warm_tasks=[],
+                                                     point_fn=noop_point), noop, args.jobs)
+    finally:
+        target.close()
+    pool_dispatch = _dispatch(lambda t: run_pool(t, jobs=args.jobs, warm_tasks=[],
+                                                 point_fn=noop_point), noop, args.jobs)
     one = results["pool, --jobs 1"]
     print(f"load average at start {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on "
           f"{os.cpu_count()} cores; {len(tasks)} points of design-space, "
@@ -88,6 +117,9 @@ def main() -> None:
               f"{r['e2e_ppm']:.1f} | "
               f"{r['steady_ppm']:.1f} | {r['steady_ppm'] / one['steady_ppm']:.2f} | "
               f"{r['mean_wall_s']:.3f} | {r['overhead_s']:.3f} | {r['errors']} |")
+    print(f"\nstarting the LocalCluster (before the dask row's clock): {cluster_s:.1f} s")
+    print(f"dispatch per point (400 no-op points, {args.jobs} workers, worker-seconds per "
+          f"point): pool {1000 * pool_dispatch:.2f} ms, dask {1000 * dask_dispatch:.2f} ms")
     if not args.skip_static:
         from rtemu.sweep import load_sweep
 

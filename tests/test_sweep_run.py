@@ -105,11 +105,16 @@ def test_a_row_equals_a_standalone_run_of_its_point(small: tuple[Path, Path],
 def test_resume_after_a_kill_runs_only_the_missing_points(small: tuple[Path, Path],
                                                           tmp_path: Path) -> None:
     path, full = small
-    # what SIGKILL leaves: two rows flushed, a torn third line, no csv
-    out = tmp_path / "killed"
-    _sweep(out, path, "--static")  # a directory of this sweep (other mode: refused below)
+    # a directory of this sweep in the other mode is refused, and nothing in it changes
+    out = tmp_path / "static"
+    out.mkdir()
+    manifest = json.loads((full / "sweep.json").read_text())
+    (out / "sweep.json").write_text(json.dumps({**manifest, "mode": "static"}))
+    (out / "results.jsonl").write_text("")
     proc = _sweep(out, path, "--resume", check=False)
     assert proc.returncode == 2 and "static" in proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["results.jsonl", "sweep.json"]
+    # what SIGKILL leaves: two rows flushed, a torn third line, no csv
     out = tmp_path / "resumed"
     out.mkdir()
     for name in ("sweep.json", "results.jsonl"):
@@ -125,7 +130,7 @@ def test_ctrl_c_leaves_valid_results_and_resume_completes_them(small: tuple[Path
                                                                tmp_path: Path) -> None:
     path, full = small
     longer = tmp_path / "longer.toml"
-    longer.write_text(path.read_text().replace("duration_s = 0.05", "duration_s = 0.4")
+    longer.write_text(path.read_text().replace("duration_s = 0.05", "duration_s = 0.25")
                       .replace('"varmax"]', '"varmax", "marma", "harmax"]'))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "rtemu", "sweep", str(longer), "--out",
@@ -177,3 +182,15 @@ def test_run_point_turns_an_exception_into_an_error_row() -> None:
     row = run_point(PointTask("k", {"period_us": "fast"}, "nowhere.toml"))
     assert row["verdict"] == "error" and "period_us" in row["error"]
     assert row["wall_s"] >= 0
+
+
+def test_rtemu_report_understands_a_sweep_directory(small: tuple[Path, Path]) -> None:
+    _, out = small
+    (out / "budget_map.png").unlink()
+    proc = subprocess.run([sys.executable, "-m", "rtemu", "report", str(out)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "4 of 4 points" in proc.stdout
+    assert (out / "budget_map.png").is_file()
+    page = (out / "report.html").read_text()
+    assert "data:image/png;base64," in page and page.count("<tr>") == 5

@@ -148,3 +148,35 @@ def test_cli_bad_sweep_is_one_line_and_nothing_runs(tmp_path: Path) -> None:
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert str(path) in lines[0] and "joint 2 already assigned" in lines[0]
     assert not out.exists()
+
+
+def test_cli_bad_map_axis_is_one_line(tmp_path: Path) -> None:
+    path = _write(tmp_path, LAYOUTS)
+    proc = subprocess.run([sys.executable, "-m", "rtemu", "sweep", str(path), "--out",
+                           str(tmp_path / "out"), "--map", "boards,colour"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "--map" in proc.stderr and "'colour'" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_dask_names_the_extra(tmp_path: Path) -> None:
+    path = _write(tmp_path, LAYOUTS)
+    code = ("import sys; sys.modules['dask'] = None; sys.modules['dask.distributed'] = None; "
+            "from rtemu.cli import main; sys.exit(main(sys.argv[1:]))")
+    proc = subprocess.run([sys.executable, "-c", code, "sweep", str(path), "--out",
+                           str(tmp_path / "out"), "--dask", "local", "--quiet"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    assert "rtemu[sweep]" in proc.stderr and "Traceback" not in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_wheel_ships_the_sweeps_folder() -> None:
+    # sweeps/ is installed as rtemu/sweeps, where sweep_dir() looks first (as scenarios/)
+    pyproject = tomllib.loads((Path(__file__).parent.parent / "pyproject.toml").read_text())
+    include = pyproject["tool"]["hatch"]["build"]["targets"]["wheel"]["force-include"]
+    assert include["sweeps"] == "rtemu/sweeps"
+    extras = pyproject["project"]["optional-dependencies"]
+    assert any(d.startswith("dask[distributed]") for d in extras["sweep"])
+    assert any(d.startswith("dask[distributed]") for d in extras["test"])

@@ -19,7 +19,7 @@ from rtemu.errors import InputError
 from rtemu.sweep import outputs
 from rtemu.sweep._toml import dumps
 from rtemu.sweep.point import MODES, PointTask, run_point
-from rtemu.sweep.runners import default_jobs, run_dask, run_pool
+from rtemu.sweep.runners import DaskTarget, default_jobs, run_dask, run_pool
 from rtemu.sweep.spec import Sweep
 
 
@@ -87,9 +87,21 @@ def run_sweep(sweep: Sweep, out: str | Path, *, mode: str = "emulate", jobs: int
         raise InputError(f"mode: expected one of {', '.join(MODES)}, found {mode!r}")
     out = Path(out)
     map_axes = map_axes or sweep.map_axes
-    kept = _prepare(out, sweep, mode, resume, map_axes)
     log = (lambda s: print(f"rtemu sweep: {s}", file=stderr, flush=True)) if stderr else (
         lambda s: None)
+    target = DaskTarget(dask, jobs) if dask is not None else None  # before touching out
+    try:
+        return _run(sweep, out, mode, jobs, target, resume, keep_runs, map_axes, draw,
+                    point_fn, log, stderr)
+    finally:
+        if target is not None:
+            target.close()
+
+
+def _run(sweep: Sweep, out: Path, mode: str, jobs: int | None, target: DaskTarget | None,
+         resume: bool, keep_runs: bool, map_axes: list[str], draw: bool, point_fn, log,
+         stderr: TextIO | None) -> SweepResult:
+    kept = _prepare(out, sweep, mode, resume, map_axes)
     for note in sweep.notes:
         log(note)
     by_key: dict[str, list] = {}
@@ -111,9 +123,10 @@ def run_sweep(sweep: Sweep, out: str | Path, *, mode: str = "emulate", jobs: int
     stream = None
     try:
         if tasks:
-            if dask is not None:
-                stream = run_dask(tasks, address=dask, jobs=jobs, warm_tasks=warm_tasks,
-                                  point_fn=point_fn, log=log)
+            if target is not None:
+                log(target.describe())
+                stream = run_dask(tasks, target=target, warm_tasks=warm_tasks,
+                                  point_fn=point_fn)
             else:
                 stream = run_pool(tasks, jobs=jobs or default_jobs(), warm_tasks=warm_tasks,
                                   point_fn=point_fn)

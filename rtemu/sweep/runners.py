@@ -90,32 +90,57 @@ def _stop(pool: ProcessPoolExecutor) -> None:
         proc.join(timeout=5)
 
 
-def run_dask(tasks: list[PointTask], *, address: str, jobs: int | None,
-             warm_tasks: list[PointTask], point_fn: PointFn = run_point,
-             log: Callable[[str], None] = lambda s: None
-             ) -> Iterator[tuple[PointTask, dict[str, Any]]]:
-    """Run the tasks on a Dask cluster (``address``, or ``local`` for a LocalCluster of ``jobs``
-    single-threaded worker processes); yield as they complete."""
+def require_dask() -> None:
+    """Raise a clear InputError when dask.distributed is not installed."""
     try:
-        from dask.distributed import Client, LocalCluster, as_completed
-
-        from rtemu.sweep._dask_plugin import WarmPlugin
+        import dask.distributed  # noqa: F401
     except ImportError as exc:
         raise InputError(f"--dask: expected dask.distributed to be installed (pip install "
                          f"'rtemu[sweep]'), found it missing ({exc})") from None
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(n_workers=jobs or default_jobs(), threads_per_worker=1,
-                               processes=True, dashboard_address=":0")
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(address, timeout=30)
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError(f"--dask: expected a reachable dask scheduler address "
-                             f"(tcp://HOST:8786) or 'local', found {address!r} ({exc})") from None
-    log(f"dask: {len(client.scheduler_info().get('workers', {}))} workers, "
-        f"dashboard {client.dashboard_link}")
+
+
+class DaskTarget:
+    """A connection to a Dask cluster, opened before the sweep directory is touched (so a bad
+    address leaves nothing behind); ``local`` starts a LocalCluster of ``jobs`` single-threaded
+    worker processes."""
+
+    def __init__(self, address: str, jobs: int | None) -> None:
+        require_dask()
+        from dask.distributed import Client, LocalCluster
+
+        self.cluster = None
+        if address == "local":
+            self.cluster = LocalCluster(n_workers=jobs or default_jobs(), threads_per_worker=1,
+                                        processes=True, dashboard_address=":0")
+            self.client = Client(self.cluster)
+        else:
+            try:
+                self.client = Client(address, timeout=20)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise InputError(f"--dask: expected a reachable dask scheduler address "
+                                 f"(tcp://HOST:8786) or 'local', found {address!r} "
+                                 f"({exc})") from None
+
+    def describe(self) -> str:
+        """Workers and dashboard, for the log."""
+        workers = len(self.client.scheduler_info().get("workers", {}))
+        return f"dask: {workers} workers, dashboard {self.client.dashboard_link}"
+
+    def close(self) -> None:
+        """Close the client, and the LocalCluster if this target started one."""
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def run_dask(tasks: list[PointTask], *, target: DaskTarget, warm_tasks: list[PointTask],
+             point_fn: PointFn = run_point) -> Iterator[tuple[PointTask, dict[str, Any]]]:
+    """Run the tasks on ``target``'s cluster; yield as they complete (the caller closes it)."""
+    from dask.distributed import as_completed
+
+    from rtemu.sweep._dask_plugin import WarmPlugin
+
+    client = target.client
     futures = []
     try:
         client.register_plugin(WarmPlugin(warm_tasks), name=WarmPlugin.name)
@@ -131,6 +156,3 @@ def run_dask(tasks: list[PointTask], *, address: str, jobs: int | None,
     finally:
         if futures:
             client.cancel(futures)
-        client.close()
-        if cluster is not None:
-            cluster.close()
