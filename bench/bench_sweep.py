@@ -49,10 +49,11 @@ def _dispatch(run, tasks, jobs: int) -> float:
 
 def _time(stream, jobs: int) -> dict:
     t0 = time.perf_counter()
-    stamps, walls, verdicts = [], [], []
+    stamps, walls, cpus, verdicts = [], [], [], []
     for _, row in stream:
         stamps.append(time.perf_counter() - t0)
         walls.append(row.get("wall_s") or 0.0)
+        cpus.append(row.get("cpu_s") or 0.0)
         verdicts.append(row.get("verdict"))
     total = stamps[-1]
     first_all = stamps[min(jobs, len(stamps)) - 1]
@@ -63,7 +64,7 @@ def _time(stream, jobs: int) -> dict:
             # until the first row, less that row's own work: spawn, imports, warm-up
             "startup_s": stamps[0] - walls[0],
             "steady_ppm": 60 / per_point if steady_n else float("nan"),
-            "mean_wall_s": statistics.fmean(walls),
+            "mean_wall_s": statistics.fmean(walls), "mean_cpu_s": statistics.fmean(cpus),
             "overhead_s": jobs * per_point - statistics.fmean(walls),
             "errors": sum(v not in ("meets", "misses") for v in verdicts)}
 
@@ -110,16 +111,22 @@ def main() -> None:
           f"sweep ({len(sweep.points)} points): {load_s:.1f} s\n")
     print("| runner | points | end-to-end s | start-up s | points/min end-to-end | "
           "points/min steady | x jobs 1 (steady) | mean wall_s per point | "
-          "overhead per point s | errors |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "mean cpu_s per point | overhead per point s | errors |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name, r in results.items():
         print(f"| {name} | {r['n']} | {r['total_s']:.1f} | {r['startup_s']:.1f} | "
               f"{r['e2e_ppm']:.1f} | "
               f"{r['steady_ppm']:.1f} | {r['steady_ppm'] / one['steady_ppm']:.2f} | "
-              f"{r['mean_wall_s']:.3f} | {r['overhead_s']:.3f} | {r['errors']} |")
+              f"{r['mean_wall_s']:.3f} | {r['mean_cpu_s']:.3f} | {r['overhead_s']:.3f} | "
+              f"{r['errors']} |")
     print(f"\nstarting the LocalCluster (before the dask row's clock): {cluster_s:.1f} s")
     print(f"dispatch per point (400 no-op points, {args.jobs} workers, worker-seconds per "
           f"point): pool {1000 * pool_dispatch:.2f} ms, dask {1000 * dask_dispatch:.2f} ms")
+    cpu = one["mean_cpu_s"]
+    for name, d in (("pool", pool_dispatch), ("dask", dask_dispatch)):
+        print(f"on {args.jobs} idle cores ({name}): at most {args.jobs} x {cpu:.3f} / "
+              f"({cpu:.3f} + {d:.4f}) = {args.jobs * cpu / (cpu + d):.2f}x --jobs 1 "
+              f"(derived from the CPU per point and the dispatch cost, not measured)")
     if not args.skip_static:
         from rtemu.sweep import load_sweep
 

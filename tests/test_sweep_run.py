@@ -29,7 +29,7 @@ bus = { timing = "backplane" }
 bus = { timing = "can", bitrate = 1000000 }
 """
 #: columns that depend on the wall clock or the directory, not on the scenario
-VOLATILE = {"wall_s", "run_dir"}
+VOLATILE = {"wall_s", "cpu_s", "run_dir"}
 
 
 def _sweep(out: Path, sweep: Path, *args: str, check: bool = True

@@ -29,7 +29,7 @@ MAP_PNG = "budget_map.png"
 _FIRST = ["point"]
 _AFTER_AXES = ["mode", "verdict", "misses", *(f"misses_{c}" for c in CAUSES), "chain_ratio",
                "worst_chain_us", "worst_bound_us", "deadline_us"]
-_LAST = ["bound_below_observed", "cycles", "wall_s", "run_dir", "error"]
+_LAST = ["bound_below_observed", "cycles", "wall_s", "cpu_s", "run_dir", "error"]
 
 
 def is_sweep_dir(path: Path) -> bool:

@@ -52,9 +52,9 @@ def run_point(task: PointTask) -> dict[str, Any]:
         observed sampling-to-voltage chain) and ``bound_us_j<N>`` (the static bound),
         ``worst_chain_us``, ``worst_bound_us``, ``deadline_us``, ``chain_ratio`` (worst chain,
         or bound in static mode, over the deadline), ``util_max_<node>``, ``rms_mrad_j<N>``,
-        ``loss_j<N>``, ``wall_s`` and ``error``.
+        ``loss_j<N>``, ``wall_s``, ``cpu_s`` and ``error``.
     """
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         from rtemu.scenario import scenario_from_dict
 
@@ -70,6 +70,8 @@ def run_point(task: PointTask) -> dict[str, Any]:
         row = {"verdict": "error", "error": f"{type(exc).__name__}: {exc}{where}"}
     row["mode"] = task.mode
     row["wall_s"] = round(time.perf_counter() - t0, 4)
+    # CPU seconds of this process: below wall_s when the machine is shared
+    row["cpu_s"] = round(time.process_time() - c0, 4)
     return row
 
 
