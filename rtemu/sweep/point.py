@@ -67,7 +67,8 @@ def run_point(task: PointTask) -> dict[str, Any]:
     except Exception as exc:  # a point that raises is a row, never the end of the sweep
         last = traceback.extract_tb(exc.__traceback__)[-1:] or None
         where = f" (at {Path(last[0].filename).name}:{last[0].lineno})" if last else ""
-        row = {"verdict": "error", "error": f"{type(exc).__name__}: {exc}{where}"}
+        text = " ".join(f"{type(exc).__name__}: {exc}".split())  # one line in the CSV too
+        row = {"verdict": "error", "error": f"{text}{where}"}
     row["mode"] = task.mode
     row["wall_s"] = round(time.perf_counter() - t0, 4)
     # CPU seconds of this process: below wall_s when the machine is shared

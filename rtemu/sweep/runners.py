@@ -33,7 +33,8 @@ def default_jobs() -> int:
 
 def error_row(task: PointTask, message: str) -> dict[str, Any]:
     """The row of a point whose worker failed outside the point function."""
-    return {"verdict": "error", "error": message, "mode": task.mode, "wall_s": None}
+    return {"verdict": "error", "error": " ".join(message.split()), "mode": task.mode,
+            "wall_s": None}
 
 
 def _init_worker(warm_tasks: list[PointTask]) -> None:
