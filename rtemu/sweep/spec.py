@@ -12,7 +12,6 @@ import copy
 import itertools
 import json
 import math
-import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -21,15 +20,19 @@ from typing import Any
 
 from rtemu.errors import ScenarioError
 from rtemu.scenario import Scenario, resolve, scenario_from_dict
+from rtemu.sweep._paths import absolute_paths as _absolute_paths
+from rtemu.sweep._paths import blame as _blame
+from rtemu.sweep._paths import merge as _merge
+from rtemu.sweep._paths import quote as _quote
+from rtemu.sweep._paths import segments as _segments
+from rtemu.sweep._paths import set_path as _set_path
+from rtemu.sweep._paths import text as _text
 from rtemu.sweep.key import scenario_key
 
 #: Columns every row has; an axis may not take one of these names.
 RESULT_COLUMNS = ("point", "verdict", "misses", "error", "wall_s", "mode")
 _TOP_KEYS = {"name", "description", "base", "duration_s", "grid", "variants", "point", "map",
              "labels"}
-_SEGMENT = re.compile(r"^([A-Za-z0-9_-]+)(?:\[(\*|\d+)\])?$")
-#: Scenario keys holding file paths, relative to the file that wrote them.
-_PATH_KEYS = (("bus", "dbc"), ("plant", "trajectory_file"))
 
 
 def sweep_dir() -> Path:
@@ -346,105 +349,3 @@ def check_map_axes(map_axes: object, axes: list[str], *, where: str) -> list[str
     if len(set(map_axes)) != len(map_axes):
         raise ScenarioError(f"{where}: expected distinct axes, found {map_axes!r}")
     return list(map_axes)
-
-
-# --- helpers -------------------------------------------------------------------------------
-
-
-def _text(value: Any) -> str:
-    return json.dumps(value, sort_keys=True, default=str)
-
-
-def _quote(axis: str) -> str:
-    return f'"{axis}"' if not re.fullmatch(r"[A-Za-z0-9_-]+", axis) else axis
-
-
-def _segments(axis: str, where: str, path: Path) -> list[tuple[str, str | None]]:
-    parts = axis.split(".")
-    out = []
-    for part in parts:
-        m = _SEGMENT.match(part)
-        if m is None:
-            raise ScenarioError(f"{path}: {where}: expected a key path into the scenario "
-                                f"(host.clock_mhz, board[*].processor, board[0].joints) or a "
-                                f"variant axis, found {axis!r}")
-        out.append((m.group(1), m.group(2)))
-    return out
-
-
-def _set_path(raw: dict, segments: list[tuple[str, str | None]], value: Any) -> None:
-    """Set a key path in raw TOML; ``name[*]`` sets it in every table of an array."""
-    (name, index), rest = segments[0], segments[1:]
-    done = ".".join(f"{n}[{i}]" if i else n for n, i in segments[:1])
-    if index is None:
-        if not rest:
-            raw[name] = value
-            return
-        sub = raw.setdefault(name, {})
-        if not isinstance(sub, dict):
-            raise ScenarioError(f"{done}: expected a table to set {_join(rest)} in, found "
-                                f"{sub!r}")
-        _set_path(sub, rest, value)
-        return
-    items = raw.get(name, [])
-    if not isinstance(items, list) or not all(isinstance(t, dict) for t in items):
-        raise ScenarioError(f"{name}: expected an array of tables, found {items!r}")
-    targets = items if index == "*" else None
-    if targets is None:
-        k = int(index)
-        if k >= len(items):
-            raise ScenarioError(f"{name}[{k}]: expected an existing entry (this point has "
-                                f"{len(items)}), found none")
-        targets = [items[k]]
-    for i, t in enumerate(targets):
-        if rest:
-            _set_path(t, rest, copy.deepcopy(value))
-        else:
-            items[i if index == "*" else int(index)] = copy.deepcopy(value)
-
-
-def _join(segments: list[tuple[str, str | None]]) -> str:
-    return ".".join(f"{n}[{i}]" if i else n for n, i in segments)
-
-
-def _merge(raw: dict, partial: dict) -> None:
-    """Deep-merge ``partial`` over ``raw``: tables merge, anything else (arrays too) replaces."""
-    for k, v in partial.items():
-        if isinstance(v, dict) and isinstance(raw.get(k), dict):
-            _merge(raw[k], v)
-        else:
-            raw[k] = v
-
-
-def _absolute_paths(raw: dict, anchor: Path) -> dict:
-    """Relative file keys resolved from the file that wrote them, so merged points keep them."""
-    for table, key in _PATH_KEYS:
-        t = raw.get(table)
-        if isinstance(t, dict) and isinstance(t.get(key), str):
-            t[key] = str((anchor / t[key]).resolve())
-    return raw
-
-
-def _touched(value: Any, prefix: str) -> list[str]:
-    if isinstance(value, dict):
-        return [p for k, v in value.items() for p in _touched(v, f"{prefix}.{k}" if prefix
-                                                               else k)]
-    return [prefix]
-
-
-def _blame(key: str, values: dict, variants: dict) -> str | None:
-    """The axis whose key path the reader's error names (None: the combination)."""
-    norm = re.sub(r"\[\d+\]", "[*]", key)
-
-    def hits(path: str) -> bool:
-        p = re.sub(r"\[\d+\]", "[*]", path)
-        return any(a == b or a.startswith(b + ".") or a.startswith(b + "[")
-                   for a, b in ((norm, p), (p, norm)))
-
-    for axis in values:
-        if axis not in variants and hits(axis):
-            return axis
-    for axis, value in values.items():
-        if axis in variants and any(hits(p) for p in _touched(variants[axis][value], "")):
-            return axis
-    return None
