@@ -49,6 +49,9 @@ def test_the_issue_example_works_as_written(tmp_path: Path) -> None:
     sweep = load_sweep(_write(tmp_path, ISSUE_EXAMPLE))
     assert len(sweep.points) == 5 * 4 * 2 * 2
     assert len({p.key for p in sweep.points}) == len(sweep.points)
+    # the default map: x, y and the two small axes as facets (nothing reduced to its worst)
+    assert sweep.map_axes == ["identification.structure", "host.clock_mhz",
+                              "board[*].processor", "bus.timing"]
     p = next(p for p in sweep.points if p.values == {
         "identification.structure": "harmax", "host.clock_mhz": 25,
         "board[*].processor": "upd77230-table1", "bus.timing": "can"})

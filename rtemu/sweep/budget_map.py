@@ -135,8 +135,9 @@ def draw_budget_map(rows: list[dict[str, Any]], manifest: dict[str, Any], map_ax
                     marker = "X" if c["misses"] else "o"
                     ax.plot(xi - 0.2, yi, marker=marker, ms=8 if marker == "X" else 7,
                             mfc=ink if marker == "X" else "none", mec=ink, mew=1.5)
-                    text = "∞" if math.isinf(ratio) else (f">{top:g}" if ratio > top
-                                                           else f"{ratio:.2f}")
+                    # the number is exact even where the colour saturates
+                    text = ("∞" if math.isinf(ratio) else f"{ratio:.2f}" if ratio < 10
+                            else f"{ratio:.0f}")
                     if c["none"]:
                         text += f"\n{c['none']} err"
                     ax.text(xi - 0.08, yi, text, ha="left", va="center", fontsize=9,
@@ -175,12 +176,15 @@ def draw_budget_map(rows: list[dict[str, Any]], manifest: dict[str, Any], map_ax
     fig.suptitle(f"{manifest.get('name', 'sweep')}: {what} / deadline, {how}", fontsize=11)
     note = ("each cell is the worst over " + ", ".join(reduced) + "; "
             if reduced else "")
-    fig.supxlabel(note + "numbers: ratio (1 = deadline); ∞: unbounded or no voltage arrived",
-                  fontsize=8, x=0.01, ha="left")
+    import textwrap
+
+    text = note + "numbers: ratio (1 = deadline); ∞: unbounded or no voltage arrived"
+    fig.supxlabel("\n".join(textwrap.wrap(text, int(size[0] * 14))), fontsize=8, x=0.01,
+                  ha="left")
     handles = [Line2D([], [], marker="o", ls="", mfc="none", mec="black", label="meets (all)"),
                Line2D([], [], marker="X", ls="", mfc="black", mec="black",
                       label="misses (any point)")]
-    fig.legend(handles=handles, loc="outside lower right", fontsize=8, frameon=False, ncols=2)
+    fig.legend(handles=handles, loc="outside right upper", fontsize=8, frameon=False)
     path = Path(path)
     fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -191,8 +191,7 @@ class _Builder:
                 raise self.fail(f"labels.{a}", f"an axis of this sweep ({', '.join(axes)})", a)
         map_axes = top.get("map")
         if map_axes is None:
-            multi = [a for a in axes if len({_text(p.values.get(a)) for p in points}) > 1]
-            map_axes = (multi + axes)[:2] if len(axes) >= 2 else axes[:1]
+            map_axes = default_map(axes, points)
         map_axes = check_map_axes(map_axes, axes, where=f"{self.path}: map")
         dups = len(points) - len({p.key for p in points})
         notes = [f"{dups} points resolve to a scenario another point already has; they share "
@@ -332,6 +331,19 @@ class _Builder:
                 raise self.fail(f"grid.{_quote(axis)}", "values that change the scenario",
                                 "every point the same whatever its value (for example "
                                 "board[*] in a sweep with no boards)")
+
+
+def default_map(axes: list[str], points: list[Point]) -> list[str]:
+    """The first two axes with several values as x and y, and the next two, when they have at
+    most four values, as column and row facets (so fewer axes are reduced to their worst)."""
+    counts = {a: len({_text(p.values.get(a)) for p in points}) for a in axes}
+    multi = [a for a in axes if counts[a] > 1]
+    chosen = (multi + [a for a in axes if a not in multi])[:2]
+    for a in multi[2:4]:
+        if counts[a] > 4:
+            break
+        chosen.append(a)
+    return chosen
 
 
 def check_map_axes(map_axes: object, axes: list[str], *, where: str) -> list[str]:
