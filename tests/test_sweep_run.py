@@ -76,11 +76,17 @@ def test_outputs_of_a_sweep(small: tuple[Path, Path]) -> None:
 def test_rows_are_the_same_on_two_processes_and_on_dask(small: tuple[Path, Path],
                                                         tmp_path: Path) -> None:
     path, jobs1 = small
-    _sweep(tmp_path / "jobs2", path, "--jobs", "2")
+    _sweep(tmp_path / "jobs2", path, "--jobs", "2", "--keep-runs")
     _sweep(tmp_path / "dask", path, "--dask", "local", "--jobs", "2")
     expected = _rows(jobs1)
     assert _rows(tmp_path / "jobs2") == expected
     assert _rows(tmp_path / "dask") == expected
+    # --keep-runs: each point's run directory, whose summary is the row's
+    for row in expected:
+        summary = json.loads((tmp_path / "jobs2" / "runs" / row["point"] / "summary.json")
+                             .read_text())
+        assert summary["misses"] == row["misses"] and summary["complete"] is True
+    assert not (jobs1 / "runs").exists()
 
 
 def test_a_row_equals_a_standalone_run_of_its_point(small: tuple[Path, Path],
