@@ -200,3 +200,27 @@ def test_rtemu_report_understands_a_sweep_directory(small: tuple[Path, Path]) ->
     assert (out / "budget_map.png").is_file()
     page = (out / "report.html").read_text()
     assert "data:image/png;base64," in page and page.count("<tr>") == 5
+
+
+def dying_point(task: PointTask) -> dict:
+    """A point function whose worker process dies (as a crash would) on one point."""
+    if (task.raw["identification"]["structure"], task.raw["bus"]["timing"]) == ("varmax",
+                                                                                "can"):
+        os._exit(3)
+    return run_point(task)
+
+
+def test_a_worker_that_dies_costs_only_its_own_point(small: tuple[Path, Path],
+                                                     tmp_path: Path) -> None:
+    path, full = small
+    result = run_sweep(load_sweep(path), tmp_path / "out", jobs=2, point_fn=dying_point,
+                       draw=False, stderr=None)
+    expected = {(r["identification.structure"], r["bus"]): r for r in _rows(full)}
+    assert result.complete and len(result.rows) == 4
+    for r in result.rows:
+        which = (r["identification.structure"], r["bus"])
+        if which == ("varmax", "can"):
+            assert r["verdict"] == "error" and "worker process died" in r["error"]
+        else:
+            got = {k: v for k, v in r.items() if k not in VOLATILE}
+            assert got == expected[which]

@@ -19,8 +19,6 @@ from rtemu.errors import InputError
 from rtemu.sweep.point import PointTask, run_point, warm
 
 PointFn = Callable[[PointTask], dict[str, Any]]
-#: how many times a point is resubmitted after its worker process died under it
-_RETRIES = 1
 
 
 def default_jobs() -> int:
@@ -45,36 +43,65 @@ def _init_worker(warm_tasks: list[PointTask]) -> None:
 
 def run_pool(tasks: list[PointTask], *, jobs: int, warm_tasks: list[PointTask],
              point_fn: PointFn = run_point) -> Iterator[tuple[PointTask, dict[str, Any]]]:
-    """Run the tasks on a local process pool of ``jobs`` workers; yield as they complete."""
+    """Run the tasks on a local process pool of ``jobs`` workers; yield as they complete.
+
+    A worker process that dies (a crash in compiled code, the OOM killer) breaks the whole
+    pool: the points that may have been running then (the first ``jobs + 1`` unfinished ones,
+    as the pool hands them out in order) run again one by one in a fresh pool of their own, the
+    others in a fresh shared pool. A point that kills its worker when alone too is an error row.
+    """
+    queue = list(tasks)
+    suspects: list[PointTask] = []
+    while queue or suspects:
+        if suspects:
+            batch, workers, alone = [suspects.pop(0)], 1, True
+        else:
+            batch, workers, alone, queue = queue, max(1, min(jobs, len(queue))), False, []
+        broken: list[PointTask] = []
+        yield from _run_batch(batch, workers, warm_tasks, point_fn, broken)
+        if not broken:
+            continue
+        if alone:
+            yield broken[0], error_row(broken[0], "worker process died while running this "
+                                       "point (among others, then alone)")
+        else:
+            suspects += broken[: workers + 1]
+            queue = broken[workers + 1:] + queue
+
+
+def _run_batch(batch: list[PointTask], workers: int, warm_tasks: list[PointTask],
+               point_fn: PointFn, broken: list[PointTask]
+               ) -> Iterator[tuple[PointTask, dict[str, Any]]]:
+    """One pool over ``batch``; the tasks a broken pool did not finish go to ``broken``, in
+    submission order."""
     import multiprocessing
 
-    pending = list(tasks)
-    attempts: dict[str, int] = {}
     ctx = multiprocessing.get_context("spawn")  # a fresh interpreter: no state inherited
-    while pending:
-        pool = ProcessPoolExecutor(max_workers=max(1, min(jobs, len(pending))), mp_context=ctx,
-                                   initializer=_init_worker, initargs=(warm_tasks,))
-        futures = {pool.submit(point_fn, t): t for t in pending}
-        pending = []
-        try:
-            remaining = set(futures)
-            while remaining:
-                done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    task = futures[fut]
-                    try:
-                        yield task, fut.result()
-                    except BrokenProcessPool:
-                        attempts[task.key] = attempts.get(task.key, 0) + 1
-                        if attempts[task.key] > _RETRIES:
-                            yield task, error_row(task, "worker process died while running "
-                                                  "this point (twice)")
-                        else:
-                            pending.append(task)
-                    except Exception as exc:
-                        yield task, error_row(task, f"{type(exc).__name__}: {exc}")
-        finally:
-            _stop(pool)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                               initargs=(warm_tasks,))
+    order = {}
+    try:
+        futures = {}
+        for i, t in enumerate(batch):
+            fut = pool.submit(point_fn, t)
+            futures[fut] = t
+            order[t.key] = i
+        remaining = set(futures)
+        while remaining:
+            done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+            for fut in done:
+                task = futures[fut]
+                try:
+                    result = fut.result()
+                except BrokenProcessPool:
+                    broken.append(task)
+                    continue
+                except Exception as exc:
+                    result = error_row(task, f"{type(exc).__name__}: {exc}")
+                yield task, result
+    finally:
+        _stop(pool)
+        broken.sort(key=lambda t: order[t.key])
 
 
 def _stop(pool: ProcessPoolExecutor) -> None:
