@@ -259,7 +259,7 @@ def _format_law(report: Table1Report) -> str:
 def _table(headers: list[str], rows: list[list[object]], *, left: set[int]) -> str:
     """Plain-text table of the values as ``str`` gives them; columns in ``left``
     left-aligned, the others right-aligned."""
-    from rtemu.cli._common import format_table
+    from rtemu.report.text import format_table
 
     return format_table(headers, [[str(v) for v in row] for row in rows], left=left)
 

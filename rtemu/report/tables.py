@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from rtemu.cli._common import format_table
+from rtemu.report.text import format_table
 
 
 def verdict_line(summary: dict[str, Any]) -> str:
