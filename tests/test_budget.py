@@ -47,7 +47,7 @@ def test_paper_1ms_fits_statically() -> None:
 
 @pytest.mark.parametrize(("name", "reason"), [
     ("host-only", "host: worst work per period"),
-    ("can-1mbit", "joint 1: sampling-to-voltage bound"),
+    ("can-1mbit", "joint 3: sampling-to-voltage bound"),
 ])
 def test_what_does_not_fit_is_named(name: str, reason: str) -> None:
     b = static_budget(load_scenario(name))
