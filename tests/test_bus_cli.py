@@ -97,7 +97,9 @@ def test_stats_bad_bitrate(log_file):
 
 
 def test_rta_layouts_and_exit_status(capsys):
-    assert main(["bus", "rta", "--layout", "3joint"]) == 0
+    # every frame meets its period deadline, but the control chains (offset-aware: cycle 0
+    # sends two sets of setpoints and every heartbeat) of joints 2 and 3 do not fit
+    assert main(["bus", "rta", "--layout", "3joint"]) == 1
     out = capsys.readouterr().out
     assert "utilisation 0.8438: all deadlines met" in out
     assert main(["bus", "rta", "--layout", "6joint"]) == 1
@@ -107,8 +109,9 @@ def test_rta_layouts_and_exit_status(capsys):
 
 
 def test_rta_of_a_dbc_file(capsys):
-    assert main(["bus", "rta", str(dbc_path())]) == 1  # every message of the file: 6 joints
-    assert "utilisation 1.5788" in capsys.readouterr().out
+    # every message of the file: 6 joints, 6 boards' status and heartbeats, ENC_FD (as FD)
+    assert main(["bus", "rta", str(dbc_path())]) == 1
+    assert "utilisation 1.8482" in capsys.readouterr().out
 
 
 def test_replay_onto_virtual(log_file, capsys):

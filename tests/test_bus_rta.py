@@ -7,7 +7,7 @@ import can
 import pytest
 
 from rtemu.bus import CanTiming, IdealTiming, Medium, RtaFrame, response_times, utilisation
-from rtemu.bus.layouts import chain_bounds, layout_frames
+from rtemu.bus.layouts import layout_frames
 from rtemu.bus.rta import analyse
 from rtemu.errors import InputError
 
@@ -124,8 +124,6 @@ def test_builtin_layouts():
     assert all(r.schedulable for r in response_times(three, T1M))
     six_results = response_times(six, T1M)
     assert any(r.unbounded for r in six_results)
-    assert all(c.met for c in chain_bounds(three, T1M, 200 * US))
-    assert not all(c.met for c in chain_bounds(six, T1M, 60 * US))
 
 
 @pytest.mark.parametrize(
@@ -136,7 +134,10 @@ def test_builtin_layouts():
         ([RtaFrame("x", 1, 8, 100, jitter_ns=-1)], T1M, "jitter_ns"),
         ([RtaFrame("x", 1, 8, 100, deadline_ns=0)], T1M, "deadline_ns"),
         ([RtaFrame("x", 1, 8, 100), RtaFrame("y", 1, 2, 100)], T1M, "share identifier"),
-        ([RtaFrame("x", 1, 8, 100)], IdealTiming(), "classic CAN"),
+        ([RtaFrame("x", 1, 8, 100)], IdealTiming(), "classic CAN or CAN FD"),
+        ([RtaFrame("x", 1, 12, 100)], T1M, "n_bytes"),
+        ([RtaFrame("x", 1, 13, 100, fd=True)], T1M, "CAN FD frame carries"),
+        ([RtaFrame("x", 1, 12, 100, fd=True)], T1M, "needs a CAN FD timing"),
         ([("x", 1, 8, 100)], T1M, "RtaFrame"),
     ],
 )

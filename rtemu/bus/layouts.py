@@ -1,13 +1,13 @@
 """Built-in frame sets of the emulated computer (3 joints, or 6 joints two per board) taken
-from the frame database, and the end-to-end bound of the encoder -> DSP -> voltage chain.
+from the frame database, and the frame database's conventions (which messages a run sends, how
+often). The end-to-end chain bounds are the offset-aware analysis' (rtemu.engine.analysis).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
-from rtemu.bus.rta import RtaFrame, RtaResult, response_times
+from rtemu.bus.rta import RtaFrame
 from rtemu.errors import InputError, ScenarioError
 
 #: Period (in cycles) of the board status frames and of the heartbeats.
@@ -57,10 +57,6 @@ def check_dbc(dbc: str | Path, joints: tuple[int, ...], n_boards: int, *, where:
 
 _HEARTBEATS = ["HB_HOST", "HB_PLANT", "HB_DSP1", "HB_DSP2", "HB_DSP3"]
 _STATUS = ["STATUS_DSP1", "STATUS_DSP2", "STATUS_DSP3"]
-#: Frames released at the start of each cycle (t_k); the voltage frames are queued after them.
-CYCLE_START = ("SYNC", "ENC_A", "ENC_B")
-
-
 def _joint_messages(n_joints: int) -> list[str]:
     enc = ["ENC_A"] if n_joints <= 3 else ["ENC_A", "ENC_B"]
     volt = [f"VOLT_J{j}" for j in range(1, n_joints + 1)]
@@ -87,68 +83,3 @@ def layout_frames(layout: str, dbc_path: str | Path | None = None) -> list[RtaFr
         frames.append(RtaFrame(name, msg.frame_id, msg.length, int(msg.cycle_time) * 1_000_000,
                                extended=msg.is_extended_frame))
     return frames
-
-
-@dataclass(frozen=True, slots=True)
-class ChainBound:
-    """End-to-end bound for one joint: encoder frame received, DSP work, voltage received.
-
-    Attributes
-    ----------
-    joint : int
-        Joint number (1..6).
-    encoder : str
-        Encoder frame carrying the joint.
-    encoder_ns : int or None
-        Worst response time of that frame (Davis analysis of the whole set).
-    compute_ns : int
-        DSP time before the joint's voltage is queued (jobs of a board run in joint order).
-    voltage_ns : int or None
-        Worst response of the voltage frame, analysed without the cycle-start frames: they were
-        sent before the voltage was queued and recur only at t_(k+1) (the next deadline), so
-        the bound is sound whenever the chain meets its deadline.
-    total_ns : int or None
-        Sum of the three; None if any part is unbounded.
-    deadline_ns : int
-        The cycle deadline.
-    """
-
-    joint: int
-    encoder: str
-    encoder_ns: int | None
-    compute_ns: int
-    voltage_ns: int | None
-    total_ns: int | None
-    deadline_ns: int
-
-    @property
-    def met(self) -> bool:
-        """True when the bound is within the deadline."""
-        return self.total_ns is not None and self.total_ns <= self.deadline_ns
-
-
-def chain_bounds(
-    frames: list[RtaFrame], timing: object, dsp_ns: int, *, n_boards: int = 3,
-    deadline_ns: int = 1_000_000,
-) -> list[ChainBound]:
-    """Bound the encoder -> DSP -> voltage chain of every joint whose VOLT_Jn is in ``frames``.
-
-    Joint j runs on board ((j - 1) % n_boards) + 1, after the board's lower-numbered joints.
-    """
-    if dsp_ns < 0:
-        raise InputError(f"dsp_ns: expected >= 0, found {dsp_ns}")
-    full = {r.frame.name: r for r in response_times(frames, timing)}
-    late = [f for f in frames if f.name not in CYCLE_START]
-    without: dict[str, RtaResult] = {r.frame.name: r for r in response_times(late, timing)}
-    out = []
-    for f in frames:
-        if not f.name.startswith("VOLT_J"):
-            continue
-        joint = int(f.name[6:])
-        enc = "ENC_A" if joint <= 3 else "ENC_B"
-        enc_r = full[enc].response_ns if enc in full else None
-        position = (joint - 1) // n_boards + 1
-        volt_r = without[f.name].response_ns
-        total = None if enc_r is None or volt_r is None else enc_r + position * dsp_ns + volt_r
-        out.append(ChainBound(joint, enc, enc_r, position * dsp_ns, volt_r, total, deadline_ns))
-    return out

@@ -1,5 +1,8 @@
-"""Worst-case response-time analysis of periodic frames on classic CAN (Davis, Burns, Bril,
-Lukkien 2007, revised analysis with the busy period; recurrences in reference/hardware.md 4.3).
+"""Worst-case response-time analysis of periodic frames on CAN and CAN FD (Davis, Burns, Bril,
+Lukkien 2007, revised analysis with the busy period; recurrences in reference/hardware.md 4.3):
+the per-frame view of ``rtemu bus rta``, every frame released at the same instant each period.
+The control chains of a scenario come from the offset-aware analysis
+(:mod:`rtemu.engine.analysis`), not from here.
 """
 
 from __future__ import annotations
@@ -10,7 +13,7 @@ from fractions import Fraction
 
 import can
 
-from rtemu.bus.frame import frame_phase_bits
+from rtemu.bus.frame import FD_LENGTHS, phase_bits
 from rtemu.errors import InputError
 
 _MAX_ITER = 100_000
@@ -27,7 +30,7 @@ class RtaFrame:
     arbitration_id : int
         Identifier (its priority: lower wins).
     n_bytes : int
-        Payload length, 0..8.
+        Payload length, 0..8 (a CAN FD length up to 64 with ``fd``).
     period_ns : int
         Minimum time between releases (> 0).
     jitter_ns : int
@@ -36,6 +39,8 @@ class RtaFrame:
         Deadline after the nominal release; the period when omitted.
     extended : bool
         29-bit identifier.
+    fd : bool
+        A CAN FD frame with bit-rate switching (data phase at the timing's data bit rate).
     """
 
     name: str
@@ -45,6 +50,7 @@ class RtaFrame:
     jitter_ns: int = 0
     deadline_ns: int | None = None
     extended: bool = False
+    fd: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,7 +104,10 @@ def _check(frames: Sequence[RtaFrame]) -> None:
     for f in frames:
         if not isinstance(f, RtaFrame):
             raise InputError(f"frames: expected RtaFrame items, found {f!r}")
-        if not 0 <= f.n_bytes <= 8:
+        if f.fd and f.n_bytes not in FD_LENGTHS:
+            raise InputError(f"frames[{f.name}].n_bytes: a CAN FD frame carries one of "
+                             f"{FD_LENGTHS} bytes, found {f.n_bytes}")
+        if not f.fd and not 0 <= f.n_bytes <= 8:
             raise InputError(f"frames[{f.name}].n_bytes: classic CAN carries 0..8 bytes, "
                              f"found {f.n_bytes}")
         if f.period_ns <= 0:
@@ -115,10 +124,21 @@ def _check(frames: Sequence[RtaFrame]) -> None:
 
 
 def worst_case_ns(frame: RtaFrame, timing: object) -> int:
-    """C_m of ``frame``: worst-case stuffing at the timing model's bit rate."""
+    """C_m of ``frame``: worst-case stuffing at the timing model's bit rates (an FD frame's
+    data phase at ``timing.data_bit_ns``)."""
     msg = can.Message(arbitration_id=frame.arbitration_id, is_extended_id=frame.extended,
-                      data=bytes(frame.n_bytes))
-    return timing.bits_ns(frame_phase_bits(msg, stuffing="worst").total)
+                      is_fd=frame.fd, bitrate_switch=frame.fd, data=bytes(frame.n_bytes))
+    arb, data = phase_bits(msg, "worst")
+    if data and not hasattr(timing, "data_bit_ns"):
+        raise InputError(f"frames[{frame.name}]: a CAN FD frame needs a CAN FD timing "
+                         f"(CanFdTiming), found {timing!r}")
+    return _ceil_ns(arb * timing.bit_ns + data * getattr(timing, "data_bit_ns", 0.0))
+
+
+def _ceil_ns(ns: float) -> int:
+    import math
+
+    return math.ceil(round(ns, 6))
 
 
 def utilisation(frames: Sequence[RtaFrame], timing: object) -> float:
@@ -128,23 +148,23 @@ def utilisation(frames: Sequence[RtaFrame], timing: object) -> float:
 
 
 def response_times(frames: Sequence[RtaFrame], timing: object) -> list[RtaResult]:
-    """Worst-case response time of every message of a periodic frame set on classic CAN.
+    """Worst-case response time of every message of a periodic frame set on CAN (FD).
 
     Parameters
     ----------
     frames : sequence of RtaFrame
         The frame set (unique identifiers).
-    timing : CanTiming
-        Gives the bit time; C_m always uses worst-case stuffing whatever ``timing.stuffing``.
+    timing : CanTiming or CanFdTiming
+        Gives the bit times; C_m always uses worst-case stuffing whatever ``timing.stuffing``.
 
     Returns
     -------
     list of RtaResult
         In priority order (highest first).
     """
-    if not hasattr(timing, "bits_ns"):
-        raise InputError(f"timing: response-time analysis needs classic CAN (CanTiming), "
-                         f"found {timing!r}")
+    if not hasattr(timing, "bit_ns"):
+        raise InputError(f"timing: response-time analysis needs classic CAN or CAN FD "
+                         f"(CanTiming, CanFdTiming), found {timing!r}")
     _check(frames)
     from rtemu.bus.medium import _arbitration_key
 
@@ -154,7 +174,7 @@ def response_times(frames: Sequence[RtaFrame], timing: object) -> list[RtaResult
 
     order = sorted(frames, key=key)
     cost = [worst_case_ns(f, timing) for f in order]
-    return analyse(order, cost, timing.bits_ns(1))
+    return analyse(order, cost, _ceil_ns(timing.bit_ns))
 
 
 def analyse(order: Sequence[RtaFrame], cost: Sequence[int], tau_ns: int) -> list[RtaResult]:

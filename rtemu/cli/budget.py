@@ -14,12 +14,19 @@ def add_subparser(subparsers) -> None:
             "Static check: per node and job the worst-case ops and their cost on the node's "
             "processor profile, the work per period against the period, the bus time per "
             "period with worst-case stuffing, the sampling-to-voltage chain of every joint and "
-            "the verdict. Never more optimistic than `rtemu run` observes."
+            "the verdict. The bounds come from an offset-aware analysis of every frame and job "
+            "over the run's cycles (docs/analysis.md); `rtemu bus rta` shows the same chain "
+            "bounds. Never more optimistic than `rtemu run` observes. Exit status 1 when a "
+            "chain misses its deadline."
         ),
     )
     parser.add_argument("scenario", nargs="?", default="paper-1ms",
                         help="shipped scenario name or .toml path (default paper-1ms)")
     parser.add_argument("--json", action="store_true", help="machine-readable output")
+    parser.add_argument("--explain", type=int, metavar="JOINT",
+                        help="print the critical chain of JOINT step by step: each frame and "
+                             "job, its release, start and finish bounds and the interference "
+                             "counted")
     parser.set_defaults(func=_do_budget, command="budget")
 
 
@@ -65,10 +72,19 @@ def budget_text(b) -> str:
 def _do_budget(args: argparse.Namespace) -> int:
     import json
 
+    from rtemu.engine.analysis import analyse
     from rtemu.engine.budget import static_budget
     from rtemu.scenario import load_scenario
 
-    b = static_budget(load_scenario(args.scenario))
+    scenario = load_scenario(args.scenario)
+    a = analyse(scenario)
+    if args.explain is not None:
+        from rtemu.engine.analysis.explain import explain_chain
+
+        print(explain_chain(a, args.explain))
+        chain = a.chains[args.explain]
+        return 0 if chain.bound_ns is not None and chain.bound_ns <= scenario.deadline_ns else 1
+    b = static_budget(scenario, a)
     if args.json:
         print(json.dumps(b.as_dict(), indent=2))
     else:

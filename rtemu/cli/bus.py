@@ -53,11 +53,14 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
 
     p = sub.add_parser("rta", help="worst-case response-time table of a frame set",
                        description="Worst-case response times (Davis et al. 2007) of a periodic "
-                                   "frame set on classic CAN: a built-in layout, every "
-                                   "message with a GenMsgCycleTime in a DBC file, or the "
-                                   "frame set, bitrate and DSP job cost of a scenario. Exit "
-                                   "status 1 when a message or a control chain misses its "
-                                   "deadline.")
+                                   "frame set on CAN or CAN FD: every message with a "
+                                   "GenMsgCycleTime in a DBC file, the frame set of a "
+                                   "scenario, or of a built-in layout (paper-1ms or "
+                                   "paper-6joint on classic CAN at --bitrate). For a scenario "
+                                   "or layout also the sampling-to-voltage chain of every "
+                                   "joint, from the offset-aware analysis of `rtemu budget` "
+                                   "(the same bound). Exit status 1 when a message or a "
+                                   "control chain misses its deadline.")
     p.add_argument("file", type=Path, nargs="?", metavar="FILE.dbc|SCENARIO",
                    help="DBC file, or a scenario name or .toml file, to analyse instead of a "
                         "built-in layout")
@@ -65,8 +68,12 @@ def add_subparser(subparsers: argparse._SubParsersAction) -> None:
                    help="built-in frame set (default: 3joint)")
     p.add_argument("--bitrate", type=positive_float, default=1_000_000.0,
                    help="bit/s (default: 1000000)")
+    p.add_argument("--data-bitrate", type=positive_float, default=None,
+                   help="CAN FD data-phase bit/s for a DBC with FD messages (default: "
+                        "--bitrate)")
     p.add_argument("--dsp-us", type=float, default=200.0,
-                   help="DSP time per joint for the chain bound, us (default: 200)")
+                   help="joint job time for the control chains of a built-in layout, us "
+                        "(default: 200)")
     p.set_defaults(func=_do_rta, command="bus rta")
 
     p = sub.add_parser("replay", help="replay a log onto a python-can bus (like canplayer)",
@@ -161,72 +168,128 @@ def _do_stats(args: argparse.Namespace) -> int:
 
 
 def _do_rta(args: argparse.Namespace) -> int:
-    from rtemu.bus.layouts import chain_bounds, layout_frames
-    from rtemu.bus.rta import RtaFrame, response_times, utilisation
-    from rtemu.bus.timing import CanTiming
+    from rtemu.errors import InputError
+    from rtemu.scenario import load_scenario
 
-    if args.file is not None and (args.file.suffix == ".toml" or not args.file.exists()):
-        _scenario_rta_args(args)
-    timing = CanTiming(args.bitrate, "worst")
-    if args.file is not None:
-        from rtemu.bus.codec import load_dbc
+    f = args.file
+    if f is None:
+        return _rta_scenario(args, _layout_scenario(args.layout, args.bitrate),
+                             source=f"layout {args.layout}",
+                             job_cost_ns=round(args.dsp_us * 1000))
+    if f.suffix.lower() == ".dbc" or (f.is_file() and f.suffix.lower() != ".toml"):
+        if not f.is_file():
+            raise InputError(f"{f}: no such frame database (expected an existing .dbc file)")
+        return _rta_dbc(args)
+    return _rta_scenario(args, load_scenario(str(f)), source=None, job_cost_ns=None)
 
-        frames = [RtaFrame(m.name, m.frame_id, m.length, int(m.cycle_time * 1_000_000),
-                           extended=m.is_extended_frame)
-                  for m in load_dbc(args.file).messages if m.cycle_time]
-        source = str(args.file)
-    else:
-        frames = layout_frames(args.layout)
-        source = f"layout {args.layout}"
+
+def _us(ns: int | None) -> str:
+    # exact: ns / 1000 has at most three decimals
+    if ns is None:
+        return "unbounded"
+    return f"{ns // 1000}" if ns % 1000 == 0 else f"{ns / 1000:.3f}".rstrip("0")
+
+
+def _frame_table(frames, timing, label: str) -> bool:
+    """Print the Davis et al. table of ``frames``; True when every frame meets its deadline."""
+    from rtemu.bus.rta import response_times, utilisation
+
     results = response_times(frames, timing)
-
-    def us(ns: int | None) -> int | float | str:
-        if ns is None:
-            return "unbounded"
-        return ns // 1000 if ns % 1000 == 0 else ns / 1000
-
     rows = [[r.frame.name, f"0x{r.frame.arbitration_id:03X}", r.frame.n_bytes,
-             us(r.frame.period_ns), us(r.c_ns), us(r.blocking_ns), us(r.queuing_ns),
-             us(r.response_ns), us(r.deadline_ns), "yes" if r.schedulable else "NO"]
-            for r in results]
-    print(f"{source}: classic CAN at {args.bitrate:g} bit/s, worst-case stuffing")
-    print(format_table(["message", "id", "bytes", "T_us", "C_us", "B_us", "w_us", "R_us",
-                        "D_us", "ok"], rows))
+             "FD" if r.frame.fd else "", _us(r.frame.period_ns), _us(r.c_ns),
+             _us(r.blocking_ns), _us(r.queuing_ns), _us(r.response_ns), _us(r.deadline_ns),
+             "yes" if r.schedulable else "NO"] for r in results]
+    print(f"{label}: per-frame response times (Davis et al. 2007, every frame released at "
+          "the same instant each period, deadline = period), worst-case stuffing")
+    print(format_table(["message", "id", "bytes", "fd", "T_us", "C_us", "B_us", "w_us",
+                        "R_us", "D_us", "ok"], rows))
     u = utilisation(frames, timing)
     ok = all(r.schedulable for r in results)
     print(f"utilisation {u:.4f}: {'all deadlines met' if ok else 'DOES NOT FIT'}"
           + (" (U >= 1: the lowest-priority frames are never guaranteed)" if u >= 1 else ""))
-    chains = chain_bounds(frames, timing, round(args.dsp_us * 1000))
-    if chains:
-        print(f"\ncontrol chain per joint: encoder frame + DSP ({args.dsp_us:g} us per joint, "
-              "in joint order on its board) + voltage frame, against the 1 ms cycle")
-        print(format_table(
-            ["joint", "encoder", "enc_R_us", "dsp_us", "volt_R_us", "total_us", "ok"],
-            [[c.joint, c.encoder, us(c.encoder_ns), us(c.compute_ns), us(c.voltage_ns),
-              us(c.total_ns), "yes" if c.met else "NO"] for c in chains]))
-        ok = ok and all(c.met for c in chains)
+    return ok
+
+
+def _rta_dbc(args: argparse.Namespace) -> int:
+    from rtemu.bus.codec import load_dbc
+    from rtemu.bus.rta import RtaFrame
+    from rtemu.bus.timing import CanTiming
+    from rtemu.errors import InputError
+
+    db = load_dbc(args.file)
+    frames = [RtaFrame(m.name, m.frame_id, m.length, int(m.cycle_time * 1_000_000),
+                       extended=m.is_extended_frame, fd=bool(m.is_fd))
+              for m in db.messages if m.cycle_time]
+    if not frames:
+        raise InputError(f"{args.file}: expected messages with a GenMsgCycleTime (their period) "
+                         f"to analyse, found none among its {len(db.messages)} messages")
+    if any(fr.fd for fr in frames):
+        from rtemu.bus.timing import CanFdTiming
+
+        timing = CanFdTiming(args.bitrate, args.data_bitrate or args.bitrate, "worst")
+    else:
+        timing = CanTiming(args.bitrate, "worst")
+    ok = _frame_table(frames, timing, f"{args.file} at {args.bitrate:g} bit/s")
     return 0 if ok else 1
 
 
-def _scenario_rta_args(args: argparse.Namespace) -> None:
-    """Turn ``rtemu bus rta SCENARIO`` into the layout, bitrate and DSP time it implies."""
-    from rtemu.engine.budget import static_budget
+def _layout_scenario(layout: str, bitrate: float):
+    """The shipped scenario behind a built-in layout, on classic CAN at ``bitrate``."""
+    import dataclasses
+
     from rtemu.scenario import load_scenario
 
-    scenario = load_scenario(str(args.file))
-    args.layout = "3joint" if len(scenario.plant.active_joints) <= 3 else "6joint"
-    if scenario.bus.timing == "can":
-        args.bitrate = float(scenario.bus.bitrate)
+    s = load_scenario("paper-1ms" if layout == "3joint" else "paper-6joint")
+    bus = dataclasses.replace(s.bus, timing="can", bitrate=int(bitrate), stuffing="worst")
+    return dataclasses.replace(s, name=f"layout {layout}", bus=bus)
+
+
+def _rta_scenario(args: argparse.Namespace, scenario, *, source: str | None,
+                  job_cost_ns: int | None) -> int:
+    """The frame table of a scenario's frame set and its control chains, the latter from the
+    analysis behind ``rtemu budget``."""
+    from rtemu.bus.rta import RtaFrame
+    from rtemu.bus.timing import CanFdTiming, CanTiming
+    from rtemu.engine.analysis import analyse
+    from rtemu.engine.budget import static_budget
+
+    a = analyse(scenario, job_cost_ns=job_cost_ns)
+    b = scenario.bus
+    if b.timing == "can":
+        timing, label = CanTiming(b.bitrate, "worst"), f"classic CAN at {b.bitrate:g} bit/s"
+    elif b.timing == "canfd":
+        timing = CanFdTiming(b.bitrate, b.data_bitrate, "worst")
+        label = f"CAN FD at {b.bitrate:g}/{b.data_bitrate:g} bit/s"
     else:
-        print(f"note: {scenario.name} runs on the {scenario.bus.timing} bus model; analysed as "
-              f"classic CAN at {args.bitrate:g} bit/s")
-    # The board's worst job cost per joint, frame handling included, as `rtemu budget` has it.
-    costs = [t.cost_ns for t in static_budget(scenario).tasks
-             if t.joint is not None and t.node != "host"]
-    if costs:
-        args.dsp_us = max(costs) / 1000
-    args.file = None
-    print(f"scenario {scenario.name}: layout {args.layout}, DSP job {args.dsp_us:g} us per joint")
+        timing, label = CanTiming(args.bitrate, "worst"), f"classic CAN at {args.bitrate:g} bit/s"
+        print(f"note: {scenario.name} runs on the {b.timing} bus model; its frame set is "
+              f"tabled as {label}, its control chains are its own")
+    print(f"{source or 'scenario ' + scenario.name}: {len(scenario.plant.active_joints)} "
+          f"joints on {len(scenario.boards)} boards"
+          + ("" if job_cost_ns is None else f", DSP job {job_cost_ns / 1000:g} us per joint"))
+    frames = []
+    for steps in (a.model.templates["F"],):
+        for st in steps:
+            if st.kind != "frame" or any(f.name == st.name for f in frames):
+                continue
+            msg = a.model.messages[st.name]
+            every = 100 if st.name.startswith("HB_") else 10 if st.name.startswith("STATUS") \
+                else 1
+            period = every * scenario.period_ns
+            frames.append(RtaFrame(st.name, msg.arbitration_id, len(msg.data), period,
+                                   extended=msg.is_extended_id, fd=bool(msg.is_fd)))
+    ok = _frame_table(frames, timing, label)
+    budget = static_budget(scenario, a)
+    print("\ncontrol chain per joint (sampling -> voltage received), offset-aware analysis "
+          "over the run's cycles, the same as `rtemu budget`")
+    print(format_table(
+        ["joint", "node", "release_us", "job_us", "chain_us", "deadline_us", "ok"],
+        [[c.joint, c.node, _us(c.release_ns), _us(c.job_ns), _us(c.chain_bound_ns),
+          _us(c.deadline_ns), "yes" if c.met else "NO"] for c in budget.chains]))
+    for reason in a.reasons:
+        print(f"  {reason}")
+    ok = ok and all(c.met for c in budget.chains)
+    return 0 if ok else 1
 
 
 def _do_replay(args: argparse.Namespace) -> int:

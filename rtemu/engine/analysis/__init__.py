@@ -20,14 +20,14 @@ from rtemu.engine.analysis.model import (
     build_model,
     cycle_type,
 )
-from rtemu.engine.analysis.solver import Span
+from rtemu.engine.analysis.solver import Diverges, Span
 from rtemu.engine.frames import HEARTBEAT_EVERY
 from rtemu.scenario import Scenario
 
 __all__ = ["Analysis", "ChainResult", "analyse", "build_model"]
 
 #: Longest run of cycles without an idle sampling instant that the analysis follows.
-MAX_SPAN = 3 * HEARTBEAT_EVERY
+MAX_SPAN = 40
 
 
 @dataclass(slots=True)
@@ -141,8 +141,13 @@ def analyse(s: Scenario, *, job_cost_ns: int | None = None,
         hit = memo.get(sig)
         if hit is None:
             span = span.copy() if span is not None else Span(model)
+            frontier = span.end_ns
             span.add_cycle(sig[-1])
-            span.solve()
+            try:
+                span.solve(frontier)
+            except Diverges as exc:
+                reasons.append(f"the backlog grows from cycle {k + 1 - len(sig)} on: {exc}")
+                return result
             memo[sig] = span
         else:
             span = hit
@@ -152,9 +157,9 @@ def analyse(s: Scenario, *, job_cost_ns: int | None = None,
                 result.spans.append((k + 1 - len(sig), span))
             sig, span = (), None
         elif len(sig) >= MAX_SPAN:
-            reasons.append(f"no sampling instant within {MAX_SPAN} cycles at which the bus and "
-                           f"every processor are surely idle: the backlog may grow without "
-                           f"bound")
+            reasons.append(f"no sampling instant within {MAX_SPAN} cycles from cycle "
+                           f"{k + 1 - len(sig)} at which the bus and every processor are surely "
+                           f"idle: the analysis does not follow a backlog that long")
             return result
     if span is not None and sig not in seen:
         result.spans.append((n - len(sig), span))

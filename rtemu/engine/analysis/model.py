@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 from firmware_model import OpCount
 from rtemu.engine import system
-from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY, Codec, encoder_message
+from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY, Codec
 from rtemu.scenario import Scenario
 
 #: Cycle types: the first cycle (setpoints of cycles 0 and 1, heartbeats, status), a heartbeat
@@ -199,7 +199,8 @@ def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
             model = models[spec.name] = system.processor_model(spec)
             fifo[spec.name] = True
             remote = tuple(j for j in joints if j not in spec.joints)
-            charge = system.frame_charges(model, size, spec.joints, remote)
+            charge = system.frame_charges(model, size, spec.joints, remote,
+                                            codec.encoder_message)
             if index == 0:
                 n_sets = 2 if typ == FIRST else 1
                 ops = HOST_OPS_PER_JOINT * (n_sets * len(joints))
@@ -219,9 +220,10 @@ def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
         for index, spec in enumerate(s.nodes):
             model = models[spec.name]
             remote = tuple(j for j in joints if j not in spec.joints)
-            charge = system.frame_charges(model, size, spec.joints, remote)
+            charge = system.frame_charges(model, size, spec.joints, remote,
+                                            codec.encoder_message)
             for pos, j in enumerate(spec.joints):
-                enc = encoder_message(j)
+                enc = codec.encoder_message(j)
                 if index == 0:  # the host's own joint: its setpoint is set by its host job
                     sp = (0, ("job", spec.name, "host")) if typ == FIRST else \
                         (-1, ("job", spec.name, "host"))

@@ -27,6 +27,12 @@ from rtemu.errors import RtemuError
 
 #: Sweeps of the fixed-point iteration over one span before giving up.
 MAX_SWEEPS = 10_000
+#: A bound that runs this many periods past the end of its span means the backlog grows.
+MAX_LATE = 20
+
+
+class Diverges(RtemuError):
+    """The bounds of a span grow without limit (a resource that never catches up)."""
 
 
 class Span:
@@ -45,6 +51,9 @@ class Span:
         self.fmax: list[int] = []
         self.start: list[int] = []
         self.wait: list[int] = []  # bound on start - release (first-come-first-served only)
+        # instances that surely start before this one is queued (a chain of releases with a
+        # step of positive best-case time): they never compete with it for a resource
+        self.anc: list[frozenset[int]] = []
         self.index: dict[tuple, int] = {}  # (cycle, label) -> instance
         self.members: dict[str, list[int]] = {}  # resource -> instances, sorted by a
         self.sweeps = 0
@@ -57,7 +66,8 @@ class Span:
         new.types = self.types
         new.sweeps = self.sweeps
         new.is_closed = self.is_closed
-        for name in ("steps", "cycle", "preds", "a", "A", "fmin", "fmax", "start", "wait"):
+        for name in ("steps", "cycle", "preds", "a", "A", "fmin", "fmax", "start", "wait",
+                     "anc"):
             setattr(new, name, list(getattr(self, name)))
         new.index = dict(self.index)
         new.members = {r: list(v) for r, v in self.members.items()}
@@ -87,6 +97,12 @@ class Span:
                 if not preds:
                     raise RtemuError(f"analysis: {st.label} of cycle {c} has no predecessor")
                 a = max(self.fmin[p] for p in preds)
+            anc: set[int] = set()
+            for p in preds:
+                anc |= self.anc[p]
+                if self.steps[p].c_min > 0:
+                    anc.add(p)
+            self.anc.append(frozenset(anc))
             self.steps.append(st)
             self.cycle.append(c)
             self.preds.append(tuple(preds))
@@ -110,14 +126,26 @@ class Span:
 
     # --- the fixed point ----------------------------------------------------------------
 
-    def solve(self) -> None:
-        """Iterate the bounds up to their least fixed point."""
-        n = len(self.steps)
+    def solve(self, frontier: int = 0) -> None:
+        """Iterate the bounds up to their least fixed point.
+
+        Instances that surely finish before ``frontier`` (the first instant of the cycles added
+        since the last solve) cannot be delayed by anything queued from then on and keep their
+        bounds.
+
+        Raises
+        ------
+        Diverges
+            When a bound runs past :data:`MAX_LATE` periods after the span's end.
+        """
         fifo = self.model.fifo
+        active = [i for i in range(len(self.steps)) if self.fmax[i] >= frontier]
+        limit = self.end_ns + MAX_LATE * self.model.period_ns
         for _ in range(MAX_SWEEPS):
             changed = False
             taus = {r: self._idle_before(m) for r, m in self.members.items()}
-            for i in range(n):
+            tops = {r: self._top_fmax(m) for r, m in self.members.items() if fifo[r]}
+            for i in active:
                 st = self.steps[i]
                 if st.offset is None:
                     big = max(self.fmax[p] for p in self.preds[i])
@@ -126,13 +154,16 @@ class Span:
                 r = st.resource
                 members, tau = self.members[r], taus[r][i]
                 if fifo[r]:
-                    s, wait = self._fifo_start(i, members, tau)
+                    s, wait = self._fifo_start(i, members, tau, tops[r])
                     if wait > self.wait[i]:
                         self.wait[i] = wait
                 else:
                     s = self._prio_start(i, members, tau)
                 f = s + st.c_max
                 if f > self.fmax[i]:
+                    if f > limit:
+                        raise Diverges(f"{st.label[1]} of cycle {self.cycle[i]} would finish "
+                                       f"more than {MAX_LATE} periods after its span")
                     self.fmax[i] = f
                     changed = True
                 self.start[i] = max(self.start[i], s)
@@ -140,7 +171,17 @@ class Span:
             if not changed:
                 self.is_closed = self.closed()
                 return
-        raise RtemuError(f"analysis: no fixed point after {MAX_SWEEPS} sweeps")
+        raise Diverges(f"no fixed point after {MAX_SWEEPS} sweeps")
+
+    def _top_fmax(self, members: list[int]) -> list[list[int]]:
+        """Per position in ``members`` (sorted by a) the three largest Fmax among the members
+        up to it, as instance indices (largest first)."""
+        out, top = [], []
+        fmax = self.fmax
+        for m in members:
+            top = sorted([*top, m], key=fmax.__getitem__, reverse=True)[:3]
+            out.append(top)
+        return out
 
     def _idle_before(self, members: list[int]) -> dict[int, int]:
         """Per instance the latest instant tau <= a_i at which the resource is surely idle:
@@ -171,18 +212,35 @@ class Span:
         return members[lo:]
 
     def _after(self, y: int, i: int) -> bool:
-        """True when y is surely queued after i (same message or task later, or a later send
-        of the same event)."""
+        """True when y is surely queued after i (released by i's completion, the same message or
+        task later, or a later send of the same event)."""
+        if i in self.anc[y]:
+            return True
         sy, si = self.steps[y], self.steps[i]
         if sy.name == si.name and sy.kind == si.kind:
             return y > i
         return (sy.event >= 0 and sy.event == si.event and self.cycle[y] == self.cycle[i]
                 and sy.rank > si.rank)
 
-    def _fifo_start(self, i: int, members: list[int], tau: int, detail: bool = False):
+    def _fifo_start(self, i: int, members: list[int], tau: int, tops=None,
+                    detail: bool = False):
         A_i = self.A[i]
         a, A = self.a, self.A
         hi = bisect_right(members, A_i, key=a.__getitem__)
+        # b1: i starts once released and once the job queued just before it has finished,
+        # which is one of those that may be queued before it
+        b1, pred = None, None
+        if tops is not None and hi:
+            for y in tops[hi - 1]:
+                if y != i and not self._after(y, i):
+                    b1, pred = max(A_i, self.fmax[y]), y
+                    break
+            else:
+                if len(tops[hi - 1]) < 3:
+                    b1 = A_i  # nothing else may come first
+        if b1 is not None and tau < A_i - 3 * self.model.period_ns:
+            # a long busy window: the sum bound below would count all of it
+            return (b1, None, pred, []) if detail else (b1, b1 - a[i])
         lo = bisect_left(members, tau, key=a.__getitem__)
         before = [y for y in members[lo:hi] if y != i and not self._after(y, i)]
         before.sort(key=A.__getitem__, reverse=True)
@@ -200,6 +258,10 @@ class Span:
                 w = t0 + cum - (t0 if t0 > a_i else a_i)
                 if w > wait:
                     wait = w
+        if b1 is not None and b1 < best:
+            if detail:
+                return b1, None, pred, []
+            best, wait = b1, min(wait, b1 - a_i)
         if not detail:
             return best, wait
         if best_t0 == A_i:
@@ -215,7 +277,7 @@ class Span:
         rel = self._relevant(members, tau)
         hep, lp = [], []
         for x in rel:
-            if x == i:
+            if x == i or i in self.anc[x]:  # x is queued only after i has started
                 continue
             kx = self.steps[x].key
             if kx < key or (kx == key and x < i):
@@ -252,10 +314,12 @@ class Span:
 
     def detail(self, i: int) -> tuple[int, int, int | None, list[int]]:
         """(start bound, busy-period start t0, blocking instance or None, instances counted)
-        of instance ``i`` at the fixed point."""
+        of instance ``i`` at the fixed point. On a first-come-first-served resource, t0 None
+        means the start is bounded by the finish of the instance in the third place (the one
+        that may be queued just before it)."""
         st = self.steps[i]
         members = self.members[st.resource]
         tau = self._idle_before(members)[i]
         if self.model.fifo[st.resource]:
-            return self._fifo_start(i, members, tau, detail=True)
+            return self._fifo_start(i, members, tau, self._top_fmax(members), detail=True)
         return self._prio_start(i, members, tau, detail=True)
