@@ -45,7 +45,7 @@ def test_fast_encode_matches_cantools(case):
 
 
 @settings(max_examples=400, deadline=None)
-@given(st.sampled_from(DB.messages), st.binary(min_size=8, max_size=8))
+@given(st.sampled_from(DB.messages), st.binary(min_size=16, max_size=16))  # ENC_FD: 16 bytes
 def test_fast_decode_matches_cantools(message, payload):
     data = payload[: message.length]
     msg = can.Message(arbitration_id=message.frame_id, is_extended_id=False, data=data)
@@ -109,7 +109,7 @@ def test_unrolled_encode_same_bytes_as_signal_table(case):
 
 
 @settings(max_examples=400, deadline=None)
-@given(st.sampled_from(DB.messages), st.binary(min_size=8, max_size=8))
+@given(st.sampled_from(DB.messages), st.binary(min_size=16, max_size=16))  # ENC_FD: 16 bytes
 def test_unrolled_decode_same_values_and_order_as_signal_table(message, payload):
     plan = CODEC._plan(message.name)
     got = plan.dec_fn(bytearray(payload))

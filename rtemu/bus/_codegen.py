@@ -31,7 +31,7 @@ class _Plan:
         self.ext = message.is_extended_frame
         self.fd = message.is_fd
         self.length = message.length
-        self.dlc = can.util.len2dlc(self.length) if self.fd else self.length
+        self.dlc = self.length  # python-can keeps the length in bytes in dlc, FD included
         self.enc_fn = self.dec_fn = None
         self.enc: tuple | None = None  # None: not supported here, cantools handles the message
         self.dec: tuple | None = None

@@ -23,8 +23,21 @@ from rtemu.bus.layouts import (  # the frame database's conventions, handed on h
 if TYPE_CHECKING:
     from rtemu.scenario import Scenario
 
-__all__ = ["HB_OPERATIONAL", "HEARTBEAT_EVERY", "STATUS_EVERY", "Codec", "encoder_message",
-           "frame_bytes_of", "nearest_cycle", "needed_messages"]
+__all__ = ["FD_ENCODER", "HB_OPERATIONAL", "HEARTBEAT_EVERY", "STATUS_EVERY", "Codec", "as_fd",
+           "encoder_message", "frame_bytes_of", "nearest_cycle", "needed_messages"]
+
+#: The CAN FD frame that carries all six encoders (scenarios/rtemu.dbc).
+FD_ENCODER = "ENC_FD"
+
+
+def as_fd(msg: can.Message) -> can.Message:
+    """``msg`` made a CAN FD frame with bit-rate switching, in place (its payload must be a CAN
+    FD length; the database's lengths are)."""
+    msg.is_fd = True
+    msg.bitrate_switch = True
+    msg.dlc = len(msg.data)
+    return msg
+
 
 def frame_bytes_of(codec: Codec, name: str) -> int:
     """Payload length in bytes of message ``name``."""
@@ -51,9 +64,13 @@ class Codec:
 
         self.fc = FrameCodec(scenario.bus.dbc)
         self.joints = scenario.plant.active_joints
+        #: CAN FD: every frame goes out as an FD frame with bit-rate switching, and the six
+        #: encoders travel in one frame (ENC_FD) when the database has it
+        self.fd = scenario.bus.timing == "canfd"
+        self.packed = self.fd and any(m.name == FD_ENCODER for m in self.fc.db.messages)
         groups: dict[str, list[int]] = {}
         for j in self.joints:
-            groups.setdefault(encoder_message(j), []).append(j)
+            groups.setdefault(self.encoder_message(j), []).append(j)
         self.modulus = {}
         self.names_by_id = {}
         for m in self.fc.db.messages:
@@ -71,7 +88,7 @@ class Codec:
             order = ["cycle", *[sig.name for sig in fc.message(name).signals
                                 if sig.name != "cycle"]]
             index = {f"enc_{j}": j - 1 for j in groups[name]}
-            self._enc_fns.append((fc.encoder(name, order), self.modulus[name],
+            self._enc_fns.append((self._fd_out(fc.encoder(name, order)), self.modulus[name],
                                   [index.get(n, -1) for n in order[1:]]))
         for j in self.joints:
             self.kind[f"SP_J{j}"] = "setpoint"
@@ -85,11 +102,27 @@ class Codec:
         self._dec = {m.frame_id: (m.name, self.kind.get(m.name), self.fc.fast_decoder(m.name))
                      for m in self.fc.db.messages if not m.is_extended_frame}
         # positional encoders of the other frames sent every cycle
-        self._sync = (fc.encoder("SYNC", ["cycle"]), self.modulus["SYNC"])
-        self._sp = {j: (fc.encoder(f"SP_J{j}", ["q_ref", "ff", "cycle"]),
+        out = self._fd_out
+        self._sync = (out(fc.encoder("SYNC", ["cycle"])), self.modulus["SYNC"])
+        self._sp = {j: (out(fc.encoder(f"SP_J{j}", ["q_ref", "ff", "cycle"])),
                         self.modulus[f"SP_J{j}"]) for j in self.joints}
-        self._volt = {j: (fc.encoder(f"VOLT_J{j}", ["dac", "cycle"]),
+        self._volt = {j: (out(fc.encoder(f"VOLT_J{j}", ["dac", "cycle"])),
                           self.modulus[f"VOLT_J{j}"]) for j in self.joints}
+
+    def encoder_message(self, joint: int) -> str:
+        """Name of the frame that carries the encoder of ``joint`` in this run."""
+        return FD_ENCODER if self.packed else encoder_message(joint)
+
+    def _fd_out(self, encode: Callable[..., can.Message]) -> Callable[..., can.Message]:
+        """``encode`` as is on classic buses; under CAN FD, its messages as FD frames with
+        bit-rate switching (the data phase at the data bit rate)."""
+        if not self.fd:
+            return encode
+
+        def fd(*args):
+            return as_fd(encode(*args))
+
+        return fd
 
     def frame_id(self, name: str) -> int:
         """Identifier of message ``name``."""
@@ -120,8 +153,8 @@ class Codec:
         entry = self._sp.get(joint)
         if entry is None:  # a joint this run does not have: the database still knows it
             name = f"SP_J{joint}"
-            return self.fc.encode(name, {"q_ref": q_ref, "ff": ff,
-                                         "cycle": cycle % self.modulus[name]})
+            return self._fd(self.fc.encode(name, {"q_ref": q_ref, "ff": ff,
+                                                  "cycle": cycle % self.modulus[name]}))
         enc, modulus = entry
         return enc(q_ref, ff, cycle % modulus)
 
@@ -141,7 +174,8 @@ class Codec:
         entry = self._volt.get(joint)
         if entry is None:
             name = f"VOLT_J{joint}"
-            return self.fc.encode(name, {"dac": volts, "cycle": cycle % self.modulus[name]})
+            return self._fd(self.fc.encode(name, {"dac": volts,
+                                                  "cycle": cycle % self.modulus[name]}))
         enc, modulus = entry
         return enc(volts, cycle % modulus)
 
@@ -149,16 +183,19 @@ class Codec:
                    misses: int = 0, loss=(0.0, 0.0)) -> can.Message:
         """Status of board ``board`` (1-based)."""
         name = f"STATUS_DSP{board}"
-        return self.fc.encode(name, {
+        return self._fd(self.fc.encode(name, {
             "cycle": cycle % 256, "overrun_a": int(overrun[0]), "overrun_b": int(overrun[1]),
             "guard_a": int(guard[0]), "guard_b": int(guard[1]), "misses": min(misses, 65535),
             "loss_a": min(max(loss[0], 0.0), 0.065535),
             "loss_b": min(max(loss[1], 0.0), 0.065535),
-        })
+        }))
 
     def heartbeat_msg(self, node: str) -> can.Message:
         """Heartbeat of ``node`` (``HOST``, ``PLANT``, ``DSP1``...)."""
-        return self.fc.encode(f"HB_{node}", {"state": HB_OPERATIONAL})
+        return self._fd(self.fc.encode(f"HB_{node}", {"state": HB_OPERATIONAL}))
+
+    def _fd(self, msg: can.Message) -> can.Message:
+        return as_fd(msg) if self.fd else msg
 
     def decode(self, msg: can.Message) -> tuple[str, str | None, dict]:
         """``(name, kind, signals)``; kind is encoder, setpoint, voltage, sync or None."""

@@ -21,7 +21,6 @@ from rtemu.engine.frames import (
     HEARTBEAT_EVERY,
     STATUS_EVERY,
     Codec,
-    encoder_message,
     nearest_cycle,
 )
 from rtemu.engine.job import Job
@@ -184,7 +183,7 @@ class ControllerNode:
         self._rx: dict[int, tuple] = {}
         groups: dict[str, list[int]] = {}
         for i, j in enumerate(joints):
-            groups.setdefault(encoder_message(j), []).append(i)
+            groups.setdefault(codec.encoder_message(j), []).append(i)
         for name, rows in groups.items():
             sigs = ["cycle", *[f"enc_{joints[i]}" for i in rows]]
             # rows as (row, index of its count in the decoded tuple)

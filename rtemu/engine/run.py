@@ -137,7 +137,8 @@ class Emulation:
                 for j, st in zip(spec.joints, structures, strict=True):
                     self.structures[j] = str(st)
             remote = tuple(j for j in s.plant.active_joints if j not in spec.joints)
-            charge = system.frame_charges(model, size, spec.joints, remote)
+            charge = system.frame_charges(model, size, spec.joints, remote,
+                                          codec.encoder_message)
             common = dict(joints=spec.joints, work=work, period_ns=self.period,
                           deadline_ns=self.deadline, policy=s.overrun, job_extra_ns=charge.job,
                           status_extra_ns=charge.status, monitor=self.monitor)

@@ -155,7 +155,7 @@ def filters(ids: list[int]) -> list[dict]:
 
 def receive_ids(codec: Codec, s: Scenario, joints: tuple[int, ...], *, host: bool) -> list[int]:
     """Identifiers a controller node listens to."""
-    ids = [codec.frame_id(encoder_message(j)) for j in joints]
+    ids = [codec.frame_id(codec.encoder_message(j)) for j in joints]
     if host:
         ids += [codec.frame_id(f"STATUS_DSP{i + 1}") for i in range(len(s.boards))]
     else:
@@ -175,11 +175,14 @@ class FrameCharges(NamedTuple):
 
 
 def frame_charges(model, size: Callable[[str], int], joints: tuple[int, ...],
-                  remote: tuple[int, ...]) -> FrameCharges:
+                  remote: tuple[int, ...],
+                  encoder: Callable[[int], str] = encoder_message) -> FrameCharges:
     """:class:`FrameCharges` of a node with ``joints`` on ``model``; ``size(name)`` is a
-    message's payload length and ``remote`` the joints whose setpoints the node sends."""
+    message's payload length, ``remote`` the joints whose setpoints the node sends and
+    ``encoder(joint)`` the name of the frame carrying a joint's encoder
+    (:meth:`Codec.encoder_message`)."""
     fr = model.frame_ns
-    enc = max((size(encoder_message(j)) for j in joints), default=0)  # 0: no joint jobs
+    enc = max((size(encoder(j)) for j in joints), default=0)  # 0: no joint jobs
     sp = fr(size("SP_J1"))
     return FrameCharges(fr(enc) + sp + fr(size("VOLT_J1")), fr(8), fr(size("SYNC")),
                         len(remote) * sp)
