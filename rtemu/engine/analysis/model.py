@@ -146,6 +146,18 @@ def sample_messages(s: Scenario, codec: Codec) -> dict:
     return out
 
 
+def joint_job_min_ops(s: Scenario, joint: int) -> OpCount:
+    """Ops every joint job does whatever its data: the RLS update without its safeguard (the
+    kernel runs it every job; the closed form equals the counted path) and the DAC glue; the
+    law counts nothing (its cheapest branch is not known in closed form)."""
+    from rtemu.engine.work import GLUE_OPS
+    from rtemu.ident import make_structure, ops_per_update
+
+    p = s.ident_for(joint)
+    st = make_structure(p.structure, na=p.na, nb=p.nb, nc=p.nc, nk=p.nk, m=p.m)
+    return ops_per_update(st, safeguard_active=False) + GLUE_OPS
+
+
 def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
     """The :class:`SystemModel` of scenario ``s``.
 
@@ -205,8 +217,8 @@ def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
                 n_sets = 2 if typ == FIRST else 1
                 ops = HOST_OPS_PER_JOINT * (n_sets * len(joints))
                 extra = charge.sync + n_sets * charge.setpoints
-                cost = int(model.cost_ns(ops)) + extra
-                low = int(model.cost_ns(OpCount())) + extra
+                # the setpoint kernel's count does not depend on the data: best = worst
+                cost = low = int(model.cost_ns(ops)) + extra
                 job_ops[(spec.name, "host")] = ops
                 steps.append(Step(("job", spec.name, "host"), "job", "host", spec.name, 0, cost,
                                   low, 0, ()))
@@ -240,7 +252,7 @@ def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
                     ops = joint_job_ops(s, j)
                     job_ops[(spec.name, f"j{j}")] = ops
                     cost = int(model.cost_ns(ops)) + extra
-                    low = int(model.cost_ns(OpCount())) + extra
+                    low = int(model.cost_ns(joint_job_min_ops(s, j))) + extra
                 # no order among the jobs of a node: a late setpoint releases its job on its
                 # own arrival, so even jobs of one encoder frame may come in any order
                 label = ("job", spec.name, f"j{j}")
