@@ -49,6 +49,7 @@ def test_scenarios_resolve_from_any_directory(tmp_path: Path) -> None:
     got = subprocess.run([sys.executable, "-m", "rtemu", "scenarios"], cwd=tmp_path,
                          capture_output=True, text=True, check=True)
     lines = got.stdout.splitlines()
-    assert [line.split()[0] for line in lines] == ["can-1mbit", "host-only", "ident-5ms",
-                                                   "paper-1ms", "paper-6joint", "paper-stpp"]
+    assert [line.split()[0] for line in lines] == ["can-1mbit", "canfd-6joint", "host-only",
+                                                   "ident-5ms", "paper-1ms", "paper-6joint",
+                                                   "paper-stpp"]
     assert "(default)" in next(line for line in lines if line.startswith("paper-1ms"))

@@ -10,7 +10,8 @@ import pytest
 from rtemu.errors import ScenarioError
 from rtemu.scenario import load_scenario, scenario_names, with_overrides
 
-SHIPPED = ["can-1mbit", "host-only", "ident-5ms", "paper-1ms", "paper-6joint", "paper-stpp"]
+SHIPPED = ["can-1mbit", "canfd-6joint", "host-only", "ident-5ms", "paper-1ms", "paper-6joint",
+           "paper-stpp"]
 
 BASE = """\
 name = "t"

@@ -76,7 +76,8 @@ def explain_chain(analysis: Analysis, joint: int) -> str:
                            + ", ".join(f"{name(y)} {span.steps[y].c_max / 1000:g}"
                                        for y in counted))
             else:
-                out.append("     nothing may be queued before it: starts when released")
+                out.append("     nothing that may be queued before it is still running: starts "
+                           "when released")
             continue
         parts = []
         if other is not None:
