@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from firmware_model import OpCount
 from rtemu.engine import system
 from rtemu.engine.frames import HEARTBEAT_EVERY, STATUS_EVERY, Codec
 from rtemu.scenario import Scenario
@@ -146,18 +145,6 @@ def sample_messages(s: Scenario, codec: Codec) -> dict:
     return out
 
 
-def joint_job_min_ops(s: Scenario, joint: int) -> OpCount:
-    """Ops every joint job does whatever its data: the RLS update without its safeguard (the
-    kernel runs it every job; the closed form equals the counted path) and the DAC glue; the
-    law counts nothing (its cheapest branch is not known in closed form)."""
-    from rtemu.engine.work import GLUE_OPS
-    from rtemu.ident import make_structure, ops_per_update
-
-    p = s.ident_for(joint)
-    st = make_structure(p.structure, na=p.na, nb=p.nb, nc=p.nc, nk=p.nk, m=p.m)
-    return ops_per_update(st, safeguard_active=False) + GLUE_OPS
-
-
 def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
     """The :class:`SystemModel` of scenario ``s``.
 
@@ -171,7 +158,7 @@ def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
     from functools import partial
 
     from rtemu.bus._medium_base import _arbitration_key
-    from rtemu.engine.budget import joint_job_ops
+    from rtemu.engine.analysis.ops import joint_job_min_ops, joint_job_ops
     from rtemu.engine.frames import frame_bytes_of
     from rtemu.engine.work import HOST_OPS_PER_JOINT
 
