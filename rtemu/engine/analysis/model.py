@@ -64,6 +64,10 @@ class Step:
         that event's sends.
     rank : int
     joint : int or None
+    ahead : int
+        Best-case time of the frames sent by the same event that surely go first (higher
+        priority, or sent earlier on a first-come-first-served bus): they are queued at the same
+        instant, so this frame starts no earlier than its release plus that.
     """
 
     label: tuple
@@ -78,6 +82,7 @@ class Step:
     event: int = -1
     rank: int = 0
     joint: int | None = None
+    ahead: int = 0
 
 
 @dataclass(slots=True)
@@ -142,6 +147,27 @@ def sample_messages(s: Scenario, codec: Codec) -> dict:
         out[f"HB_DSP{i}"] = codec.heartbeat_msg(f"DSP{i}")
     out["HB_HOST"] = codec.heartbeat_msg("HOST")
     out["HB_PLANT"] = codec.heartbeat_msg("PLANT")
+    return out
+
+
+def _ahead(steps: list[Step], fifo: bool) -> list[Step]:
+    """``steps`` with :attr:`Step.ahead` set."""
+    import dataclasses
+
+    out = []
+    for n, st in enumerate(steps):
+        if st.event < 0 or st.kind != "frame":
+            out.append(st)
+            continue
+        ahead = 0
+        for m, x in enumerate(steps):
+            if x.event != st.event or x.kind != "frame" or m == n:
+                continue
+            first = (x.rank < st.rank) if fifo else (x.key < st.key or (x.key == st.key
+                                                                        and m < n))
+            if first:
+                ahead += x.c_min
+        out.append(dataclasses.replace(st, ahead=ahead))
     return out
 
 
@@ -253,7 +279,7 @@ def build_model(s: Scenario, *, job_cost_ns: int | None = None) -> SystemModel:
                 for r, name in enumerate(sends):
                     steps.append(frame(name, None, [(0, label)], event, r, 0, j))
                 event += 1
-        templates[typ] = steps
+        templates[typ] = _ahead(steps, fifo[BUS])
     unbounded = []
     if s.bus.bit_error_rate > 0:
         unbounded.append(f"bus.bit_error_rate = {s.bus.bit_error_rate:g}: a frame can be hit "

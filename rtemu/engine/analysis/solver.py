@@ -108,9 +108,9 @@ class Span:
             self.preds.append(tuple(preds))
             self.a.append(a)
             self.A.append(a)
-            self.fmin.append(a + st.c_min)
-            self.fmax.append(a + st.c_min)
-            self.start.append(a)
+            self.fmin.append(a + st.ahead + st.c_min)
+            self.fmax.append(a + st.ahead + st.c_min)
+            self.start.append(a + st.ahead)
             self.wait.append(0)
             self.index[(c, st.label)] = i
             self.members.setdefault(st.resource, []).append(i)
