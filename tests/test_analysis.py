@@ -102,3 +102,29 @@ def test_bus_rta_refuses_a_dbc_without_cycle_times(tmp_path) -> None:
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert f"{dbc}: expected messages with a GenMsgCycleTime" in out.stderr
     assert "found none among its 1 messages" in out.stderr
+
+
+def test_busy_window_by_hand() -> None:
+    # A, B, L queued together at t_k (ids 1, 2, 3; 100, 100, 300 us), H (id 0, 50 us) by a job
+    # that ends 10 us after t_k: A goes first and blocks H until 100; H, then B, then L.
+    from rtemu.engine.analysis.model import Step, SystemModel, _ahead
+    from rtemu.engine.analysis.solver import Span
+
+    us = 1000
+    job = ("job", "n", "j")
+    steps = [Step(("frame", n, 0), "frame", n, "bus", key, c * us, c * us, 0, (), 0, r)
+             for r, (n, key, c) in enumerate((("A", 1, 100), ("B", 2, 100), ("L", 3, 300)))]
+    steps.append(Step(job, "job", "j", "n", 0, 10 * us, 10 * us, 0, ()))
+    steps.append(Step(("frame", "H", 0), "frame", "H", "bus", 0, 50 * us, 50 * us, None,
+                      ((0, job),), 1, 0))
+    model = SystemModel(1_000_000, 1_000_000, 1, {"bus": False, "n": True},
+                        {"N": _ahead(steps, fifo=False)}, (), {})
+    span = Span(model)
+    span.add_cycle("N")
+    span.solve()
+    got = {st.name: (span.fmin[i] // us, span.fmax[i] // us) for i, st in enumerate(span.steps)}
+    assert got == {"A": (100, 100), "B": (200, 250), "L": (500, 550), "j": (10, 10),
+                   "H": (60, 150)}
+    assert span.is_closed
+    start, t0, blocker, counted = span.detail(4)
+    assert (start, t0, span.steps[blocker].name, counted) == (100 * us, 10 * us, "A", [])

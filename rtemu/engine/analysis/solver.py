@@ -49,7 +49,8 @@ class Span:
         self.A: list[int] = []
         self.fmin: list[int] = []
         self.fmax: list[int] = []
-        self.start: list[int] = []
+        self.start: list[int] = []  # start bound (upper)
+        self.smin: list[int] = []  # earliest start
         self.wait: list[int] = []  # bound on start - release (first-come-first-served only)
         # instances that surely start before this one is queued (a chain of releases with a
         # step of positive best-case time): they never compete with it for a resource
@@ -66,8 +67,8 @@ class Span:
         new.types = self.types
         new.sweeps = self.sweeps
         new.is_closed = self.is_closed
-        for name in ("steps", "cycle", "preds", "a", "A", "fmin", "fmax", "start", "wait",
-                     "anc"):
+        for name in ("steps", "cycle", "preds", "a", "A", "fmin", "fmax", "start", "smin",
+                     "wait", "anc"):
             setattr(new, name, list(getattr(self, name)))
         new.index = dict(self.index)
         new.members = {r: list(v) for r, v in self.members.items()}
@@ -111,6 +112,7 @@ class Span:
             self.fmin.append(a + st.ahead + st.c_min)
             self.fmax.append(a + st.ahead + st.c_min)
             self.start.append(a + st.ahead)
+            self.smin.append(a + st.ahead)
             self.wait.append(0)
             self.index[(c, st.label)] = i
             self.members.setdefault(st.resource, []).append(i)
@@ -272,7 +274,7 @@ class Span:
 
     def _prio_start(self, i: int, members: list[int], tau: int, detail: bool = False):
         st = self.steps[i]
-        a, A, fmax = self.a, self.A, self.fmax
+        a, A, fmax, smin = self.a, self.A, self.fmax, self.smin
         A_i, key = A[i], st.key
         rel = self._relevant(members, tau)
         hep, lp = [], []
@@ -293,7 +295,7 @@ class Span:
         for t0 in sorted(cands):
             g, blocker = t0, None
             for x in lp:
-                if a[x] < t0 < fmax[x]:
+                if smin[x] < t0 < fmax[x]:  # may have started before t0, still on the bus
                     end = min(t0 + self.steps[x].c_max, fmax[x])
                     if end > g:
                         g, blocker = end, x
