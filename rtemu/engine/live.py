@@ -15,7 +15,7 @@ import numpy as np
 
 from rtemu.engine.bridge import Bridge, crossing_ids
 from rtemu.engine.core import PRIO_BUS
-from rtemu.engine.frames import encoder_message, nearest_cycle
+from rtemu.engine.frames import nearest_cycle
 from rtemu.engine.rt import Lateness
 from rtemu.errors import BusError
 
@@ -70,7 +70,7 @@ class LiveLink:
         self._enc: dict[int, tuple] = {}
         groups: dict[str, list[int]] = {}
         for j in joints:
-            groups.setdefault(encoder_message(j), []).append(j)
+            groups.setdefault(codec.encoder_message(j), []).append(j)
         for name, js in groups.items():
             self._enc[codec.frame_id(name)] = (
                 codec.decoder(name, ["cycle", *[f"enc_{j}" for j in js]]), codec.modulus[name],

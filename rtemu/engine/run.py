@@ -149,12 +149,10 @@ class Emulation:
         env, medium, place = self.env, self.medium, self.placement
         self.plant = None
         if place.hosts("plant"):
-            from rtemu.engine.frames import encoder_message
-
             ids = list(codec.volt_id.values())
             arm = "PLANT_ARM" in {m.name for m in codec.fc.db.messages}
             # controllers elsewhere see only the encoder frame's counter, and echo it
-            volt_mod = codec.modulus[encoder_message(s.plant.active_joints[0])] \
+            volt_mod = codec.modulus[codec.encoder_message(s.plant.active_joints[0])] \
                 if any(n.name in place.external for n in s.nodes) else None
             self.plant = PlantNode(
                 medium.bus("plant", can_filters=system.filters(
@@ -181,7 +179,8 @@ class Emulation:
                 for j, st in zip(spec.joints, structures, strict=True):
                     self.structures[j] = str(st)
             remote = tuple(j for j in s.plant.active_joints if j not in spec.joints)
-            charge = system.frame_charges(model, size, spec.joints, remote)
+            charge = system.frame_charges(model, size, spec.joints, remote,
+                                          codec.encoder_message)
             common = dict(joints=spec.joints, work=work, period_ns=self.period,
                           deadline_ns=self.deadline, policy=s.overrun, job_extra_ns=charge.job,
                           status_extra_ns=charge.status, monitor=self.monitor)
