@@ -379,3 +379,37 @@ def test_a_burst_waits_in_the_receiver_like_on_vcan(chan: str) -> None:
         assert a.tx_dropped == 0
         assert [b.recv(RECV).arbitration_id for _ in range(200)] == list(range(200))
         assert [a.recv(RECV).arbitration_id for _ in range(200)] == list(range(200))
+
+
+def test_members_joining_while_others_send_and_leave_never_fail(chan: str) -> None:
+    # A member that had bound its file but not yet listened looked stale to a sender (refused),
+    # which removed the file, and the joining member then failed with ENOENT. Members now bind
+    # under an ignored name, listen, then rename into place.
+    import threading
+
+    errors: list[BaseException] = []
+    stop = threading.Event()
+
+    def sender() -> None:
+        with UnixCanBus(chan) as bus:
+            while not stop.is_set():
+                bus.send(can.Message(arbitration_id=0x123, data=b"\x01"), timeout=0)
+                time.sleep(0.0002)
+
+    def churn() -> None:
+        try:
+            for _ in range(40):
+                UnixCanBus(chan).shutdown()
+        except BaseException as exc:
+            errors.append(exc)
+
+    threads = [threading.Thread(target=sender)] + [threading.Thread(target=churn)
+                                                   for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads[1:]:
+        t.join(timeout=60)
+    stop.set()
+    threads[0].join(timeout=10)
+    assert errors == []
+    assert not [n for n in os.listdir(chan) if not n.endswith(SUFFIX)]  # no pending names left

@@ -130,7 +130,11 @@ class UnixCanBus(can.BusABC):
         self._token = int.from_bytes(os.urandom(8), "little")
         self._name = f"{os.getpid()}-{self._token:016x}{SUFFIX}"
         self._path = os.path.join(self._dir, self._name)
-        size = len(os.fsencode(self._path))
+        # bound under a name the members ignore, listening, then renamed into place: a member
+        # that finds a file under SUFFIX can connect at once, and takes a refusal for a stale
+        # file it may remove (a bound but not yet listening socket would be taken for one)
+        pending = self._path + ".tmp"
+        size = len(os.fsencode(pending))
         if size > _SUN_PATH_MAX:
             raise BusError(
                 f"unixcan channel {path!r}: the directory path is too long for an AF_UNIX "
@@ -143,12 +147,18 @@ class UnixCanBus(can.BusABC):
             raise BusError(f"unixcan channel {path!r}: cannot create the directory: {exc}") from exc
         listener = _seqpacket()
         try:
-            listener.bind(self._path)
+            listener.bind(pending)
             listener.listen(128)
+            os.rename(pending, self._path)
             own = _seqpacket()
             own.connect(self._path)
         except OSError as exc:
             listener.close()
+            for name in (pending, self._path):
+                try:
+                    os.unlink(name)
+                except OSError:
+                    pass
             raise BusError(f"unixcan channel {path!r}: cannot listen there: {exc}") from exc
         self._listener, self._own = listener, own
         self._ep = select.epoll()
