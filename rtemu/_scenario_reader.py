@@ -13,6 +13,7 @@ from typing import Any
 from rtemu._scenario_types import (
     CONTROL_LAWS,
     JOINTS,
+    MAX_DURATION_S,
     OVERRUN_POLICIES,
     STUFFING,
     THETA0,
@@ -123,7 +124,8 @@ class _Reader:
         period_us = self.get(top, "period_us", "", "int", lo=1, hi=1_000_000)
         deadline_us = self.get(top, "deadline_us", "", "int", period_us, lo=1, hi=period_us)
         period_ns = period_us * 1000
-        duration_s = self.get(top, "duration_s", "", "number", lo=period_ns / 1e9, hi=3600)
+        duration_s = self.get(top, "duration_s", "", "number", lo=period_ns / 1e9,
+                              hi=MAX_DURATION_S)
         seed = self.get(top, "seed", "", "int", 0, lo=0)
         overrun = self.get(top, "overrun", "", "str", "hold", choices=OVERRUN_POLICIES)
         plant = self.plant(top.get("plant", {}))

@@ -21,6 +21,10 @@ TRAJECTORIES = ("slow", "fast", "file")
 CONTROL_LAWS = ("pd", "stpp")
 THETA0 = ("zero", "physical")
 JOINTS = (1, 2, 3, 4, 5, 6)
+#: Longest run a scenario file or ``--duration`` may ask for, emulated seconds (an hour: at
+#: 3-5x real time a few hours of wall time; memory stays flat, the outputs' size is checked
+#: against the free disk before a run starts).
+MAX_DURATION_S = 3600.0
 
 
 @dataclass(frozen=True, slots=True)

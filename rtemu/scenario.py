@@ -18,6 +18,7 @@ from rtemu._scenario_types import (
     CONTROL_LAWS,
     DEFAULT_SCENARIO,
     JOINTS,
+    MAX_DURATION_S,
     OVERRUN_POLICIES,
     STUFFING,
     THETA0,
@@ -35,10 +36,10 @@ from rtemu.errors import ScenarioError
 from rtemu.resources import scenario_dir
 
 __all__ = [
-    "CONTROL_LAWS", "DEFAULT_SCENARIO", "JOINTS", "OVERRUN_POLICIES", "STUFFING", "THETA0",
-    "TIMING_MODELS", "TRAJECTORIES", "BusSpec", "ControlSpec", "IdentSpec", "NodeSpec",
-    "PlantSpec", "Scenario", "load_model", "load_scenario", "resolve", "scenario_names",
-    "with_overrides",
+    "CONTROL_LAWS", "DEFAULT_SCENARIO", "JOINTS", "MAX_DURATION_S", "OVERRUN_POLICIES",
+    "STUFFING", "THETA0", "TIMING_MODELS", "TRAJECTORIES", "BusSpec", "ControlSpec",
+    "IdentSpec", "NodeSpec", "PlantSpec", "Scenario", "load_model", "load_scenario", "resolve",
+    "scenario_names", "with_overrides",
 ]
 
 
@@ -117,6 +118,11 @@ def with_overrides(
             raise ScenarioError(
                 f"{where} duration: expected at least one period "
                 f"({scenario.period_ns / 1e9:g} s), found {duration_s!r}"
+            )
+        if duration_s > MAX_DURATION_S:
+            raise ScenarioError(
+                f"{where} duration: expected at most {MAX_DURATION_S:g} s (the longest run "
+                f"a scenario may ask for), found {duration_s!r}"
             )
         changes["duration_s"] = float(duration_s)
     if seed is not None:

@@ -71,8 +71,10 @@ class Emulation:
 
         # --- plant --------------------------------------------------------------------
         robot = system.make_robot(s)
-        self.ref_q = system.reference(s)
-        q0 = self.ref_q[0].copy()
+        # streamed in chunks (memory flat in the run's length); one cursor per reader
+        self.reference = system.ReferenceStream(s)
+        self._ref_track = self.reference.cursor()
+        q0 = self.reference.rows(0, 1)[0].copy()
         self.sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns,
                             active_joints=s.plant.active_joints)
 
@@ -107,6 +109,7 @@ class Emulation:
         self.err_sq = np.zeros(6)
         self.err_max = np.zeros(6)
         self._track_error = _track_error
+        self._ref_at = self._ref_track.at
         self.worst_chain = dict.fromkeys(active)
         self.cycles_done = 0
         self.worst_lateness: int | None = None
@@ -143,11 +146,12 @@ class Emulation:
                           status_extra_ns=charge.status, monitor=self.monitor)
             if index == 0:
                 cols = np.array([j - 1 for j in s.plant.active_joints], dtype=np.int64)
-                ref = self.ref_q
+                at = self.reference.cursor().at
 
-                def host_job(k, ops, cols=cols, ref=ref):
+                def host_job(k, ops, cols=cols, at=at):
                     out = np.empty(len(cols))
-                    host_kernel(k, ref, cols, out, ops)
+                    chunk, i = at(k)
+                    host_kernel(i, chunk, cols, out, ops)
                     return out
 
                 bus = medium.bus(spec.name, can_filters=system.filters(
@@ -177,7 +181,8 @@ class Emulation:
         self.monitor.sweep(t, self._backlogged)
         self.monitor.expect_all(k, self._expects, t, t + self.deadline)
         self.plant.sample(k, t)
-        self._track_error(self.ref_q, k, self.sim.state().q, self.err_sq, self.err_max)
+        chunk, i = self._ref_at(k)
+        self._track_error(chunk, i, self.sim.state().q, self.err_sq, self.err_max)
         self.host.release(k, t)
         self.cycles_done = k + 1
         if k + 1 < self.n_cycles:

@@ -53,21 +53,115 @@ def make_robot(s: Scenario):
                             f"overrides, found {dict(s.plant.overrides)!r} ({exc})") from None
 
 
-def reference(s: Scenario) -> np.ndarray:
-    """Position reference per cycle, shape (n_cycles + 2, 6): row k is the setpoint of cycle k."""
-    from rtemu.plant.trajectory import trajectory, trajectory_from_csv
+def qd_max(s: Scenario) -> np.ndarray:
+    """The joint speed limits (rad/s) the trajectory's segment times derive from: the
+    parameter table's ``qd_max`` with the scenario's ``plant.overrides`` applied."""
+    from rtemu.plant.params import apply_overrides, default_table
 
-    n = s.n_cycles + 2
-    if s.plant.trajectory == "file":
-        traj = trajectory_from_csv(s.plant.trajectory_file)
-        t = np.arange(n, dtype=np.float64) * s.period_ns
-        q = np.empty((n, 6))
-        for j in range(6):
-            q[:, j] = np.interp(t, traj.t_ns.astype(np.float64), traj.q[:, j])
-        return q
-    traj = trajectory(s.plant.trajectory, joints=s.plant.active_joints,
-                      duration_s=(n - 1) * s.period_ns / 1e9, dt_ns=s.period_ns)
-    return np.ascontiguousarray(traj.q[:n])
+    try:
+        table = apply_overrides(default_table(), dict(s.plant.overrides))
+    except (ValueError, TypeError) as exc:
+        raise ScenarioError(f"{s.path}: plant.overrides: expected valid PUMA 560 parameter "
+                            f"overrides, found {dict(s.plant.overrides)!r} ({exc})") from None
+    return table["qd_max"].array()
+
+
+#: Reference rows a :class:`ReferenceStream` computes at a time (6 floats each).
+REFERENCE_CHUNK = 4096
+
+
+class ReferenceStream:
+    """The position reference of a run, row k the setpoint of cycle k (rows 0 .. n_cycles + 1;
+    later rows hold the last), computed in chunks of :data:`REFERENCE_CHUNK` rows as the run
+    asks for them: memory flat in the run's length, values bit for bit those of
+    :func:`reference` (each row is computed element-wise from its own instant).
+
+    Parameters
+    ----------
+    s : Scenario
+        The scenario (trajectory kind or file, active joints, period, overrides).
+    chunk : int
+        Rows per chunk.
+
+    Attributes
+    ----------
+    n : int
+        Rows of the whole reference (``n_cycles + 2``).
+    """
+
+    def __init__(self, s: Scenario, chunk: int = REFERENCE_CHUNK) -> None:
+        self.n = s.n_cycles + 2
+        self.chunk = max(1, int(chunk))
+        self._period = s.period_ns
+        self._kind = s.plant.trajectory
+        self._joints = s.plant.active_joints
+        self._file = None
+        self._qd_max = None
+        if self._kind == "file":
+            from rtemu.plant.trajectory import trajectory_from_csv
+
+            traj = trajectory_from_csv(s.plant.trajectory_file)
+            self._file = (traj.t_ns.astype(np.float64), traj.q)
+        else:
+            self._qd_max = qd_max(s)
+
+    def rows(self, start: int, stop: int) -> np.ndarray:
+        """Rows ``start .. stop-1`` (clipped to the reference's ``n`` rows), shape (m, 6)."""
+        stop = min(stop, self.n)
+        start = min(start, stop)
+        if self._file is not None:
+            t_file, q_file = self._file
+            t = np.arange(start, stop, dtype=np.float64) * self._period
+            q = np.empty((stop - start, 6))
+            for j in range(6):
+                q[:, j] = np.interp(t, t_file, q_file[:, j])
+            return q
+        from rtemu.plant.trajectory import trajectory_rows
+
+        return trajectory_rows(self._kind, start, stop, joints=self._joints,
+                               dt_ns=self._period, qd_max=self._qd_max)
+
+    def cursor(self) -> ReferenceCursor:
+        """A reader of this reference with its own chunk (several readers may be at different
+        cycles: the host's job may run behind the sampling instant)."""
+        return ReferenceCursor(self)
+
+
+class ReferenceCursor:
+    """One reader of a :class:`ReferenceStream`: :meth:`at` gives the chunk holding row k and
+    k's index in it, computing the chunk that starts at k when k is outside the one held."""
+
+    __slots__ = ("_last", "_stream", "base", "chunk", "stop")
+
+    def __init__(self, stream: ReferenceStream) -> None:
+        self._stream = stream
+        self._last = stream.n - 1
+        self.base = 0
+        self.stop = 0
+        self.chunk = np.empty((0, 6))
+
+    def at(self, k: int) -> tuple[np.ndarray, int]:
+        """``(chunk, i)`` with ``chunk[i]`` the reference row of cycle ``k`` (held at the end)."""
+        if k > self._last:
+            k = self._last
+        if not self.base <= k < self.stop:
+            self.chunk = self._stream.rows(k, k + self._stream.chunk)
+            self.base, self.stop = k, k + len(self.chunk)
+        return self.chunk, k - self.base
+
+
+def reference(s: Scenario) -> np.ndarray:
+    """Position reference per cycle, shape (n_cycles + 2, 6): row k is the setpoint of cycle k.
+
+    The whole table at once (for tests and tools); a run streams it (:class:`ReferenceStream`).
+    """
+    stream = ReferenceStream(s)
+    return np.ascontiguousarray(stream.rows(0, stream.n))
+
+
+def start_pose(s: Scenario) -> np.ndarray:
+    """The reference's first row: the pose the plant starts in."""
+    return ReferenceStream(s).rows(0, 1)[0].copy()
 
 
 def make_work(s: Scenario, joints: tuple[int, ...], robot, q0: np.ndarray):

@@ -225,8 +225,10 @@ def _pad(rows: list[np.ndarray]) -> np.ndarray:
 
 @njit
 def _host_setpoints(k, ref_q, cols, out_q, ops):
-    """The host's setpoints for cycle ``k``: the trajectory table's row k (held at its end)
-    for each joint column, scaled to the frame's fixed-point unit (1 multiply per joint)."""
+    """The host's setpoints from row ``k`` of ``ref_q`` (held at its end): the trajectory
+    table's row of the cycle (the engine passes the streamed chunk holding it and the row's
+    index in it) for each joint column, scaled to the frame's fixed-point unit (1 multiply
+    per joint)."""
     row = k if k < ref_q.shape[0] else ref_q.shape[0] - 1
     for i in range(cols.shape[0]):
         out_q[i] = ref_q[row, cols[i]]
@@ -235,9 +237,10 @@ def _host_setpoints(k, ref_q, cols, out_q, ops):
 
 @njit
 def _track_error(ref_q, k, q, err_sq, err_max):
-    """The engine's tracking-error instrumentation at sampling instant ``k``: per joint
-    ``|ref_q[k] - q|`` into the running sum of squares and the running maximum (numpy's
-    ``maximum``: a NaN sticks). One compiled call instead of five small numpy ones."""
+    """The engine's tracking-error instrumentation at a sampling instant whose reference is
+    row ``k`` of ``ref_q`` (a streamed chunk): per joint ``|ref_q[k] - q|`` into the running
+    sum of squares and the running maximum (numpy's ``maximum``: a NaN sticks). One compiled
+    call instead of five small numpy ones."""
     for i in range(q.shape[0]):
         e = abs(ref_q[k, i] - q[i])
         err_sq[i] += e * e

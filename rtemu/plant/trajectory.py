@@ -98,8 +98,7 @@ def trajectory(kind: str, *, joints=(1, 2, 3), duration_s: float | None = None,
         Maximum joint speeds, rad/s; default the parameter table's assumption.
     """
     T = segment_time(kind, joints, qd_max)
-    if isinstance(dt_ns, bool) or not isinstance(dt_ns, (int, np.integer)) or dt_ns <= 0:
-        raise InputError(f"dt_ns must be a positive integer (ns), got {dt_ns!r}")
+    _check_dt(dt_ns)
     period = 2.0 * (T + DWELL_S)
     if duration_s is None:
         duration_s = 2.0 * period
@@ -108,6 +107,34 @@ def trajectory(kind: str, *, joints=(1, 2, 3), duration_s: float | None = None,
         raise InputError(f"duration_s must be a positive number, got {duration_s!r}")
     n = round(duration_s * 1e9) // dt_ns + 1
     t_ns = np.arange(n, dtype=np.int64) * dt_ns
+    q, qd, qdd = _moves(t_ns, T, _joint_index(joints), derivatives=True)
+    return Trajectory(kind, t_ns, q, qd, qdd, tuple(int(j) + 1 for j in _joint_index(joints)))
+
+
+def trajectory_rows(kind: str, start: int, stop: int, *, joints=(1, 2, 3),
+                    dt_ns: int = 1_000_000, qd_max=None) -> np.ndarray:
+    """Positions of samples ``start .. stop-1`` of :func:`trajectory` (shape (stop - start, 6)),
+    without the rest: equal bit for bit to ``trajectory(...).q[start:stop]`` (every value is
+    computed element-wise from its own sample instant), so a run can stream its reference in
+    chunks, its memory flat in the run's length.
+    """
+    _check_dt(dt_ns)
+    if not (0 <= start <= stop):
+        raise InputError(f"rows: expected 0 <= start <= stop, got {start}, {stop}")
+    T = segment_time(kind, joints, qd_max)
+    t_ns = np.arange(start, stop, dtype=np.int64) * dt_ns
+    return _moves(t_ns, T, _joint_index(joints), derivatives=False)[0]
+
+
+def _check_dt(dt_ns) -> None:
+    if isinstance(dt_ns, bool) or not isinstance(dt_ns, (int, np.integer)) or dt_ns <= 0:
+        raise InputError(f"dt_ns must be a positive integer (ns), got {dt_ns!r}")
+
+
+def _moves(t_ns: np.ndarray, T: float, idx: np.ndarray, *, derivatives: bool):
+    # q (and qd, qdd) at the instants t_ns: element-wise, so any slice of the instants gives
+    # the same values as the whole
+    period = 2.0 * (T + DWELL_S)
     t = t_ns * 1e-9
     phase = np.mod(t, period)
     # within a period: dwell, out (HOME -> HOME + A), dwell, back
@@ -115,14 +142,13 @@ def trajectory(kind: str, *, joints=(1, 2, 3), duration_s: float | None = None,
     tau_back = np.clip((phase - 2.0 * DWELL_S - T) / T, 0.0, 1.0)
     s1, ds1, dds1 = _quintic(tau_out)
     s2, ds2, dds2 = _quintic(tau_back)
-    s, ds, dds = s1 - s2, (ds1 - ds2) / T, (dds1 - dds2) / T**2
-    idx = _joint_index(joints)
     amp = np.zeros(N_JOINTS)
     amp[idx] = AMPLITUDE[idx]
-    q = HOME + s[:, None] * amp
-    qd = ds[:, None] * amp
-    qdd = dds[:, None] * amp
-    return Trajectory(kind, t_ns, q, qd, qdd, tuple(int(j) + 1 for j in idx))
+    q = HOME + (s1 - s2)[:, None] * amp
+    if not derivatives:
+        return q, None, None
+    ds, dds = (ds1 - ds2) / T, (dds1 - dds2) / T**2
+    return q, ds[:, None] * amp, dds[:, None] * amp
 
 
 def trajectory_from_csv(path) -> Trajectory:
