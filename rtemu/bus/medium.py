@@ -434,7 +434,9 @@ class Medium:
         stats = self._stats_pending
         stats.append((msg.arbitration_id, queued, start, end, dropped))
         if len(stats) >= FOLD_EVERY:
-            self._stats.fold()
+            # one frame at a time on the medium: nothing reported later starts before this
+            # frame did, so the load windows before it are final (bounded history)
+            self._stats.settle(start)
         if self._readers:
             journal = self._journal
             journal.append((_journal_fields(msg), bytes(msg.data), sender.node_name, queued,

@@ -50,11 +50,18 @@ class BusStats:
     window_ns : int
         Width of the load windows.
     window_load : list of float
-        Load of each window from time 0 up to the last busy window.
+        Load of each window from window :attr:`window_first` up to the last busy window (the
+        windows before it are settled: folded into :attr:`settled_load_sum` and
+        :attr:`settled_load_max`, so the history stays bounded in a long run).
     worst_queuing_ns : int
         Largest queuing delay of any frame.
     per_id : dict of int to IdStats
         Figures per arbitration identifier.
+    window_first : int
+        The window ``window_load[0]`` is (0 unless windows were settled).
+    settled_load_sum, settled_load_max : float
+        Sum (in window order, float additions one by one) and maximum of the loads of the
+        windows before :attr:`window_first`.
     """
 
     elapsed_ns: int
@@ -67,11 +74,33 @@ class BusStats:
     window_load: list[float] = field(repr=False)
     worst_queuing_ns: int
     per_id: dict[int, IdStats] = field(repr=False)
+    window_first: int = 0
+    settled_load_sum: float = 0.0
+    settled_load_max: float = 0.0
 
     @property
     def peak_window_load(self) -> float:
         """The highest load of any window (0 when none)."""
-        return max(self.window_load, default=0.0)
+        return max(self.settled_load_max, max(self.window_load, default=0.0))
+
+    def load_over(self, n_windows: int) -> tuple[float, float]:
+        """Sum and maximum of the loads of windows ``0 .. n_windows-1`` (a window without
+        frames counts 0): what ``sum`` and ``max`` of the whole per-window list would give.
+
+        Raises
+        ------
+        ValueError
+            When ``n_windows`` ends before the settled windows.
+        """
+        if n_windows < self.window_first:
+            raise ValueError(f"bus load over {n_windows} windows: {self.window_first} are "
+                             "already settled")
+        total, peak = self.settled_load_sum, self.settled_load_max
+        for x in self.window_load[: n_windows - self.window_first]:
+            total += x
+            if x > peak:
+                peak = x
+        return total, peak
 
 
 class StatsCollector:
@@ -94,6 +123,30 @@ class StatsCollector:
         #: Finished frames not yet folded in: (ident, queued, start, end, dropped); one list
         #: for the collector's life (:meth:`fold` empties it in place).
         self.pending: list[tuple[int, int, int, int, bool]] = []
+        # windows before _first are settled: their loads summed in order, and their maximum
+        self._first = 0
+        self._load_sum = 0.0
+        self._load_max = 0.0
+
+    def settle(self, before_ns: int) -> None:
+        """Fold and settle the windows that end by ``before_ns``: the caller promises that no
+        frame or error it reports later starts before ``before_ns`` (a medium carries one
+        frame at a time: the start of the frame on the wire, or now when idle). Their loads
+        go into a running sum and maximum, and the per-window history stays bounded."""
+        self.fold()
+        last = before_ns // self.window_ns  # windows < last end by before_ns
+        busy = self.busy
+        w = self.window_ns
+        total, peak = self._load_sum, self._load_max
+        # in window order; windows without frames add 0.0, which changes neither figure
+        for i in sorted(i for i in busy if i < last):
+            x = busy.pop(i) / w
+            total += x
+            if x > peak:
+                peak = x
+        self._load_sum, self._load_max = total, peak
+        if last > self._first:
+            self._first = last
 
     def fold(self) -> None:
         """Fold :attr:`pending` into the figures (numpy over the batch; frames that cross a
@@ -107,6 +160,9 @@ class StatsCollector:
         recs.clear()  # in place: the medium keeps appending to this very list
         ident, queued, start, end, dropped = a.T
         w = self.window_ns
+        if self._first and int(start.min()) // w < self._first:
+            raise RuntimeError(f"bus statistics: a frame starting at {int(start.min())} ns "
+                               f"reported after window {self._first} was settled")
         win = start // w
         inside = end <= (win + 1) * w
         busy = self.busy
@@ -159,13 +215,16 @@ class StatsCollector:
             i += 1
 
     def error(self, start: int, end: int) -> None:
+        if start // self.window_ns < self._first:
+            raise RuntimeError(f"bus statistics: an error frame at {start} ns reported "
+                               f"after window {self._first} was settled")
         self.errors += 1
         self._busy(start, end)
 
     def snapshot(self, now_ns: int) -> BusStats:
         self.fold()
-        n_windows = max(self.busy, default=-1) + 1
-        windows = [self.busy.get(i, 0) / self.window_ns for i in range(n_windows)]
+        n_windows = max(self.busy, default=self._first - 1) + 1
+        windows = [self.busy.get(i, 0) / self.window_ns for i in range(self._first, n_windows)]
         return BusStats(
             elapsed_ns=now_ns,
             frames=self.frames,
@@ -177,4 +236,7 @@ class StatsCollector:
             window_load=windows,
             worst_queuing_ns=self.worst_q,
             per_id={k: IdStats(*v) for k, v in sorted(self.per_id.items())},
+            window_first=self._first,
+            settled_load_sum=self._load_sum,
+            settled_load_max=self._load_max,
         )

@@ -80,9 +80,15 @@ class Processor:
         self.busy = False
         # a task's entry appears with its first finished job (no test for it per job)
         self.stats: dict[str, TaskStats] = defaultdict(TaskStats)
-        # busy ns per sampling window, as a list: a numpy scalar += costs ~5x a list's
-        self._busy = [0] * (max(int(n_cycles), 1) + 1)
-        self._windows = len(self._busy)
+        # busy ns per sampling window, bounded: the open window ``_k`` (where the last job
+        # started) in ``_kb``, later windows a job already reached in ``_ahead``; windows
+        # before ``_k`` are final (jobs run one at a time, in order) and folded into the
+        # totals: their busy sum and maximum
+        self._k = 0
+        self._kb = 0
+        self._ahead: dict[int, int] = {}
+        self._settled_sum = 0
+        self._settled_max = 0
         self._on_job = on_job if on_job is not None else _no_hook  # no test per job
         # Costs depend only on the op counts, which repeat cycle after cycle: cache them so
         # the cost model runs once per distinct count, not once per job.
@@ -136,8 +142,8 @@ class Processor:
         if cost > stats.worst_cost_ns:
             stats.worst_cost_ns = cost
         k = start // self.period_ns
-        if finish // self.period_ns == k and k < self._windows:
-            self._busy[k] += cost  # _account_busy's usual case: within one window
+        if k == self._k and finish // self.period_ns == k:
+            self._kb += cost  # _account_busy's usual case: within the open window
         else:
             self._account_busy(start, finish)
         job.missed = missed = self.monitor.check_job(self.node, job)
@@ -152,24 +158,74 @@ class Processor:
 
     @property
     def busy_ns(self) -> np.ndarray:
-        """Busy nanoseconds per sampling window [k T, (k + 1) T) (int64, a copy)."""
-        return np.array(self._busy, dtype=np.int64)
+        """Busy nanoseconds of the sampling windows not yet folded into the totals, from
+        window :attr:`busy_first` on (int64, a copy): the open window and any later one a
+        job reached."""
+        last = max(self._ahead, default=self._k)
+        out = np.zeros(last - self._k + 1, dtype=np.int64)
+        out[0] = self._kb
+        for i, b in self._ahead.items():
+            out[i - self._k] = b
+        return out
+
+    @property
+    def busy_first(self) -> int:
+        """The window :attr:`busy_ns` starts at (the windows before it are in the totals)."""
+        return self._k
+
+    def _settle(self, k: int) -> None:
+        # fold the windows before k into the totals (the open one, then those jobs reached;
+        # idle windows in between are zeros and skipped)
+        ahead = self._ahead
+        while self._k < k:
+            b = self._kb
+            self._settled_sum += b
+            if b > self._settled_max:
+                self._settled_max = b
+            if ahead:
+                self._k += 1
+                self._kb = ahead.pop(self._k, 0)
+            else:
+                self._k, self._kb = k, 0
 
     def _account_busy(self, start: int, finish: int) -> None:
         period = self.period_ns
-        busy = self._busy
-        last = len(busy) - 1
         k = start // period
-        while start < finish and k <= last:
+        if k > self._k:
+            self._settle(k)
+        ahead = self._ahead
+        while start < finish:
             edge = (k + 1) * period
             end = finish if finish < edge else edge
-            busy[k] += end - start
+            if k == self._k:
+                self._kb += end - start
+            else:
+                ahead[k] = ahead.get(k, 0) + end - start
             start = end
             k += 1
 
     def utilization(self, n_cycles: int) -> tuple[float, float]:
-        """Mean and maximum busy share of the sampling windows of the first ``n_cycles``."""
+        """Mean and maximum busy share of the sampling windows of the first ``n_cycles``.
+
+        The mean is the exact busy total over ``n_cycles`` windows, divided once.
+
+        Raises
+        ------
+        ValueError
+            When ``n_cycles`` ends before the windows already folded into the totals (the
+            run's own cycle count never does).
+        """
         if n_cycles <= 0:
             return 0.0, 0.0
-        share = self.busy_ns[:n_cycles] / self.period_ns
-        return float(share.mean()), float(share.max())
+        if n_cycles < self._k:
+            raise ValueError(f"utilization over {n_cycles} windows: {self._k} are "
+                             "already folded into the totals")
+        total, peak = self._settled_sum, self._settled_max
+        if n_cycles > self._k:
+            total += self._kb
+            peak = max(peak, self._kb)
+            for i, b in self._ahead.items():
+                if i < n_cycles:
+                    total += b
+                    peak = max(peak, b)
+        return total / (n_cycles * self.period_ns), peak / self.period_ns

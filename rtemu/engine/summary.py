@@ -56,10 +56,10 @@ def build_summary(emu: RunState) -> dict[str, Any]:
            "error_frames": 0}
     st = emu.bus_stats
     if st is not None:  # the medium's statistics, taken when the run ended
-        loads = st.window_load[:n]
+        load_sum, load_peak = st.load_over(n)
         bus.update(
-            load_mean=(sum(loads) / n) if n else 0.0,
-            load_max=max(loads, default=0.0),
+            load_mean=(load_sum / n) if n else 0.0,
+            load_max=load_peak,
             worst_frame_latency_ns=max((i.worst_response_ns for i in st.per_id.values()),
                                        default=0),
             worst_queuing_ns=st.worst_queuing_ns, frames=st.frames, dropped=st.dropped,
