@@ -32,6 +32,13 @@ def add_subparser(subparsers) -> None:
                         help="run directory (default runs/<scenario>-<seed>)")
     parser.add_argument("--live", type=positive_float, metavar="FACTOR", default=None,
                         help="pace against the wall clock (1 = real time, 2 = half speed)")
+    for name, what in (("trace", "trace.json (Perfetto)"), ("frames", "the frame log"),
+                       ("jobs", "jobs.csv")):
+        parser.add_argument(
+            f"--{name}", choices=("all", "misses", "none"), default="all",
+            help=f"what {what} keeps: every record (all, the default), the cycles around "
+                 "each deadline miss (misses: 10 on each side), or nothing (none: not "
+                 "written); the run checks first that the outputs fit the free disk")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument("--json", action="store_true", help="print summary.json instead of tables")
     parser.set_defaults(func=_do_run, command="run")
@@ -108,10 +115,16 @@ def _do_run(args: argparse.Namespace) -> int:
         from rtemu.engine.rt import RealtimeEnvironment
 
         env = RealtimeEnvironment(factor=args.live)
+    from rtemu.report.outputs import Outputs, check_disk
+
+    outputs = Outputs(trace=args.trace, frames=args.frames, jobs=args.jobs)
+    check_disk(out, outputs, scenario.n_cycles, len(scenario.plant.active_joints),
+               scenario.duration_s)
     progress = _Progress(not args.quiet)
     _stop_cleanly_on_signals()
     emu = Emulation(scenario, out=out, progress=progress,
-                    progress_every=max(1, 100_000_000 // scenario.period_ns), env=env)
+                    progress_every=max(1, 100_000_000 // scenario.period_ns), env=env,
+                    outputs=outputs)
     try:
         summary = emu.run()
     except RunInterrupted as exc:

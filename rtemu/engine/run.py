@@ -46,11 +46,13 @@ class Emulation:
         Cycles between progress calls.
     env : Environment, optional
         The event queue; pass a :class:`~rtemu.engine.rt.RealtimeEnvironment` for live pacing.
+    outputs : rtemu.report.outputs.Outputs, optional
+        Which of trace.json, frames.log and jobs.csv to write (default all).
     """
 
     def __init__(self, scenario: Scenario, *, out: Path | None = None,
                  progress: Callable[[int, int], None] | None = None, progress_every: int = 100,
-                 env: Environment | None = None) -> None:
+                 env: Environment | None = None, outputs=None) -> None:
         from rtemu.bus.medium import Medium, open_media
         from rtemu.engine.work import _host_setpoints, _track_error
         from rtemu.plant import PlantSim
@@ -66,7 +68,11 @@ class Emulation:
         self.codec = codec = Codec(s)
         self.out = Path(out) if out is not None else None
         names = [n.name for n in s.nodes]
-        self.rundir = RunDirectory(self.out, tracks=[*names, "bus"]) if self.out else None
+        from rtemu.report.outputs import Outputs
+
+        self.outputs = outputs if outputs is not None else Outputs()
+        self.rundir = RunDirectory(self.out, tracks=[*names, "bus"],
+                                   outputs=self.outputs) if self.out else None
         self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period)
 
         # --- plant --------------------------------------------------------------------
@@ -92,13 +98,13 @@ class Emulation:
         except BaseException:
             self.medium.close()
             raise
-        if self.out is not None:
+        if self.out is not None and self.outputs.frames != "none":
             self.medium.log_to(str(self.out / s.bus.log))
         if s.bus.mirror_interface is not None:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
         self._ready = self.medium.watch_ready()
         self._advance = self.medium.advance  # bound once: _advance_bus runs for every frame
-        if self.rundir is not None:
+        if self.rundir is not None and self.outputs.trace != "none":
             # every frame on the trace's bus track, straight from the medium
             self.rundir.trace.bus_names = dict(codec.names_by_id)
             self.medium.add_tap(self.rundir.trace.frame_tap)

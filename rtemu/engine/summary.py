@@ -109,6 +109,7 @@ def build_summary(emu: RunState) -> dict[str, Any]:
         "bus": bus,
         "joints": joints,
         "plant_limit_events": len(emu.sim.events),
+        **({"outputs": emu.outputs.as_dict()} if getattr(emu, "outputs", None) else {}),
     }
 
 

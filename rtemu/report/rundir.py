@@ -253,6 +253,25 @@ class TraceWriter:
                 self._f.close()
 
 
+def _ignore(*args: object) -> None:
+    """A writer's call when its output is off."""
+
+
+class NullTrace:
+    """The trace writer of a run with ``--trace none``: takes every event, writes nothing."""
+
+    def __init__(self) -> None:
+        self.bus_names: dict[int, str] = {}
+
+    span = frame_span = frame_tap = job_span = instant = staticmethod(_ignore)
+
+    def flush(self) -> None:
+        """Nothing to write."""
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
 class RunDirectory:
     """Writers of one run directory.
 
@@ -262,20 +281,38 @@ class RunDirectory:
         The directory (created if missing; existing run files in it are replaced).
     tracks : list of str
         Trace tracks, one per processor, then the bus.
+    outputs : rtemu.report.outputs.Outputs, optional
+        Which of trace.json and jobs.csv to write (``none``: the file is not written; the
+        engine leaves frames.log out itself). Default: all of them.
     """
 
-    def __init__(self, out: Path, *, tracks: list[str]) -> None:
+    def __init__(self, out: Path, *, tracks: list[str], outputs=None) -> None:
+        from rtemu.report.outputs import Outputs
+
+        self.outputs = outputs = outputs if outputs is not None else Outputs()
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self._misses = open(self.out / MISSES, "w", encoding="utf-8")
-        self._jobs = open(self.out / JOBS, "wb")
-        self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
-        self._job_records = _Records(self._jobs)
+        self._jobs = self._job_records = None
+        if outputs.jobs != "none":
+            self._jobs = open(self.out / JOBS, "wb")
+            self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
+            self._job_records = _Records(self._jobs)
         # job sinks by node, task and joint: jobs.csv's alone (job), with the trace's (job_done)
         self._job_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
         self._done_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
-        self.trace = TraceWriter(self.out / TRACE, tracks)
+        self.trace = (TraceWriter(self.out / TRACE, tracks) if outputs.trace != "none"
+                      else NullTrace())
+        if outputs.trace == "none":  # job_done writes what is on, captured once
+            self.job_done = self.job if self._jobs is not None else _ignore  # type: ignore
+        elif self._jobs is None:
+            self.job_done = self._span_only  # type: ignore[method-assign]
         self._closed = False
+
+    def _span_only(self, node: str, task: str, cycle: int, joint: int | None,
+                   release_ns: int, start_ns: int, finish_ns: int, ops: tuple[int, ...],
+                   cost_ns: int) -> None:
+        self.trace.job_span(node, task, start_ns, finish_ns, cycle, release_ns, ops)
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         """(Re)write summary.json atomically."""
@@ -352,8 +389,9 @@ class RunDirectory:
         if self._closed:
             return
         self._misses.flush()
-        self._job_records.drain()
-        self._jobs.flush()
+        if self._jobs is not None:
+            self._job_records.drain()
+            self._jobs.flush()
         self.trace.flush()
 
     def close(self) -> None:
@@ -364,10 +402,11 @@ class RunDirectory:
         self._closed = True
         try:
             self._misses.close()
-            try:
-                self._job_records.drain()
-            finally:
-                self._jobs.close()
+            if self._jobs is not None:
+                try:
+                    self._job_records.drain()
+                finally:
+                    self._jobs.close()
         finally:
             self.trace.close()
 
