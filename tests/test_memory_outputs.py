@@ -85,3 +85,66 @@ def test_estimate_is_at_least_what_a_run_writes(tmp_path) -> None:
 def test_choices_are_checked() -> None:
     with pytest.raises(ValueError, match="--frames: expected one of all, misses, none"):
         Outputs(frames="some")
+
+
+def _sparse_misses(tmp_path):
+    # CAN with lost frames now and then: a miss every few dozen cycles
+    from rtemu.resources import scenario_dir
+
+    text = (scenario_dir() / "can-1mbit.toml").read_text()
+    text = text.replace("[bus]", "[bus]\ndrop_rate = 0.004", 1)
+    text = text.replace('dbc = "', 'dbc = "' + str(scenario_dir()) + "/", 1)
+    path = tmp_path / "lossy.toml"
+    path.write_text(text)
+    return path
+
+
+def test_misses_keeps_the_cycles_around_each_miss(tmp_path) -> None:
+    from rtemu.engine.run import Emulation
+    from rtemu.report.outputs import MISS_WINDOW_CYCLES as W
+    from rtemu.report.rundir import read_misses
+    from rtemu.scenario import load_scenario, with_overrides
+
+    s = with_overrides(load_scenario(_sparse_misses(tmp_path)), duration_s=0.4)
+    period = s.period_ns
+    Emulation(s, out=tmp_path / "all").run()
+    Emulation(s, out=tmp_path / "m", outputs=Outputs("misses", "misses", "misses")).run()
+    misses = sorted({m["cycle"] for m in read_misses(tmp_path / "m")})
+    assert misses == sorted({m["cycle"] for m in read_misses(tmp_path / "all")})
+    assert 2 <= len(misses) and misses[-1] - misses[0] > 4 * W  # sparse: something to drop
+
+    def dist(c: int) -> int:
+        return min(abs(c - m) for m in misses)
+
+    def check(name: str, cycle_of) -> None:
+        full = (tmp_path / "all" / name).read_text().splitlines(keepends=True)[1:]
+        kept = (tmp_path / "m" / name).read_text().splitlines(keepends=True)[1:]
+        it = iter(full)
+        assert all(line in it for line in kept), name  # in order, each one of all's
+        kept_set = set(kept)
+        for line in full:
+            c = cycle_of(line)
+            if dist(c) < W:
+                assert line in kept_set, (name, c)
+            elif dist(c) > W + 1:
+                assert line not in kept_set, (name, c)
+        assert len(kept) < len(full)
+
+    check("jobs.csv", lambda line: int(line.split(",")[6]) // period)  # finish_ns
+    check("frames.log", lambda line: round(float(line[1:line.index(")")]) * 1e9) // period)
+    trace = json.loads((tmp_path / "m" / "trace.json").read_text())
+    instants = [e for e in trace if e.get("ph") == "i"]
+    assert len(instants) == len(read_misses(tmp_path / "m"))
+    full = json.loads((tmp_path / "all" / "trace.json").read_text())
+    assert 0 < len(trace) < len(full)
+    assert (tmp_path / "m" / "misses.jsonl").read_bytes() == \
+        (tmp_path / "all" / "misses.jsonl").read_bytes()
+
+
+def test_misses_everywhere_keeps_everything(tmp_path) -> None:
+    r, out = _run(tmp_path, "host-only", "--duration", "0.1", "--trace", "misses",
+                  "--frames", "misses", "--jobs", "misses", name="m")
+    assert r.returncode == 1, r.stderr  # host-only misses every cycle
+    r, full = _run(tmp_path, "host-only", "--duration", "0.1", name="all")
+    for name in ("trace.json", "frames.log", "jobs.csv"):
+        assert (out / name).read_bytes() == (full / name).read_bytes(), name

@@ -469,14 +469,23 @@ class Medium:
         """Bus load per window, per-identifier counts, worst queuing delay so far."""
         return self._stats.snapshot(self.now_ns)
 
-    def log_to(self, path: str, **kwargs: object) -> None:
+    def log_to(self, path: str, *, gate: Callable | None = None, **kwargs: object) -> None:
         """Write every delivered frame to ``path`` through python-can's writer for its suffix
-        (``.log`` candump format by default, ``.asc``, ``.blf``), emulated timestamps."""
+        (``.log`` candump format by default, ``.asc``, ``.blf``), emulated timestamps.
+
+        ``gate(reader)``, when given, makes the journal reader that stands before the log's
+        own (``reader``): it passes on the records it keeps, and its ``finish()`` runs before
+        the log closes (the run's ``--frames misses``)."""
         from rtemu.bus.log import FrameLog
 
         log = FrameLog(path, channel=self.channel, **kwargs)
-        self.add_journal(log.records, every=log.flush_every)
-        self._add_closer(log.close)
+        if gate is None:
+            self.add_journal(log.records, every=log.flush_every)
+            self._add_closer(log.close)
+        else:  # a reader between the journal and the log (it hands frames on as it likes)
+            gated = gate(log.records)
+            self.add_journal(gated, every=log.flush_every)
+            self._add_closer(lambda: (gated.finish(), log.close()))
         self._logs.append(log)
 
     def flush(self) -> None:

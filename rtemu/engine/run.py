@@ -99,7 +99,13 @@ class Emulation:
             self.medium.close()
             raise
         if self.out is not None and self.outputs.frames != "none":
-            self.medium.log_to(str(self.out / s.bus.log))
+            gate = None
+            if self.outputs.frames == "misses":
+                from rtemu.report._gated import GatedJournal
+
+                miss_window, period = self.rundir.gate, self.period
+                gate = partial(GatedJournal, gate=miss_window, period_ns=period)
+            self.medium.log_to(str(self.out / s.bus.log), gate=gate)
         if s.bus.mirror_interface is not None:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
         self._ready = self.medium.watch_ready()
@@ -118,6 +124,9 @@ class Emulation:
         self._ref_at = self._ref_track.at
         self.worst_chain = dict.fromkeys(active)
         self.cycles_done = 0
+        # the misses output choice: the run directory hears of each cycle's start
+        self._mark = self.rundir.cycle if self.rundir is not None and (
+            self.rundir.gate is not None) else None
         self.worst_lateness: int | None = None
         self.wall_s = 0.0
         self.complete = False
@@ -184,6 +193,8 @@ class Emulation:
         t = env._now
         k = t // self.period
         self._advance_bus(t)
+        if self._mark is not None:
+            self._mark(k)
         self.monitor.sweep(t, self._backlogged)
         self.monitor.expect_all(k, self._expects, t, t + self.deadline)
         self.plant.sample(k, t)

@@ -303,11 +303,37 @@ class RunDirectory:
         self._done_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
         self.trace = (TraceWriter(self.out / TRACE, tracks) if outputs.trace != "none"
                       else NullTrace())
+        self.gate = None  # the misses choice: records held a few cycles, kept near misses
+        self._gated: list = []
+        if "misses" in (outputs.trace, outputs.frames, outputs.jobs):
+            self._gate_outputs(outputs)
         if outputs.trace == "none":  # job_done writes what is on, captured once
             self.job_done = self.job if self._jobs is not None else _ignore  # type: ignore
         elif self._jobs is None:
             self.job_done = self._span_only  # type: ignore[method-assign]
         self._closed = False
+
+    def _gate_outputs(self, outputs) -> None:
+        from rtemu.report._gated import GatedRecords, MissWindow
+        from rtemu.report.outputs import MISS_WINDOW_CYCLES
+
+        self.gate = gate = MissWindow(MISS_WINDOW_CYCLES)
+        if outputs.jobs == "misses":
+            self._job_records = GatedRecords(self._jobs, gate)
+            self._gated.append(self._job_records)
+        if outputs.trace == "misses":
+            trace = self.trace
+            trace._records = GatedRecords(trace._f, gate)
+            trace._values = trace._records.values
+            self._gated.append(trace._records)
+
+    def cycle(self, k: int) -> None:
+        """Sampling cycle ``k`` begins (called by the engine under a ``misses`` choice)."""
+        gate = self.gate
+        if gate is not None:
+            gate.advance(k)
+            for records in self._gated:
+                records.mark(k)
 
     def _span_only(self, node: str, task: str, cycle: int, joint: int | None,
                    release_ns: int, start_ns: int, finish_ns: int, ops: tuple[int, ...],
@@ -320,6 +346,8 @@ class RunDirectory:
 
     def miss(self, record: dict[str, Any]) -> None:
         """Append one deadline-miss record to misses.jsonl."""
+        if self.gate is not None:
+            self.gate.miss(record["cycle"])
         self._misses.write(json.dumps(record, separators=(", ", ": ")) + "\n")
 
     def _job_sink(self, node: str, task: str, joint: int | None) -> tuple:
@@ -400,6 +428,8 @@ class RunDirectory:
         if self._closed:
             return
         self._closed = True
+        if self.gate is not None:
+            self.gate.closing = True  # every record still held is decided now
         try:
             self._misses.close()
             if self._jobs is not None:
