@@ -7,8 +7,6 @@ import html
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
-
 from rtemu.report.html_data import RunData, load_run, worst_cycle
 
 _CSS = """
@@ -62,7 +60,7 @@ def _verdict(run: RunData) -> str:
     cls = "meets" if verdict == "meets" else "misses"
     words = "meets its deadlines" if verdict == "meets" else "misses deadlines"
     out = [f"<div class='verdict {cls}'><b>Verdict: {_e(verdict)}</b>: the run {words}; "
-           f"{_e(s.get('misses', len(run.misses)))} deadline miss(es) in "
+           f"{_e(s.get('misses', run.miss_count))} deadline miss(es) in "
            f"{_e(s.get('cycles'))} cycles ({_num(s.get('emulated_s'), fmt='{:.3f}')} s emulated)."]
     worst = max((m.get("lateness_ns") or 0 for m in run.misses), default=0)
     if worst:
@@ -117,30 +115,27 @@ def _bus_table(run: RunData) -> str:
 
 
 def _response_table(run: RunData) -> str:
-    jobs = run.jobs
-    resp = jobs.response_ns
+    from rtemu.report._stream import percentiles
+
     rows = []
-    for n, t in sorted({(str(a), str(b)) for a, b in zip(jobs.node, jobs.task, strict=True)}):
-        r = resp[(jobs.node == n) & (jobs.task == t) & (resp >= 0)] / 1e3
-        if r.size == 0:
+    for (n, t), counts in sorted(run.responses.items()):
+        jobs = sum(counts.values())
+        if jobs == 0:
             continue
-        p = np.percentile(r, [0, 50, 99, 100])
-        rows.append([_e(n), _e(t), str(r.size)] + [f"{v:.1f}" for v in p])
+        p = percentiles(counts, [0, 50, 99, 100])
+        rows.append([_e(n), _e(t), str(jobs)] + [f"{v / 1e3:.1f}" for v in p])
     return _table(["node", "task", "jobs", "min (us)", "median (us)", "p99 (us)", "max (us)"],
                   rows, [False, False, True, True, True, True, True])
 
 
 def _misses_table(run: RunData, limit: int = 12) -> str:
-    if not run.misses:
+    if not run.miss_count:
         return "<p>No deadline misses.</p>"
-    worst = sorted(run.misses, key=lambda m: -(m.get("lateness_ns") or 0))[:limit]
-    causes: dict[str, int] = {}
-    for m in run.misses:
-        causes[str(m.get("cause"))] = causes.get(str(m.get("cause")), 0) + 1
-    by_cause = ", ".join(f"{_e(c)} {n}" for c, n in sorted(causes.items()))
+    worst = run.misses[:limit]
+    by_cause = ", ".join(f"{_e(c)} {n}" for c, n in sorted(run.miss_causes.items()))
     rows = [[_e(m.get("cycle")), _e(m.get("node")), _e(m.get("task")), _e(m.get("joint")),
              _num(m.get("lateness_ns"), 1e3), _e(m.get("cause"))] for m in worst]
-    return (f"<p>{len(run.misses)} miss(es) (by cause: {by_cause}); "
+    return (f"<p>{run.miss_count} miss(es) (by cause: {by_cause}); "
             f"the {len(worst)} latest:</p>"
             + _table(["cycle", "node", "task", "joint", "lateness (us)", "cause"], rows,
                      [True, False, False, True, True, False]))

@@ -1,22 +1,28 @@
-"""Reading a run directory for the HTML report: files, jobs, bus frames, the worst cycle."""
+"""Reading a run directory for the HTML report: files, jobs, bus frames, the worst cycle.
+
+Every large file is streamed (:mod:`rtemu.report._stream`): the figures over the whole run are
+accumulated on the way, and only the records of the worst cycle's window are kept, in a second
+pass once that cycle is known; memory stays bounded in the run's length.
+"""
 
 from __future__ import annotations
 
-import csv
+import heapq
 import json
-from dataclasses import dataclass
+from collections import Counter, defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from rtemu.errors import DataFileError
+from rtemu.report._stream import job_rows, trace_events
 from rtemu.report.rundir import (
     JOBS,
     JOBS_HEADER,
     MISSES,
     SUMMARY,
     TRACE,
-    read_misses,
     read_summary,
 )
 
@@ -25,11 +31,18 @@ REQUIRED_FILES: tuple[str, ...] = (SUMMARY, MISSES, JOBS, "frames.log", TRACE)
 #: jobs.csv's columns, as the run directory writes them
 JOB_COLUMNS: tuple[str, ...] = tuple(JOBS_HEADER.split(","))
 SUMMARY_KEYS: tuple[str, ...] = ("verdict", "nodes", "bus", "joints")
+#: Misses the report keeps (the latest ones); the rest are counted.
+MISS_LIMIT = 12
+#: Most bins of the bus-load series (a bin is a whole number of periods).
+LOAD_BINS = 4000
+#: How far (periods) a frame's queuing instant may lie from its job's finish in the trace's
+#: order, for matching voltage frames to their jobs.
+JOIN_HORIZON = 50
 
 
 @dataclass(frozen=True)
 class Jobs:
-    """Every job of a run as columns (``finish_ns`` is -1 for a job that never finished)."""
+    """Jobs of a run as columns (``finish_ns`` is -1 for a job that never finished)."""
 
     cycle: np.ndarray
     node: np.ndarray
@@ -58,19 +71,6 @@ class Span:
     queued_ns: int = -1
 
 
-@dataclass(frozen=True)
-class RunData:
-    """A run directory's contents, parsed."""
-
-    path: Path
-    summary: dict
-    misses: list[dict]
-    jobs: Jobs
-    bus_frames: list[Span]
-    period_ns: int
-    extra: dict
-
-
 def check_run_dir(path: Path) -> None:
     """Raise :class:`DataFileError` naming every required file missing from ``path``."""
     path = Path(path)
@@ -82,120 +82,6 @@ def check_run_dir(path: Path) -> None:
             f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
             f"(a run directory holds {', '.join(REQUIRED_FILES)})"
         )
-
-
-def _int(text: str) -> int:
-    return int(text) if text not in ("", "None", "null") else -1
-
-
-def _read_jobs(path: Path) -> Jobs:
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        header = tuple(reader.fieldnames or ())
-        missing = [c for c in JOB_COLUMNS if c not in header]
-        if missing:
-            raise DataFileError(
-                f"{path}: missing column(s) {missing}; expected header {','.join(JOB_COLUMNS)}"
-            )
-        rows = list(reader)
-    def col(name: str, conv=_int, dtype=np.int64) -> np.ndarray:
-        return np.array([conv(r[name]) for r in rows], dtype=dtype)
-    return Jobs(
-        cycle=col("cycle"),
-        node=col("node", str, object),
-        task=col("task", str, object),
-        joint=col("joint"),
-        release_ns=col("release_ns"),
-        start_ns=col("start_ns"),
-        finish_ns=col("finish_ns"),
-        cost_ns=col("cost_ns"),
-    )
-
-
-def _read_trace(path: Path) -> object:
-    """A Chrome trace; the JSON-array form may lack its closing bracket (interrupted run)."""
-    text = path.read_text()
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        body = text.rstrip().rstrip(",")
-        if body.startswith("["):
-            try:
-                return json.loads(body + "]")
-            except json.JSONDecodeError:
-                pass
-        raise DataFileError(f"{path}: not valid JSON ({exc})") from None
-
-
-def _read_bus_frames(path: Path) -> list[Span]:
-    """Frames on the bus track(s) of a Chrome trace: complete ('X') events on a bus track."""
-    doc = _read_trace(path)
-    events = doc.get("traceEvents", []) if isinstance(doc, dict) else doc
-    if not isinstance(events, list):
-        raise DataFileError(f"{path}: expected a list of trace events or {{'traceEvents': [...]}}")
-    names: dict[tuple[str, object], str] = {}
-    for ev in events:
-        if ev.get("ph") == "M" and ev.get("name") in ("process_name", "thread_name"):
-            key = ("pid", ev.get("pid")) if ev["name"] == "process_name" else (
-                "tid", (ev.get("pid"), ev.get("tid")))
-            names[key] = str(ev.get("args", {}).get("name", ""))
-    spans = []
-    for ev in events:
-        if ev.get("ph") != "X":
-            continue
-        track = names.get(("tid", (ev.get("pid"), ev.get("tid"))), "")
-        proc = names.get(("pid", ev.get("pid")), "")
-        if "bus" not in f"{proc} {track} {ev.get('cat', '')}".lower():
-            continue
-        # Chrome trace times are microseconds (floats); emulated time is integer ns.
-        start = round(float(ev.get("ts", 0.0)) * 1000)
-        end = start + round(float(ev.get("dur", 0.0)) * 1000)
-        args = ev.get("args") or {}
-        spans.append(Span(track=track or proc or "bus", label=str(ev.get("name", "")),
-                          start_ns=start, end_ns=end, sender=str(args.get("sender", "")),
-                          queued_ns=int(args.get("queued_ns", -1))))
-    spans.sort(key=lambda s: (s.start_ns, s.end_ns))
-    return spans
-
-
-def _period_ns(summary: dict, jobs: Jobs) -> int:
-    if isinstance(summary.get("period_ns"), int) and summary["period_ns"] > 0:
-        return int(summary["period_ns"])
-    # Otherwise the release spacing of consecutive cycles of one task.
-    if len(jobs.cycle) > 1:
-        order = np.lexsort((jobs.cycle, jobs.task, jobs.node))
-        c, r = jobs.cycle[order], jobs.release_ns[order]
-        dc, dr = np.diff(c), np.diff(r)
-        ok = dc > 0
-        if np.any(ok):
-            return int(np.median(dr[ok] // dc[ok]))
-    cycles = int(summary.get("cycles", 0) or 0)
-    if cycles > 0 and summary.get("emulated_s"):
-        return round(float(summary["emulated_s"]) * 1e9 / cycles)
-    return 1_000_000
-
-
-def load_run(path: Path) -> RunData:
-    """Read and check a run directory; raise :class:`DataFileError` naming what is wrong."""
-    path = Path(path)
-    check_run_dir(path)
-    summary = read_summary(path)
-    if not isinstance(summary, dict):
-        raise DataFileError(f"{path / 'summary.json'}: expected a JSON object")
-    absent = [k for k in SUMMARY_KEYS if k not in summary]
-    if absent:
-        raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
-    jobs = _read_jobs(path / "jobs.csv")
-    extra = {"joints.csv": path / "joints.csv"} if (path / "joints.csv").is_file() else {}
-    return RunData(
-        path=path,
-        summary=summary,
-        misses=read_misses(path),
-        jobs=jobs,
-        bus_frames=_read_bus_frames(path / "trace.json"),
-        period_ns=_period_ns(summary, jobs),
-        extra=extra,
-    )
 
 
 @dataclass(frozen=True)
@@ -211,28 +97,304 @@ class WorstCycle:
     culprit: Span | None
 
 
-def output_frames(run: RunData) -> dict[int, Span]:
-    """Map each job (row index in jobs.csv) to the first bus frame its node queued at its finish.
+@dataclass(frozen=True)
+class RunData:
+    """A run directory's contents as the report needs them: the figures over the whole run
+    (response-time counts, miss counts, the bus load in at most :data:`LOAD_BINS` bins) and
+    the records of the worst cycle's window only (``jobs``, ``bus_frames``)."""
 
-    Needs the ``sender`` and ``queued_ns`` arguments of the trace's frame events; jobs without
-    a matching frame are left out.
-    """
-    jobs = run.jobs
-    by_sender: dict[tuple[str, int], Span] = {}
-    for s in run.bus_frames:
-        if s.sender and s.queued_ns >= 0:
-            by_sender.setdefault((s.sender, s.queued_ns), s)
-    out = {}
-    for k in np.flatnonzero((jobs.joint >= 0) & (jobs.finish_ns >= 0)):
-        span = by_sender.get((str(jobs.node[k]), int(jobs.finish_ns[k])))
-        if span is not None:
-            out[int(k)] = span
-    return out
+    path: Path
+    summary: dict
+    misses: list[dict]  #: the :data:`MISS_LIMIT` latest misses, latest first
+    jobs: Jobs  #: the jobs of the worst cycle's window
+    bus_frames: list[Span]  #: the bus frames of the worst cycle's window
+    period_ns: int
+    extra: dict
+    miss_count: int = 0
+    miss_causes: dict = field(default_factory=dict)
+    #: ``{(node, task): {response_ns: count}}`` over every finished job
+    responses: dict = field(default_factory=dict)
+    #: the nodes that ran jobs (the timeline's rows)
+    nodes: tuple[str, ...] = ()
+    load_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    load: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    load_bin_ns: int = 0
+    worst: WorstCycle | None = None
 
 
-def _job_span(jobs: Jobs, k: int) -> Span:
-    return Span(str(jobs.node[k]), str(jobs.task[k]), int(jobs.start_ns[k]),
-                int(jobs.finish_ns[k]))
+def _scan_misses(path: Path) -> tuple[list[dict], int, dict, dict | None]:
+    """The latest misses, their count and causes, and the worst (for the timeline), streamed."""
+    if not path.is_file():
+        raise DataFileError(f"{path}: no misses.jsonl: is {path.parent} a run directory?")
+    top: list = []
+    count, causes, worst, worst_key = 0, Counter(), None, None
+    with open(path, encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                m = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise DataFileError(f"{path}: line {n}: not valid JSON ({exc})") from None
+            if not isinstance(m, dict):
+                raise DataFileError(f"{path}: line {n}: expected a JSON object, found {m!r}")
+            count += 1
+            causes[str(m.get("cause"))] += 1
+            late = m.get("lateness_ns") or 0
+            key = (late, -(m.get("cycle") or 0))
+            if worst_key is None or key > worst_key:
+                worst, worst_key = m, key
+            entry = (late, -count, m)  # the earlier of equal lateness first, as sorted() did
+            if len(top) < MISS_LIMIT:
+                heapq.heappush(top, entry)
+            elif entry > top[0]:
+                heapq.heapreplace(top, entry)
+    latest = [m for _, _, m in sorted(top, key=lambda e: (-e[0], -e[1]))]
+    return latest, count, dict(causes), worst
+
+
+def _period_ns(summary: dict, path: Path) -> int:
+    if isinstance(summary.get("period_ns"), int) and summary["period_ns"] > 0:
+        return int(summary["period_ns"])
+    # Otherwise the release spacing of consecutive cycles of one task (the first rows).
+    last: dict[tuple[str, str], tuple[int, int]] = {}
+    spacings = []
+    for row in job_rows(path, JOB_COLUMNS):
+        _, c, node, task, _, r = row[:6]
+        prev = last.get((node, task))
+        if prev is not None and c > prev[0]:
+            spacings.append((r - prev[1]) // (c - prev[0]))
+        last[(node, task)] = (c, r)
+        if len(spacings) >= 10_000:
+            break
+    if spacings:
+        return int(np.median(spacings))
+    cycles = int(summary.get("cycles", 0) or 0)
+    if cycles > 0 and summary.get("emulated_s"):
+        return round(float(summary["emulated_s"]) * 1e9 / cycles)
+    return 1_000_000
+
+
+class _Tracks:
+    """Track names of a trace's metadata events, and which tracks are the bus."""
+
+    def __init__(self) -> None:
+        self.names: dict[tuple, str] = {}
+
+    def see(self, ev: dict) -> None:
+        if ev.get("ph") == "M" and ev.get("name") in ("process_name", "thread_name"):
+            key = ("pid", ev.get("pid")) if ev["name"] == "process_name" else (
+                "tid", (ev.get("pid"), ev.get("tid")))
+            self.names[key] = str((ev.get("args") or {}).get("name", ""))
+
+    def bus_span(self, ev: dict) -> Span | None:
+        """The bus frame of a complete event on a bus track, else None."""
+        track = self.names.get(("tid", (ev.get("pid"), ev.get("tid"))), "")
+        proc = self.names.get(("pid", ev.get("pid")), "")
+        if "bus" not in f"{proc} {track} {ev.get('cat', '')}".lower():
+            return None
+        # Chrome trace times are microseconds (floats); emulated time is integer ns.
+        start = round(float(ev.get("ts", 0.0)) * 1000)
+        end = start + round(float(ev.get("dur", 0.0)) * 1000)
+        args = ev.get("args") or {}
+        return Span(track=track or proc or "bus", label=str(ev.get("name", "")),
+                    start_ns=start, end_ns=end, sender=str(args.get("sender", "")),
+                    queued_ns=int(args.get("queued_ns", -1)))
+
+
+def _bus_frames(path: Path):
+    """The bus frames of a trace, one at a time, in the file's order."""
+    tracks = _Tracks()
+    for ev in trace_events(path):
+        if ev.get("ph") == "M":
+            tracks.see(ev)
+        elif ev.get("ph") == "X":
+            span = tracks.bus_span(ev)
+            if span is not None:
+                yield span
+
+
+class _JobScan:
+    """The first pass over jobs.csv, fed as the trace pass goes: response counts per task,
+    the slowest job, and the joint jobs by (node, finish) for matching their output frames."""
+
+    def __init__(self, path: Path, period_ns: int) -> None:
+        self.rows = job_rows(path, JOB_COLUMNS)
+        self.responses: dict = defaultdict(Counter)
+        self.nodes: dict[str, None] = {}
+        self.slowest: tuple | None = None
+        self.pending: dict[tuple[str, int], tuple[int, int]] = {}  # -> (cycle, row index)
+        self.horizon = JOIN_HORIZON * period_ns
+        self.last_finish = -1
+        self.done = False
+
+    def _take(self, row: tuple) -> None:
+        i, c, node, task, joint, r, s, f, _ = row
+        self.nodes.setdefault(node)
+        if f >= 0:
+            resp = f - r
+            self.responses[(node, task)][resp] += 1
+            if self.slowest is None or resp > self.slowest[0]:
+                self.slowest = (resp, c, node, task, s, f)
+            if joint >= 0:
+                self.pending.setdefault((node, f), (c, i))
+            self.last_finish = max(self.last_finish, f)
+
+    def advance_to(self, t: int) -> None:
+        """Read rows until one finishes after ``t``; forget joint jobs long before ``t``."""
+        while not self.done and self.last_finish <= t:
+            row = next(self.rows, None)
+            if row is None:
+                self.done = True
+                break
+            self._take(row)
+        if len(self.pending) > 4096:
+            old = t - self.horizon
+            self.pending = {k: v for k, v in self.pending.items() if k[1] >= old}
+
+    def finish(self) -> None:
+        """Read the rest."""
+        for row in self.rows:
+            self._take(row)
+        self.done = True
+
+
+def load_run(path: Path) -> RunData:
+    """Read and check a run directory; raise :class:`DataFileError` naming what is wrong."""
+    path = Path(path)
+    check_run_dir(path)
+    summary = read_summary(path)
+    if not isinstance(summary, dict):
+        raise DataFileError(f"{path / 'summary.json'}: expected a JSON object")
+    absent = [k for k in SUMMARY_KEYS if k not in summary]
+    if absent:
+        raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
+    misses, miss_count, causes, worst_miss = _scan_misses(path / MISSES)
+    T = _period_ns(summary, path / JOBS)
+    cycles = int(summary.get("cycles", 0) or 0)
+    width = max(1, -(-(cycles + 1) // LOAD_BINS)) * T  # a bin: whole periods
+    # pass 1: the trace's frames (bus load; output frames matched to their joint jobs) with
+    # jobs.csv read alongside (responses, the slowest job)
+    scan = _JobScan(path / JOBS, T)
+    busy: dict[int, int] = defaultdict(int)
+    latest = None  # (chain, -row, cycle, span) of the latest voltage arrival
+    t_end = -1
+    for span in _bus_frames(path / TRACE):
+        a, b = span.start_ns, span.end_ns
+        t_end = max(t_end, b)
+        k = a // width
+        while a < b:
+            edge = min(b, (k + 1) * width)
+            busy[k] += edge - a
+            a, k = edge, k + 1
+        if span.sender and span.queued_ns >= 0:
+            scan.advance_to(span.queued_ns)
+            job = scan.pending.pop((span.sender, span.queued_ns), None)
+            if job is not None:
+                key = (span.end_ns - job[0] * T, -job[1])
+                if latest is None or key > latest[:2]:
+                    latest = (*key, job[0], span)
+    scan.finish()
+    if t_end >= 0:
+        n = t_end // width + 1
+        load = np.zeros(n)
+        for k, v in busy.items():
+            if k < n:
+                load[k] = v / width
+        load_t = np.arange(n) * width / 1e9
+    else:
+        load, load_t = np.zeros(0), np.zeros(0)
+    wc_cycle, culprit, reason = _pick_cycle(worst_miss, latest, scan.slowest, T)
+    jobs, frames, worst = _empty_jobs(), [], None
+    if wc_cycle is not None:
+        jobs, frames, worst = _window(path, wc_cycle, worst_miss, culprit, reason, T)
+    extra = {"joints.csv": path / "joints.csv"} if (path / "joints.csv").is_file() else {}
+    return RunData(
+        path=path, summary=summary, misses=misses, jobs=jobs, bus_frames=frames, period_ns=T,
+        extra=extra, miss_count=miss_count, miss_causes=causes,
+        responses={k: dict(v) for k, v in scan.responses.items()}, nodes=tuple(scan.nodes),
+        load_t=load_t, load=load, load_bin_ns=width, worst=worst)
+
+
+def _pick_cycle(miss, latest, slowest, T: int):
+    """The worst cycle: the latest miss's; else the latest voltage arrival's; else the
+    slowest job's. Returns (cycle, culprit, reason) (reason filled in later for a miss)."""
+    if miss is not None:
+        return int(miss["cycle"]), None, ""
+    if latest is not None:
+        _, _, cycle, span = latest
+        chain = (span.end_ns - cycle * T) / 1e3
+        return cycle, span, (
+            f"no deadline misses; the latest arrival is in cycle {cycle}: {span.label} from "
+            f"{span.sender} arrived {chain:.1f} us after the cycle start, "
+            f"{T / 1e3 - chain:.1f} us before the end of the period")
+    if slowest is not None:
+        resp, cycle, node, task, s, f = slowest
+        return cycle, Span(node, task, s, f), (
+            f"no deadline misses; cycle {cycle} has the slowest job ({task} on {node}, "
+            f"{resp / 1e3:.1f} us from release)")
+    return None, None, ""
+
+
+def _empty_jobs() -> Jobs:
+    z = np.zeros(0, dtype=np.int64)
+    o = np.zeros(0, dtype=object)
+    return Jobs(z, o, o, z, z, z, z, z)
+
+
+def _jobs_of(rows: list[tuple]) -> Jobs:
+    if not rows:
+        return _empty_jobs()
+    cols = list(zip(*rows, strict=True))
+
+    def col(i: int, dtype=np.int64) -> np.ndarray:
+        return np.array(cols[i], dtype=dtype)
+
+    return Jobs(cycle=col(1), node=col(2, object), task=col(3, object), joint=col(4),
+                release_ns=col(5), start_ns=col(6), finish_ns=col(7), cost_ns=col(8))
+
+
+def _window(path: Path, cycle: int, miss, culprit, reason: str, T: int):
+    """Pass 2: the worst cycle's jobs and window, its bus culprit, and the records in it."""
+    in_cycle = [row for row in job_rows(path / JOBS, JOB_COLUMNS) if row[1] == cycle]
+    start = min([cycle * T, *(row[5] for row in in_cycle)])
+    deadline = int(miss["deadline_ns"]) if miss else (cycle + 1) * T
+    finish = miss.get("finish_ns") if miss else None
+    ends = [deadline, *(row[7] for row in in_cycle)]
+    if miss is not None:
+        cause = str(miss.get("cause"))
+        if cause in ("compute", "blocked"):
+            for row in in_cycle:
+                if row[2] == miss.get("node") and row[3] == miss.get("task") and (
+                        miss.get("joint") is None or row[4] == int(miss["joint"])):
+                    culprit = Span(row[2], row[3], row[6], row[7])
+                    break
+        late = (miss.get("lateness_ns") or 0) / 1e3
+        what = f"joint {miss.get('joint')} {miss.get('task')} on {miss.get('node')}"
+        reason = (f"cycle {cycle}: {what} never arrived (cause {cause})" if finish is None
+                  else f"cycle {cycle}: {what} late by {late:.1f} us (cause {cause})")
+    bus_culprit = miss is not None and str(miss.get("cause")) == "bus" and finish is not None
+    # the window's end is known up to the bus culprit, which ends by finish + 1
+    hi = max(ends + ([int(finish) + 1] if bus_culprit else [])
+             + ([culprit.end_ns] if culprit is not None else [])) + max(T // 20, 1)
+    frames, near = [], None
+    for span in _bus_frames(path / TRACE):
+        if bus_culprit and span.end_ns <= int(finish) + 1 and (
+                near is None or span.end_ns > near.end_ns):
+            near = span
+        if span.end_ns >= start and span.start_ns <= hi:
+            frames.append(span)
+    if bus_culprit:
+        culprit = near
+    if culprit is not None:
+        ends.append(culprit.end_ns)
+    end = max(ends) + max(T // 20, 1)
+    frames = sorted((s for s in frames if s.start_ns <= end),
+                    key=lambda s: (s.start_ns, s.end_ns))
+    rows = [row for row in job_rows(path / JOBS, JOB_COLUMNS)
+            if row[1] == cycle or (row[6] <= end and (row[7] >= start or row[7] < 0))]
+    return _jobs_of(rows), frames, WorstCycle(cycle, start, deadline, end, reason, miss,
+                                              culprit)
 
 
 def worst_cycle(run: RunData) -> WorstCycle | None:
@@ -240,75 +402,10 @@ def worst_cycle(run: RunData) -> WorstCycle | None:
 
     Without frame senders in the trace, a run without misses shows the cycle of its slowest job.
     """
-    jobs = run.jobs
-    if len(jobs.cycle) == 0:
-        return None
-    T = run.period_ns
-    miss = max(run.misses, key=lambda m: (m.get("lateness_ns") or 0, -m.get("cycle", 0)),
-               default=None)
-    culprit, reason = None, ""
-    if miss is not None:
-        cycle = int(miss["cycle"])
-    else:
-        outs = output_frames(run)
-        if outs:
-            # the chain from the cycle's start to the arrival of a joint's output frame
-            k = max(outs, key=lambda i: (outs[i].end_ns - int(jobs.cycle[i]) * T, -i))
-            cycle, culprit = int(jobs.cycle[k]), outs[k]
-            chain = (culprit.end_ns - cycle * T) / 1e3
-            reason = (f"no deadline misses; the latest arrival is in cycle {cycle}: "
-                      f"{culprit.label} from {culprit.sender} (after {jobs.task[k]}) arrived "
-                      f"{chain:.1f} us after the cycle start, {T / 1e3 - chain:.1f} us before "
-                      "the end of the period")
-        else:
-            k = int(np.argmax(jobs.response_ns))
-            cycle, culprit = int(jobs.cycle[k]), _job_span(jobs, k)
-            reason = (f"no deadline misses; cycle {cycle} has the slowest job "
-                      f"({jobs.task[k]} on {jobs.node[k]}, "
-                      f"{(jobs.finish_ns[k] - jobs.release_ns[k]) / 1e3:.1f} us from release)")
-    in_cycle = jobs.cycle == cycle
-    start = min(int(jobs.release_ns[in_cycle].min()), cycle * T)
-    deadline = int(miss["deadline_ns"]) if miss else (cycle + 1) * T
-    if miss is not None:
-        cause = str(miss.get("cause"))
-        finish = miss.get("finish_ns")
-        if cause == "bus" and finish is not None:
-            near = [s for s in run.bus_frames if s.end_ns <= int(finish) + 1]
-            culprit = max(near, key=lambda s: s.end_ns) if near else None
-        elif cause in ("compute", "blocked"):
-            sel = in_cycle & (jobs.node == miss.get("node")) & (jobs.task == miss.get("task"))
-            if miss.get("joint") is not None:
-                sel &= jobs.joint == int(miss["joint"])
-            idx = np.flatnonzero(sel)
-            if idx.size:
-                culprit = _job_span(jobs, int(idx[0]))
-        late = (miss.get("lateness_ns") or 0) / 1e3
-        what = f"joint {miss.get('joint')} {miss.get('task')} on {miss.get('node')}"
-        if finish is None:
-            reason = f"cycle {cycle}: {what} never arrived (cause {cause})"
-        else:
-            reason = f"cycle {cycle}: {what} late by {late:.1f} us (cause {cause})"
-    ends = [deadline, int(jobs.finish_ns[in_cycle].max())]
-    if culprit is not None:
-        ends.append(culprit.end_ns)
-    end = max(ends) + max(T // 20, 1)
-    return WorstCycle(cycle, start, deadline, end, reason, miss, culprit)
+    return run.worst
 
 
 def bus_load_series(run: RunData) -> tuple[np.ndarray, np.ndarray]:
-    """Bus busy fraction per sampling period: (period start in s, load 0..1)."""
-    frames = run.bus_frames
-    if not frames:
-        return np.zeros(0), np.zeros(0)
-    T = run.period_ns
-    t_end = max(s.end_ns for s in frames)
-    n = t_end // T + 1
-    busy = np.zeros(n, dtype=np.int64)
-    for s in frames:
-        a, b = s.start_ns, s.end_ns
-        k = a // T
-        while a < b:
-            edge = min(b, (k + 1) * T)
-            busy[k] += edge - a
-            a, k = edge, k + 1
-    return np.arange(n) * T / 1e9, busy / T
+    """Bus busy fraction per bin of :attr:`RunData.load_bin_ns` (one sampling period unless
+    the run has more than :data:`LOAD_BINS` of them): (bin start in s, load 0..1)."""
+    return run.load_t, run.load

@@ -16,7 +16,7 @@ def plot_gantt(run: RunData, wc: WorstCycle, path: Path) -> Path:
     jobs = run.jobs
     lo, hi = wc.start_ns, wc.end_ns
     sel = (jobs.finish_ns >= lo) & (jobs.start_ns <= hi) & (jobs.finish_ns >= 0)
-    nodes = sorted(set(jobs.node.tolist()))
+    nodes = sorted(set(run.nodes) | set(jobs.node.tolist()))
     frames = [s for s in run.bus_frames if s.end_ns >= lo and s.start_ns <= hi]
     bus_tracks = sorted({s.track for s in frames}) or ["bus"]
     rows = nodes + bus_tracks
@@ -66,18 +66,18 @@ def plot_gantt(run: RunData, wc: WorstCycle, path: Path) -> Path:
 def plot_response(run: RunData, path: Path) -> Path:
     """Response time (release to finish) distribution of every task, with the period marked."""
     plt = pyplot()
-    jobs = run.jobs
-    keys = sorted({(str(n), str(t)) for n, t in zip(jobs.node, jobs.task, strict=True)})
-    resp = jobs.response_ns
-    data, labels = [], []
+    from rtemu.report._stream import percentiles
+
+    keys = sorted(k for k, counts in run.responses.items() if counts)
+    stats = []
     for n, t in keys:
-        sel = (jobs.node == n) & (jobs.task == t) & (resp >= 0)
-        data.append(resp[sel] / 1e3)
-        labels.append(f"{n}: {t}")
+        lo, q1, med, q3, hi = (v / 1e3 for v in percentiles(run.responses[(n, t)],
+                                                            [0, 25, 50, 75, 100]))
+        stats.append({"label": f"{n}: {t}", "med": med, "q1": q1, "q3": q3, "whislo": lo,
+                      "whishi": hi, "fliers": []})
     fig, ax = plt.subplots(figsize=(10, 0.45 * len(keys) + 1.6))
-    if keys:
-        ax.boxplot(data, orientation="horizontal", whis=(0, 100), widths=0.6)
-        ax.set_yticks(range(1, len(keys) + 1), labels)
+    if keys:  # the box statistics from the response counts (no per-job array is kept)
+        ax.bxp(stats, orientation="horizontal", widths=0.6)
     ax.axvline(run.period_ns / 1e3, color="tab:red", ls="--", lw=1.0, label="period")
     ax.invert_yaxis()
     ax.set_xlabel("response time, release to finish (us)")
@@ -98,7 +98,9 @@ def plot_bus_load(run: RunData, path: Path) -> Path:
         ax.text(0.5, 0.5, "no bus frames in trace.json", ha="center", transform=ax.transAxes)
     ax.set_xlabel("emulated time (s)")
     ax.set_ylabel("bus load (% of period)")
-    ax.set_title(f"Bus load per {run.period_ns / 1e6:g} ms period")
+    per = max(1, run.load_bin_ns // run.period_ns) if run.load_bin_ns else 1
+    ax.set_title(f"Bus load per {run.period_ns / 1e6:g} ms period"
+                 + (f" (mean of every {per} periods)" if per > 1 else ""))
     ax.set_ylim(bottom=0)
     ax.grid(alpha=0.3)
     return save_figure(fig, path)

@@ -1,0 +1,124 @@
+"""Streaming readers of a run directory's large files for the report: trace events one line at
+a time, jobs.csv rows one at a time, and exact percentiles from value counts.
+
+Private to :mod:`rtemu.report.html_data`; memory stays bounded in the files' length.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Iterator
+from pathlib import Path
+
+from rtemu.errors import DataFileError
+
+
+def trace_events(path: Path) -> Iterator[dict]:
+    """The events of a Chrome trace, one at a time.
+
+    rtemu's own trace (a JSON array, one event per line) is read line by line; an interrupted
+    run's file may lack its closing bracket and end in a cut line, which is left out. Any other
+    layout (``{"traceEvents": [...]}``, an array on one line) is parsed whole.
+    """
+    with open(path, "rb") as f:
+        head = f.read(2)
+    if head[:1] != b"[" or head[1:2] not in (b"\n", b"\r"):
+        yield from _whole(path)
+        return
+    with open(path, "rb") as f:
+        f.readline()
+        bad = None
+        for n, raw in enumerate(f, 2):
+            line = raw.strip()
+            if line.startswith(b","):
+                line = line[1:]
+            if line.endswith(b","):
+                line = line[:-1]
+            if not line or line == b"]":
+                continue
+            if bad is not None:  # a damaged line before the last one
+                raise DataFileError(f"{path}: line {bad[0]}: not valid JSON ({bad[1]})")
+            try:
+                event = json.loads(line)
+            except json.JSONDecodeError as exc:
+                bad = (n, exc)  # acceptable only as the last, cut line
+                continue
+            if isinstance(event, dict):
+                yield event
+
+
+def _whole(path: Path) -> Iterator[dict]:
+    text = path.read_text()
+    try:
+        doc = json.loads(text)
+    except json.JSONDecodeError as exc:
+        body = text.rstrip().rstrip(",")
+        try:
+            doc = json.loads(body + "]") if body.startswith("[") else None
+        except json.JSONDecodeError:
+            doc = None
+        if doc is None:
+            raise DataFileError(f"{path}: not valid JSON ({exc})") from None
+    events = doc.get("traceEvents", []) if isinstance(doc, dict) else doc
+    if not isinstance(events, list):
+        raise DataFileError(f"{path}: expected a list of trace events or {{'traceEvents': [...]}}")
+    for ev in events:
+        if isinstance(ev, dict):
+            yield ev
+
+
+def int_or_missing(text: str) -> int:
+    """A jobs.csv integer cell (-1 where empty: no joint, never finished)."""
+    return int(text) if text not in ("", "None", "null") else -1
+
+
+def job_rows(path: Path, columns: tuple[str, ...]) -> Iterator[tuple]:
+    """Rows of jobs.csv as ``(index, cycle, node, task, joint, release, start, finish, cost)``.
+
+    Raises
+    ------
+    DataFileError
+        A missing column, or a cell that is not an integer (naming the line).
+    """
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = tuple(next(reader, ()))
+        missing = [c for c in columns if c not in header]
+        if missing:
+            raise DataFileError(
+                f"{path}: missing column(s) {missing}; expected header {','.join(columns)}")
+        ix = [header.index(c) for c in ("cycle", "node", "task", "joint", "release_ns",
+                                         "start_ns", "finish_ns", "cost_ns")]
+        conv = int_or_missing
+        for i, row in enumerate(reader):
+            try:
+                c, node, task, j, r, s, f, cost = (row[k] for k in ix)
+                yield (i, conv(c), node, task, conv(j), conv(r), conv(s), conv(f), conv(cost))
+            except (ValueError, IndexError):
+                raise DataFileError(f"{path}: line {i + 2}: expected {len(header)} cells of "
+                                    f"integers but node and task, found {row!r}") from None
+
+
+def percentiles(counts: dict[int, int], qs: list[float]) -> list[float]:
+    """``numpy.percentile`` (linear) of the multiset ``{value: count}`` at each of ``qs``."""
+    values = sorted(counts)
+    n = sum(counts.values())
+    out = []
+    for q in qs:
+        h = (n - 1) * q / 100.0
+        lo = math.floor(h)
+        a, b = _nth(values, counts, lo), _nth(values, counts, min(lo + 1, n - 1))
+        t = h - lo
+        out.append(float(a + (b - a) * t) if t < 0.5 else float(b - (b - a) * (1 - t)))
+    return out
+
+
+def _nth(values: list[int], counts: dict[int, int], k: int) -> int:
+    seen = 0
+    for v in values:
+        seen += counts[v]
+        if k < seen:
+            return v
+    return values[-1]
