@@ -14,6 +14,7 @@ from rtemu._scenario_types import (
     CONTROL_LAWS,
     JOINTS,
     MAX_DURATION_S,
+    OUTPUT_CHOICES,
     OVERRUN_POLICIES,
     STUFFING,
     THETA0,
@@ -117,7 +118,7 @@ class _Reader:
     def scenario(self, raw: Mapping) -> Scenario:
         top = self.table(raw, "", {
             "name", "description", "period_us", "deadline_us", "duration_s", "seed", "overrun",
-            "plant", "host", "board", "identification", "control", "bus",
+            "plant", "host", "board", "identification", "control", "bus", "outputs",
         })
         name = self.get(top, "name", "", "str", self.path.stem)
         description = self.get(top, "description", "", "str", "")
@@ -143,11 +144,19 @@ class _Reader:
         ident = self.ident(top.get("identification", {}), plant.active_joints)
         control = self.control(top.get("control", {}))
         bus = self.bus(top.get("bus", {}))
+        outputs = self.outputs(top.get("outputs", {}))
         return Scenario(
             name=name, description=description, path=self.path, period_ns=period_ns,
             deadline_ns=deadline_us * 1000, duration_s=duration_s, seed=seed, overrun=overrun,
             plant=plant, host=host, boards=boards, ident=ident, control=control, bus=bus,
+            outputs=outputs,
         )
+
+    def outputs(self, raw: Mapping) -> tuple[tuple[str, str], ...]:
+        p = "outputs"
+        t = self.table(raw, p, {"trace", "frames", "jobs"})
+        return tuple((k, self.get(t, k, p, "str", "all", choices=OUTPUT_CHOICES))
+                     for k in ("trace", "frames", "jobs"))
 
     def plant(self, raw: Mapping) -> PlantSpec:
         p = "plant"

@@ -20,6 +20,7 @@ STUFFING = ("worst", "exact", "none")
 TRAJECTORIES = ("slow", "fast", "file")
 CONTROL_LAWS = ("pd", "stpp")
 THETA0 = ("zero", "physical")
+OUTPUT_CHOICES = ("all", "misses", "none")
 JOINTS = (1, 2, 3, 4, 5, 6)
 #: Longest run a scenario file or ``--duration`` may ask for, emulated seconds (an hour: at
 #: 3-5x real time a few hours of wall time; memory stays flat, the outputs' size is checked
@@ -127,6 +128,10 @@ class Scenario:
     control: ControlSpec
     bus: BusSpec
     extra: Mapping[str, Any] = field(default_factory=dict)
+    #: ``[outputs]``: what trace.json, frames.log and jobs.csv keep (all, misses, none);
+    #: ``(("trace", "all"), ("frames", "all"), ("jobs", "all"))`` unless the file says
+    outputs: tuple[tuple[str, str], ...] = (("trace", "all"), ("frames", "all"),
+                                            ("jobs", "all"))
 
     @property
     def n_cycles(self) -> int:

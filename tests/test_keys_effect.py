@@ -24,7 +24,7 @@ from rtemu.resources import scenario_dir
 SHIPPED = scenario_dir()
 BASE_TOML = SHIPPED / "paper-1ms.toml"
 CONTAINERS = {"plant", "host", "board", "identification", "control", "bus", "plant.overrides",
-              "identification.joint", "bus.mirror"}
+              "identification.joint", "bus.mirror", "outputs"}
 
 #: Keys that do not change the run's behaviour, each with the reason; the test checks what
 #: they do change where there is something to check (see test_no_effect_keys_do_what_they_say).
@@ -44,6 +44,7 @@ def _full_raw(tmp: Path) -> dict:
     raw["identification"]["joint"] = {"1": {"forgetting": 0.97}}
     raw["plant"]["overrides"] = {"Vmax": 10.0}
     raw["bus"]["mirror"] = {"interface": "virtual", "channel": "keys-effect"}
+    raw["outputs"] = {"trace": "all"}
     return raw
 
 
@@ -207,6 +208,9 @@ CASES: dict[str, tuple[dict, object, float]] = {
     "bus.dbc": ({}, "MOVED_DBC", 0.02),
     "bus.drop_rate": (CAN, 0.2, 0.02),
     "bus.bit_error_rate": (CAN, 0.05, 0.02),
+    "outputs.trace": ({}, "none", 0.02),
+    "outputs.frames": ({}, "misses", 0.02),
+    "outputs.jobs": ({}, "none", 0.02),
 }
 for _k in ("structure", "na", "nb", "nc", "nk", "m", "forgetting", "p0", "theta0"):
     # on joint 3, which moves at once on the file trajectory (joint 1 holds still at first)
@@ -292,6 +296,7 @@ def _outputs(raw: dict, tmp: Path, tag: str) -> dict:
             joint.pop(k)
     files = {p.name: p.read_bytes() for p in sorted(out.iterdir())
              if p.name not in ("summary.json", "trace.json")}
+    files["(files)"] = " ".join(sorted(p.name for p in out.iterdir())).encode()
     return {"summary": json.dumps(summary, sort_keys=True), **files}
 
 

@@ -148,3 +148,25 @@ def test_misses_everywhere_keeps_everything(tmp_path) -> None:
     r, full = _run(tmp_path, "host-only", "--duration", "0.1", name="all")
     for name in ("trace.json", "frames.log", "jobs.csv"):
         assert (out / name).read_bytes() == (full / name).read_bytes(), name
+
+
+def test_scenario_outputs_table_and_the_command_line_over_it(tmp_path) -> None:
+    from rtemu.resources import scenario_dir
+
+    text = (scenario_dir() / "paper-1ms.toml").read_text()
+    path = tmp_path / "quiet.toml"
+    path.write_text(text + '\n[outputs]\ntrace = "none"\nframes = "misses"\n')
+    r, out = _run(tmp_path, str(path), "--duration", "0.02")
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert "trace.json" not in names and "jobs.csv" in names
+    assert (out / "frames.log").read_text() == ""  # no miss: no frame kept
+    assert json.loads((out / "summary.json").read_text())["outputs"] == {
+        "trace": "none", "frames": "misses", "jobs": "all"}
+    r, out = _run(tmp_path, str(path), "--duration", "0.02", "--trace", "all", name="cli")
+    assert r.returncode == 0, r.stderr
+    assert (out / "trace.json").is_file()
+    path.write_text(text + '\n[outputs]\ntrace = "some"\n')
+    r, _ = _run(tmp_path, str(path), "--duration", "0.02", name="bad")
+    assert r.returncode != 0 and "Traceback" not in r.stderr
+    assert "outputs.trace: expected one of all, misses, none, found 'some'" in r.stderr

@@ -35,10 +35,11 @@ def add_subparser(subparsers) -> None:
     for name, what in (("trace", "trace.json (Perfetto)"), ("frames", "the frame log"),
                        ("jobs", "jobs.csv")):
         parser.add_argument(
-            f"--{name}", choices=("all", "misses", "none"), default="all",
+            f"--{name}", choices=("all", "misses", "none"), default=None,
             help=f"what {what} keeps: every record (all, the default), the cycles around "
                  "each deadline miss (misses: 10 on each side), or nothing (none: not "
-                 "written); the run checks first that the outputs fit the free disk")
+                 f"written); overrides the scenario's [outputs] {name}; the run checks "
+                 "first that the outputs fit the free disk")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument("--json", action="store_true", help="print summary.json instead of tables")
     parser.set_defaults(func=_do_run, command="run")
@@ -117,7 +118,8 @@ def _do_run(args: argparse.Namespace) -> int:
         env = RealtimeEnvironment(factor=args.live)
     from rtemu.report.outputs import Outputs, check_disk
 
-    outputs = Outputs(trace=args.trace, frames=args.frames, jobs=args.jobs)
+    given = {"trace": args.trace, "frames": args.frames, "jobs": args.jobs}
+    outputs = Outputs(**{k: given[k] or v for k, v in scenario.outputs})
     check_disk(out, outputs, scenario.n_cycles, len(scenario.plant.active_joints),
                scenario.duration_s)
     progress = _Progress(not args.quiet)

@@ -47,7 +47,8 @@ class Emulation:
     env : Environment, optional
         The event queue; pass a :class:`~rtemu.engine.rt.RealtimeEnvironment` for live pacing.
     outputs : rtemu.report.outputs.Outputs, optional
-        Which of trace.json, frames.log and jobs.csv to write (default all).
+        Which of trace.json, frames.log and jobs.csv to write (default: the scenario's
+        ``[outputs]``, all of them unless it says).
     """
 
     def __init__(self, scenario: Scenario, *, out: Path | None = None,
@@ -70,7 +71,7 @@ class Emulation:
         names = [n.name for n in s.nodes]
         from rtemu.report.outputs import Outputs
 
-        self.outputs = outputs if outputs is not None else Outputs()
+        self.outputs = outputs if outputs is not None else Outputs(**dict(s.outputs))
         self.rundir = RunDirectory(self.out, tracks=[*names, "bus"],
                                    outputs=self.outputs) if self.out else None
         self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period)

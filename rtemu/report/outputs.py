@@ -8,11 +8,12 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+from rtemu._scenario_types import OUTPUT_CHOICES
 from rtemu.errors import InputError
 
 #: The choices of each output: every record, the records of the cycles around each deadline
 #: miss (:data:`MISS_WINDOW_CYCLES` on each side), or nothing (the file is not written).
-CHOICES = ("all", "misses", "none")
+CHOICES = OUTPUT_CHOICES
 #: Cycles kept on each side of a miss's cycle under ``misses``.
 MISS_WINDOW_CYCLES = 10
 #: Bytes each output takes per sampling cycle under ``all``: ``(fixed, per active joint)``,
