@@ -141,11 +141,19 @@ class Processor:
             stats.worst_response_ns = response
         if cost > stats.worst_cost_ns:
             stats.worst_cost_ns = cost
-        k = start // self.period_ns
-        if k == self._k and finish // self.period_ns == k:
-            self._kb += cost  # _account_busy's usual case: within the open window
-        else:
+        period = self.period_ns
+        k = start // period
+        if finish // period != k or self._ahead:
             self._account_busy(start, finish)
+        elif k == self._k:
+            self._kb += cost  # _account_busy's usual case: within the open window
+        else:  # the first job of a later window: fold the open one (_settle inlined)
+            b = self._kb
+            self._settled_sum += b
+            if b > self._settled_max:
+                self._settled_max = b
+            self._k = k
+            self._kb = cost
         job.missed = missed = self.monitor.check_job(self.node, job)
         if missed:
             stats.misses += 1

@@ -122,7 +122,6 @@ class Emulation:
         self.err_sq = np.zeros(6)
         self.err_max = np.zeros(6)
         self._track_error = _track_error
-        self._ref_at = self._ref_track.at
         self.worst_chain = dict.fromkeys(active)
         self.cycles_done = 0
         # the misses output choice: the run directory hears of each cycle's start
@@ -162,12 +161,16 @@ class Emulation:
                           status_extra_ns=charge.status, monitor=self.monitor)
             if index == 0:
                 cols = np.array([j - 1 for j in s.plant.active_joints], dtype=np.int64)
-                at = self.reference.cursor().at
+                cur = self.reference.cursor()
 
-                def host_job(k, ops, cols=cols, at=at):
+                def host_job(k, ops, cols=cols, cur=cur):
                     out = np.empty(len(cols))
-                    chunk, i = at(k)
-                    host_kernel(i, chunk, cols, out, ops)
+                    i = k - cur.base
+                    if 0 <= i < cur.size:  # the chunk held (cur.at inlined: no call)
+                        host_kernel(i, cur.chunk, cols, out, ops)
+                    else:
+                        chunk, i = cur.at(k)
+                        host_kernel(i, chunk, cols, out, ops)
                     return out
 
                 bus = medium.bus(spec.name, can_filters=system.filters(
@@ -199,8 +202,13 @@ class Emulation:
         self.monitor.sweep(t, self._backlogged)
         self.monitor.expect_all(k, self._expects, t, t + self.deadline)
         self.plant.sample(k, t)
-        chunk, i = self._ref_at(k)
-        self._track_error(chunk, i, self.sim.state().q, self.err_sq, self.err_max)
+        cur = self._ref_track
+        i = k - cur.base
+        if 0 <= i < cur.size:  # the chunk held (cur.at inlined: no call)
+            self._track_error(cur.chunk, i, self.sim.state().q, self.err_sq, self.err_max)
+        else:
+            chunk, i = cur.at(k)
+            self._track_error(chunk, i, self.sim.state().q, self.err_sq, self.err_max)
         self.host.release(k, t)
         self.cycles_done = k + 1
         if k + 1 < self.n_cycles:

@@ -131,22 +131,22 @@ class ReferenceCursor:
     """One reader of a :class:`ReferenceStream`: :meth:`at` gives the chunk holding row k and
     k's index in it, computing the chunk that starts at k when k is outside the one held."""
 
-    __slots__ = ("_last", "_stream", "base", "chunk", "stop")
+    __slots__ = ("_last", "_stream", "base", "chunk", "size")
 
     def __init__(self, stream: ReferenceStream) -> None:
         self._stream = stream
         self._last = stream.n - 1
-        self.base = 0
-        self.stop = 0
+        self.base = 0  #: the row chunk[0] is
+        self.size = 0  #: rows in chunk
         self.chunk = np.empty((0, 6))
 
     def at(self, k: int) -> tuple[np.ndarray, int]:
         """``(chunk, i)`` with ``chunk[i]`` the reference row of cycle ``k`` (held at the end)."""
         if k > self._last:
             k = self._last
-        if not self.base <= k < self.stop:
+        if not 0 <= k - self.base < self.size:
             self.chunk = self._stream.rows(k, k + self._stream.chunk)
-            self.base, self.stop = k, k + len(self.chunk)
+            self.base, self.size = k, len(self.chunk)
         return self.chunk, k - self.base
 
 
