@@ -40,10 +40,10 @@ def runs(tmp_path_factory):
 
 def test_report_memory_is_flat_in_the_run_length(runs) -> None:
     short, long = runs
-    assert (long / "trace.json").stat().st_size > 8 * (short / "trace.json").stat().st_size
+    assert (long / "trace.json").stat().st_size > 5 * (short / "trace.json").stat().st_size
     rss = [_peak_rss([sys.executable, "-m", "rtemu", "report", str(d)]) for d in runs]
-    # reading the whole 5 s trace (9 MB of JSON) into objects took hundreds of MB more
-    assert rss[1] < 1.15 * rss[0], [r / 1e6 for r in rss]
+    # the whole-file reader of before: 85 MB at 0.5 s, 99 MB at 3 s, 131 MB at 6 s
+    assert rss[1] < 1.10 * rss[0], [r / 1e6 for r in rss]
     assert (long / "report.html").stat().st_size > 10_000
 
 
