@@ -25,7 +25,7 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("scenario", nargs="?", default="paper-1ms",
                         help="shipped scenario name or path to a .toml file (default paper-1ms)")
     parser.add_argument("--duration", type=positive_float, metavar="S",
-                        help="emulated seconds (overrides the scenario)")
+                        help="emulated seconds, at most 3600 (overrides the scenario)")
     parser.add_argument("--seed", type=nonnegative_int, metavar="N",
                         help="seed (overrides the scenario)")
     parser.add_argument("--out", metavar="DIR",
