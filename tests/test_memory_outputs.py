@@ -30,6 +30,10 @@ def test_none_writes_none_of_the_three(tmp_path) -> None:
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outputs"] == {"trace": "none", "frames": "none", "jobs": "none"}
     assert summary["verdict"] == "meets" and summary["cycles"] == 50
+    rep = subprocess.run([sys.executable, "-m", "rtemu", "report", str(out)],
+                         capture_output=True, text=True, timeout=300)
+    assert rep.returncode != 0 and "Traceback" not in rep.stderr
+    assert "made with --trace none, --frames none, --jobs none" in rep.stderr
 
 
 def test_each_choice_alone(tmp_path) -> None:

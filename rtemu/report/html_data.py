@@ -78,10 +78,24 @@ def check_run_dir(path: Path) -> None:
         raise DataFileError(f"run directory {str(path)!r}: not a directory")
     missing = [f for f in REQUIRED_FILES if not (path / f).is_file()]
     if missing:
+        off = _outputs_off(path)
+        why = [f"--{o} {off[o]}" for f, o in (("trace.json", "trace"), ("frames.log", "frames"),
+                                              ("jobs.csv", "jobs")) if f in missing and o in off]
         raise DataFileError(
             f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
             f"(a run directory holds {', '.join(REQUIRED_FILES)})"
+            + (f"; the run was made with {', '.join(why)}: a report needs all three files"
+               if why else "")
         )
+
+
+def _outputs_off(path: Path) -> dict[str, str]:
+    # the output choices summary.json records as not "all" (empty when it cannot tell)
+    try:
+        outputs = json.loads((path / SUMMARY).read_text()).get("outputs") or {}
+        return {k: v for k, v in outputs.items() if v == "none"}
+    except (OSError, ValueError, AttributeError):
+        return {}
 
 
 @dataclass(frozen=True)
