@@ -18,8 +18,10 @@ CHOICES = OUTPUT_CHOICES
 MISS_WINDOW_CYCLES = 10
 #: Bytes each output takes per sampling cycle under ``all``: ``(fixed, per active joint)``,
 #: fitted to paper-1ms (3 joints) and paper-6joint (6 joints) over 1 s (1.80 and 3.26 MB of
-#: trace, 0.29 and 0.53 MB of frames.log, 0.24 and 0.42 MB of jobs.csv); misses add theirs.
-BYTES_PER_CYCLE = {"trace": (338, 487), "frames": (40, 82), "jobs": (55, 61)}
+#: trace, 0.29 and 0.53 MB of frames.log, 0.24 and 0.42 MB of jobs.csv), jobs.csv's raised
+#: for the longer numbers of long runs (paper-1ms over 600 s: 1881, 301 and 285 bytes per
+#: cycle); misses add theirs.
+BYTES_PER_CYCLE = {"trace": (338, 487), "frames": (40, 82), "jobs": (60, 66)}
 #: Headroom on the estimate (record lengths grow with the numbers in them).
 MARGIN = 1.25
 
