@@ -74,6 +74,10 @@ class Emulation:
         self.outputs = outputs if outputs is not None else Outputs(**dict(s.outputs))
         self.rundir = RunDirectory(self.out, tracks=[*names, "bus"],
                                    outputs=self.outputs) if self.out else None
+        if self.rundir is not None and "misses" in self.outputs.as_dict().values():
+            from rtemu.report._gated import gate_outputs
+
+            gate_outputs(self.rundir)
         self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period)
 
         # --- plant --------------------------------------------------------------------

@@ -1,7 +1,8 @@
 """The ``misses`` output choice: records held for a few cycles, then written only when their
 cycle lies within :data:`~rtemu.report.outputs.MISS_WINDOW_CYCLES` of a deadline miss.
 
-Private to :mod:`rtemu.report.rundir` (trace.json, jobs.csv) and the engine (frames.log).
+Private: the engine sets it up on a run directory (:func:`gate_outputs`: trace.json and
+jobs.csv) and on the medium's frame log (:class:`GatedJournal`).
 """
 
 from __future__ import annotations
@@ -191,3 +192,22 @@ class GatedJournal:
     def finish(self) -> None:
         """At the end of the run: decide every frame still held."""
         self._release(None)
+
+
+def gate_outputs(rundir) -> MissWindow:
+    """Give ``rundir`` (a :class:`~rtemu.report.rundir.RunDirectory`) its miss window and
+    hold its trace.json and jobs.csv records under their ``misses`` choice; returns the
+    window (the frame log's :class:`GatedJournal` shares it)."""
+    from rtemu.report.outputs import MISS_WINDOW_CYCLES
+
+    outputs = rundir.outputs
+    rundir.gate = gate = MissWindow(MISS_WINDOW_CYCLES)
+    if outputs.jobs == "misses":
+        rundir._job_records = GatedRecords(rundir._jobs, gate)
+        rundir._gated.append(rundir._job_records)
+    if outputs.trace == "misses":
+        trace = rundir.trace
+        trace._records = GatedRecords(trace._f, gate)
+        trace._values = trace._records.values
+        rundir._gated.append(trace._records)
+    return gate

@@ -7,8 +7,10 @@ Private to :mod:`rtemu.report.html_data`; memory stays bounded in the files' len
 from __future__ import annotations
 
 import csv
+import heapq
 import json
 import math
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -122,3 +124,35 @@ def _nth(values: list[int], counts: dict[int, int], k: int) -> int:
         if k < seen:
             return v
     return values[-1]
+
+
+def scan_misses(path: Path, limit: int) -> tuple[list[dict], int, dict, dict | None]:
+    """The ``limit`` latest misses of misses.jsonl (latest first), their count, their count
+    by cause, and the worst (latest, then earliest cycle), streamed."""
+    if not path.is_file():
+        raise DataFileError(f"{path}: no misses.jsonl: is {path.parent} a run directory?")
+    top: list = []
+    count, causes, worst, worst_key = 0, Counter(), None, None
+    with open(path, encoding="utf-8") as f:
+        for n, line in enumerate(f, 1):
+            if not line.strip():
+                continue
+            try:
+                m = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise DataFileError(f"{path}: line {n}: not valid JSON ({exc})") from None
+            if not isinstance(m, dict):
+                raise DataFileError(f"{path}: line {n}: expected a JSON object, found {m!r}")
+            count += 1
+            causes[str(m.get("cause"))] += 1
+            late = m.get("lateness_ns") or 0
+            key = (late, -(m.get("cycle") or 0))
+            if worst_key is None or key > worst_key:
+                worst, worst_key = m, key
+            entry = (late, -count, m)  # the earlier of equal lateness first, as sorted() did
+            if len(top) < limit:
+                heapq.heappush(top, entry)
+            elif entry > top[0]:
+                heapq.heapreplace(top, entry)
+    latest = [m for _, _, m in sorted(top, key=lambda e: (-e[0], -e[1]))]
+    return latest, count, dict(causes), worst

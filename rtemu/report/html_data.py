@@ -7,7 +7,6 @@ pass once that cycle is known; memory stays bounded in the run's length.
 
 from __future__ import annotations
 
-import heapq
 import json
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
@@ -16,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from rtemu.errors import DataFileError
-from rtemu.report._stream import job_rows, trace_events
+from rtemu.report._stream import job_rows, scan_misses, trace_events
 from rtemu.report.rundir import (
     JOBS,
     JOBS_HEADER,
@@ -136,37 +135,6 @@ class RunData:
     worst: WorstCycle | None = None
 
 
-def _scan_misses(path: Path) -> tuple[list[dict], int, dict, dict | None]:
-    """The latest misses, their count and causes, and the worst (for the timeline), streamed."""
-    if not path.is_file():
-        raise DataFileError(f"{path}: no misses.jsonl: is {path.parent} a run directory?")
-    top: list = []
-    count, causes, worst, worst_key = 0, Counter(), None, None
-    with open(path, encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                m = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise DataFileError(f"{path}: line {n}: not valid JSON ({exc})") from None
-            if not isinstance(m, dict):
-                raise DataFileError(f"{path}: line {n}: expected a JSON object, found {m!r}")
-            count += 1
-            causes[str(m.get("cause"))] += 1
-            late = m.get("lateness_ns") or 0
-            key = (late, -(m.get("cycle") or 0))
-            if worst_key is None or key > worst_key:
-                worst, worst_key = m, key
-            entry = (late, -count, m)  # the earlier of equal lateness first, as sorted() did
-            if len(top) < MISS_LIMIT:
-                heapq.heappush(top, entry)
-            elif entry > top[0]:
-                heapq.heapreplace(top, entry)
-    latest = [m for _, _, m in sorted(top, key=lambda e: (-e[0], -e[1]))]
-    return latest, count, dict(causes), worst
-
-
 def _period_ns(summary: dict, path: Path) -> int:
     if isinstance(summary.get("period_ns"), int) and summary["period_ns"] > 0:
         return int(summary["period_ns"])
@@ -283,7 +251,7 @@ def load_run(path: Path) -> RunData:
     absent = [k for k in SUMMARY_KEYS if k not in summary]
     if absent:
         raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
-    misses, miss_count, causes, worst_miss = _scan_misses(path / MISSES)
+    misses, miss_count, causes, worst_miss = scan_misses(path / MISSES, MISS_LIMIT)
     T = _period_ns(summary, path / JOBS)
     cycles = int(summary.get("cycles", 0) or 0)
     width = max(1, -(-(cycles + 1) // LOAD_BINS)) * T  # a bin: whole periods

@@ -85,3 +85,22 @@ def check_disk(out: Path, outputs: Outputs, n_cycles: int, n_joints: int,
 
 def _mb(n: int) -> str:
     return f"{n / 1e6:.1f} MB" if n < 1e9 else f"{n / 1e9:.1f} GB"
+
+
+def ignore(*args: object) -> None:
+    """A writer's call when its output is off."""
+
+
+class NullTrace:
+    """The trace writer of a run with ``--trace none``: takes every event, writes nothing."""
+
+    def __init__(self) -> None:
+        self.bus_names: dict[int, str] = {}
+
+    span = frame_span = frame_tap = job_span = instant = staticmethod(ignore)
+
+    def flush(self) -> None:
+        """Nothing to write."""
+
+    def close(self) -> None:
+        """Nothing to close."""

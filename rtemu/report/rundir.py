@@ -253,25 +253,6 @@ class TraceWriter:
                 self._f.close()
 
 
-def _ignore(*args: object) -> None:
-    """A writer's call when its output is off."""
-
-
-class NullTrace:
-    """The trace writer of a run with ``--trace none``: takes every event, writes nothing."""
-
-    def __init__(self) -> None:
-        self.bus_names: dict[int, str] = {}
-
-    span = frame_span = frame_tap = job_span = instant = staticmethod(_ignore)
-
-    def flush(self) -> None:
-        """Nothing to write."""
-
-    def close(self) -> None:
-        """Nothing to close."""
-
-
 class RunDirectory:
     """Writers of one run directory.
 
@@ -287,7 +268,7 @@ class RunDirectory:
     """
 
     def __init__(self, out: Path, *, tracks: list[str], outputs=None) -> None:
-        from rtemu.report.outputs import Outputs
+        from rtemu.report.outputs import NullTrace, Outputs, ignore
 
         self.outputs = outputs = outputs if outputs is not None else Outputs()
         self.out = Path(out)
@@ -303,29 +284,15 @@ class RunDirectory:
         self._done_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
         self.trace = (TraceWriter(self.out / TRACE, tracks) if outputs.trace != "none"
                       else NullTrace())
-        self.gate = None  # the misses choice: records held a few cycles, kept near misses
+        # the misses choice: records held a few cycles, kept near misses (set up by
+        # rtemu.report._gated.gate_outputs, which the engine calls)
+        self.gate = None
         self._gated: list = []
-        if "misses" in (outputs.trace, outputs.frames, outputs.jobs):
-            self._gate_outputs(outputs)
         if outputs.trace == "none":  # job_done writes what is on, captured once
-            self.job_done = self.job if self._jobs is not None else _ignore  # type: ignore
+            self.job_done = self.job if self._jobs is not None else ignore  # type: ignore
         elif self._jobs is None:
             self.job_done = self._span_only  # type: ignore[method-assign]
         self._closed = False
-
-    def _gate_outputs(self, outputs) -> None:
-        from rtemu.report._gated import GatedRecords, MissWindow
-        from rtemu.report.outputs import MISS_WINDOW_CYCLES
-
-        self.gate = gate = MissWindow(MISS_WINDOW_CYCLES)
-        if outputs.jobs == "misses":
-            self._job_records = GatedRecords(self._jobs, gate)
-            self._gated.append(self._job_records)
-        if outputs.trace == "misses":
-            trace = self.trace
-            trace._records = GatedRecords(trace._f, gate)
-            trace._values = trace._records.values
-            self._gated.append(trace._records)
 
     def cycle(self, k: int) -> None:
         """Sampling cycle ``k`` begins (called by the engine under a ``misses`` choice)."""
