@@ -25,7 +25,7 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("scenario", nargs="?", default="paper-1ms",
                         help="shipped scenario name or path to a .toml file (default paper-1ms)")
     parser.add_argument("--duration", type=positive_float, metavar="S",
-                        help="emulated seconds (overrides the scenario)")
+                        help="emulated seconds, at most 3600 (overrides the scenario)")
     parser.add_argument("--seed", type=nonnegative_int, metavar="N",
                         help="seed (overrides the scenario)")
     parser.add_argument("--out", metavar="DIR",
@@ -35,6 +35,14 @@ def add_subparser(subparsers) -> None:
     from rtemu.cli._live import add_bus_args
 
     add_bus_args(parser, external=True)  # --bus, --external, --strict (live runs)
+    for name, what in (("trace", "trace.json (Perfetto)"), ("frames", "the frame log"),
+                       ("jobs", "jobs.csv")):
+        parser.add_argument(
+            f"--{name}", choices=("all", "misses", "none"), default=None,
+            help=f"what {what} keeps: every record (all, the default), the cycles around "
+                 "each deadline miss (misses: 10 on each side), or nothing (none: not "
+                 f"written); overrides the scenario's [outputs] {name}; the run checks "
+                 "first that the outputs fit the free disk")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
     parser.add_argument("--json", action="store_true", help="print summary.json instead of tables")
     parser.set_defaults(func=_do_run, command="run")
@@ -117,7 +125,13 @@ def _do_run(args: argparse.Namespace) -> int:
                       f"over a real bus is paced by the wall clock), found no --live",
                       file=sys.stderr)
                 return 2
-    else:
+    from rtemu.report.outputs import Outputs, check_disk
+
+    given = {"trace": args.trace, "frames": args.frames, "jobs": args.jobs}
+    outputs = Outputs(**{k: given[k] or v for k, v in scenario.outputs})
+    check_disk(out, outputs, scenario.n_cycles, len(scenario.plant.active_joints),
+               scenario.duration_s)
+    if args.live is not None:
         live = open_live(scenario, factor=args.live, bus=args.bus, external=external,
                          strict=args.strict, want_bus=args.bus is not None)
     progress = _Progress(not args.quiet)
@@ -126,7 +140,8 @@ def _do_run(args: argparse.Namespace) -> int:
         if live:
             warm_up(scenario)
         emu = Emulation(scenario, out=out, progress=progress,
-                        progress_every=max(1, 100_000_000 // scenario.period_ns), **live)
+                        progress_every=max(1, 100_000_000 // scenario.period_ns),
+                        outputs=outputs, **live)
     except BaseException:
         bus = live.get("real_bus")
         if bus is not None and not getattr(bus, "_is_shutdown", False):

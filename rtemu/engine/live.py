@@ -78,7 +78,7 @@ class LiveLink:
         from rtemu.engine.system import make_robot
 
         self._cpr = make_robot(emu.scenario).counts_per_rad
-        self._q = emu.ref_q[0].copy()
+        self._ref = emu.reference.cursor()  # the tracking's own reader of the reference
         self.err_n = np.zeros(6, dtype=np.int64)
         self._trace = None
         if emu.plant is not None and emu.out is not None:
@@ -178,11 +178,12 @@ class LiveLink:
             return
         emu = self.emu
         k = nearest_cycle(values[0], t_ns // emu.period, entry[1])
-        if not 0 <= k < len(emu.ref_q):
+        if not 0 <= k < emu.reference.n:
             return
+        ref, r = self._ref.at(k)
         for i, c in zip(entry[2], values[1:], strict=True):
             q = (c + 0.5) / self._cpr[i]
-            e = abs(emu.ref_q[k, i] - q)
+            e = abs(ref[r, i] - q)
             emu.err_sq[i] += e * e
             self.err_n[i] += 1
             if e > emu.err_max[i]:

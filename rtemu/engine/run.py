@@ -25,7 +25,7 @@ from rtemu.engine.monitor import DeadlineMonitor, Miss
 from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
 from rtemu.engine.processor import Processor
 from rtemu.errors import InputError, RunInterrupted
-from rtemu.scenario import Scenario, with_overrides
+from rtemu.scenario import Scenario
 
 _channels = itertools.count()
 
@@ -53,12 +53,15 @@ class Emulation:
         The real python-can bus of a live run with external nodes (the run shuts it down).
     bus_name : str
         How the real bus is named in the summary (``socketcan:vcan0``).
+    outputs : rtemu.report.outputs.Outputs, optional
+        Which of trace.json, frames.log and jobs.csv to write (default: the scenario's
+        ``[outputs]``, all of them unless it says).
     """
 
     def __init__(self, scenario: Scenario, *, out: Path | None = None,
                  progress: Callable[[int, int], None] | None = None, progress_every: int = 100,
                  env: Environment | None = None, placement=None, real_bus=None,
-                 bus_name: str | None = None) -> None:
+                 bus_name: str | None = None, outputs=None) -> None:
         from rtemu.bus.medium import Medium, open_media
         from rtemu.engine.bridge import resolve_placement
         from rtemu.engine.work import _host_setpoints, _track_error
@@ -82,15 +85,24 @@ class Emulation:
         self.codec = codec = Codec(s)
         self.out = Path(out) if out is not None else None
         names = [n.name for n in s.nodes if place.hosts(n.name)]
-        self.rundir = RunDirectory(self.out, tracks=[*names, "bus"]) if self.out else None
+        from rtemu.report.outputs import Outputs
+
+        self.outputs = outputs if outputs is not None else Outputs(**dict(s.outputs))
+        self.rundir = RunDirectory(self.out, tracks=[*names, "bus"],
+                                   outputs=self.outputs) if self.out else None
+        if self.rundir is not None and "misses" in self.outputs.as_dict().values():
+            from rtemu.report._gated import gate_outputs
+
+            gate_outputs(self.rundir)
         self.monitor = DeadlineMonitor(self._on_miss, grace_ns=self.period,
                                        external=place.external)
 
         # --- plant --------------------------------------------------------------------
         robot = system.make_robot(s)
-        self.ref_q = system.reference(s if place.hosts(s.host.name) or not place.hosts("plant")
-                                      else with_overrides(s, duration_s=s.period_ns / 1e9))
-        q0 = self.ref_q[0].copy()
+        # streamed in chunks (memory flat in the run's length); one cursor per reader
+        self.reference = system.ReferenceStream(s)
+        self._ref_track = self.reference.cursor()
+        q0 = self.reference.rows(0, 1)[0].copy()
         self.sim = PlantSim(robot, q0, substep_ns=s.plant.substep_ns,
                             active_joints=s.plant.active_joints) if place.hosts("plant") else None
 
@@ -114,13 +126,19 @@ class Emulation:
             if real_bus is not None and self.live is None:
                 real_bus.shutdown()
             raise
-        if self.out is not None:
-            self.medium.log_to(str(self.out / s.bus.log))
+        if self.out is not None and self.outputs.frames != "none":
+            gate = None
+            if self.outputs.frames == "misses":
+                from rtemu.report._gated import GatedJournal
+
+                miss_window, period = self.rundir.gate, self.period
+                gate = partial(GatedJournal, gate=miss_window, period_ns=period)
+            self.medium.log_to(str(self.out / s.bus.log), gate=gate)
         if s.bus.mirror_interface is not None:
             self.medium.mirror_to(s.bus.mirror_interface, s.bus.mirror_channel)
         self._ready = self.medium.watch_ready()
         self._advance = self.medium.advance  # bound once: _advance_bus runs for every frame
-        if self.rundir is not None:
+        if self.rundir is not None and self.outputs.trace != "none":
             # every frame on the trace's bus track, straight from the medium
             self.rundir.trace.bus_names = dict(codec.names_by_id)
             self.medium.add_tap(self.rundir.trace.frame_tap)
@@ -134,6 +152,9 @@ class Emulation:
         self._track_error = _track_error
         self.worst_chain = dict.fromkeys(active)
         self.cycles_done = 0
+        # the misses output choice: the run directory hears of each cycle's start
+        self._mark = self.rundir.cycle if self.rundir is not None and (
+            self.rundir.gate is not None) else None
         self.worst_lateness: int | None = None
         self.wall_s = 0.0
         self.complete = False
@@ -186,11 +207,16 @@ class Emulation:
                           status_extra_ns=charge.status, monitor=self.monitor)
             if index == 0:
                 cols = np.array([j - 1 for j in s.plant.active_joints], dtype=np.int64)
-                ref = self.ref_q
+                cur = self.reference.cursor()
 
-                def host_job(k, ops, cols=cols, ref=ref):
+                def host_job(k, ops, cols=cols, cur=cur):
                     out = np.empty(len(cols))
-                    host_kernel(k, ref, cols, out, ops)
+                    i = k - cur.base
+                    if 0 <= i < cur.size:  # the chunk held (cur.at inlined: no call)
+                        host_kernel(i, cur.chunk, cols, out, ops)
+                    else:
+                        chunk, i = cur.at(k)
+                        host_kernel(i, chunk, cols, out, ops)
                     return out
 
                 bus = medium.bus(spec.name, can_filters=system.filters(
@@ -221,6 +247,8 @@ class Emulation:
         t = env._now
         k = t // self.period
         self._advance_bus(t)
+        if self._mark is not None:
+            self._mark(k)
         self.monitor.sweep(t, self._backlogged)
         sim = self.sim
         if sim is not None and sim.braked:  # a braked joint expects nothing until re-armed
@@ -232,7 +260,13 @@ class Emulation:
         if plant is not None:
             plant.sample(k, t)
             if self._track_here:
-                self._track_error(self.ref_q, k, self.sim.state().q, self.err_sq, self.err_max)
+                cur = self._ref_track
+                i = k - cur.base
+                if 0 <= i < cur.size:  # the chunk held (cur.at inlined: no call)
+                    self._track_error(cur.chunk, i, sim.state().q, self.err_sq, self.err_max)
+                else:
+                    chunk, i = cur.at(k)
+                    self._track_error(chunk, i, sim.state().q, self.err_sq, self.err_max)
         if self.host is not None:
             self.host.release(k, t)
         self.cycles_done = k + 1

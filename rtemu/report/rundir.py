@@ -262,20 +262,50 @@ class RunDirectory:
         The directory (created if missing; existing run files in it are replaced).
     tracks : list of str
         Trace tracks, one per processor, then the bus.
+    outputs : rtemu.report.outputs.Outputs, optional
+        Which of trace.json and jobs.csv to write (``none``: the file is not written; the
+        engine leaves frames.log out itself). Default: all of them.
     """
 
-    def __init__(self, out: Path, *, tracks: list[str]) -> None:
+    def __init__(self, out: Path, *, tracks: list[str], outputs=None) -> None:
+        from rtemu.report.outputs import NullTrace, Outputs, ignore
+
+        self.outputs = outputs = outputs if outputs is not None else Outputs()
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self._misses = open(self.out / MISSES, "w", encoding="utf-8")
-        self._jobs = open(self.out / JOBS, "wb")
-        self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
-        self._job_records = _Records(self._jobs)
+        self._jobs = self._job_records = None
+        if outputs.jobs != "none":
+            self._jobs = open(self.out / JOBS, "wb")
+            self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
+            self._job_records = _Records(self._jobs)
         # job sinks by node, task and joint: jobs.csv's alone (job), with the trace's (job_done)
         self._job_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
         self._done_ids: dict[str, dict[str, dict[int | None, tuple]]] = {}
-        self.trace = TraceWriter(self.out / TRACE, tracks)
+        self.trace = (TraceWriter(self.out / TRACE, tracks) if outputs.trace != "none"
+                      else NullTrace())
+        # the misses choice: records held a few cycles, kept near misses (set up by
+        # rtemu.report._gated.gate_outputs, which the engine calls)
+        self.gate = None
+        self._gated: list = []
+        if outputs.trace == "none":  # job_done writes what is on, captured once
+            self.job_done = self.job if self._jobs is not None else ignore  # type: ignore
+        elif self._jobs is None:
+            self.job_done = self._span_only  # type: ignore[method-assign]
         self._closed = False
+
+    def cycle(self, k: int) -> None:
+        """Sampling cycle ``k`` begins (called by the engine under a ``misses`` choice)."""
+        gate = self.gate
+        if gate is not None:
+            gate.advance(k)
+            for records in self._gated:
+                records.mark(k)
+
+    def _span_only(self, node: str, task: str, cycle: int, joint: int | None,
+                   release_ns: int, start_ns: int, finish_ns: int, ops: tuple[int, ...],
+                   cost_ns: int) -> None:
+        self.trace.job_span(node, task, start_ns, finish_ns, cycle, release_ns, ops)
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         """(Re)write summary.json atomically."""
@@ -283,6 +313,8 @@ class RunDirectory:
 
     def miss(self, record: dict[str, Any]) -> None:
         """Append one deadline-miss record to misses.jsonl."""
+        if self.gate is not None:
+            self.gate.miss(record["cycle"])
         self._misses.write(json.dumps(record, separators=(", ", ": ")) + "\n")
 
     def _job_sink(self, node: str, task: str, joint: int | None) -> tuple:
@@ -352,8 +384,9 @@ class RunDirectory:
         if self._closed:
             return
         self._misses.flush()
-        self._job_records.drain()
-        self._jobs.flush()
+        if self._jobs is not None:
+            self._job_records.drain()
+            self._jobs.flush()
         self.trace.flush()
 
     def close(self) -> None:
@@ -362,12 +395,15 @@ class RunDirectory:
         if self._closed:
             return
         self._closed = True
+        if self.gate is not None:
+            self.gate.closing = True  # every record still held is decided now
         try:
             self._misses.close()
-            try:
-                self._job_records.drain()
-            finally:
-                self._jobs.close()
+            if self._jobs is not None:
+                try:
+                    self._job_records.drain()
+                finally:
+                    self._jobs.close()
         finally:
             self.trace.close()
 
