@@ -207,6 +207,8 @@ CASES: dict[str, tuple[dict, object, float]] = {
     "bus.backplane": ({}, "SLOW_BACKPLANE", 0.02),
     "bus.dbc": ({}, "MOVED_DBC", 0.02),
     "bus.drop_rate": (CAN, 0.2, 0.02),
+    # the plant brakes a joint after 1 cycle without a voltage (half the frames dropped)
+    "plant.watchdog_cycles": ({**CAN, "bus.drop_rate": 0.5}, 1, 0.05),
     "bus.bit_error_rate": (CAN, 0.05, 0.02),
     "outputs.trace": ({}, "none", 0.02),
     "outputs.frames": ({}, "misses", 0.02),
@@ -253,7 +255,7 @@ for _name, (_value_, _dur) in OVERRIDES.items():
                                          max(_dur, 0.05))
 
 #: Keys whose effect is not there yet -> xfail reason (the lead flips them when it lands).
-PENDING = {"bus.timing=canfd": "canfd: issue 14", "bus.data_bitrate": "canfd: issue 14"}
+PENDING: dict[str, str] = {}
 
 
 def _resolve(value, tmp: Path):
