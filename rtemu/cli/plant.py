@@ -9,9 +9,11 @@ import sys
 from pathlib import Path
 
 from rtemu.cli._common import positive_float
+from rtemu.scenario import MAX_DURATION_S
 
-#: ``rtemu plant`` without --duration runs until it is stopped (at most a day).
-FOREVER_S = 86_400.0
+#: ``rtemu plant`` without --duration runs until it is stopped, at most the longest run a
+#: scenario may ask for (an hour: the run directory's size is checked against the disk).
+FOREVER_S = MAX_DURATION_S
 
 
 def add_subparser(subparsers) -> None:
@@ -35,7 +37,7 @@ def add_subparser(subparsers) -> None:
                         help="shipped scenario name or .toml path: period, deadline, active "
                              "joints, frame database (default paper-1ms)")
     parser.add_argument("--duration", type=positive_float, metavar="S",
-                        help="seconds to run (default: until Ctrl-C or SIGTERM)")
+                        help="seconds to run (default: until Ctrl-C or SIGTERM, at most an hour)")
     parser.add_argument("--out", metavar="DIR",
                         help="run directory (default runs/plant-<scenario>)")
     parser.add_argument("--quiet", action="store_true", help="no start line or safety notices")
