@@ -237,7 +237,10 @@ def test_extended_and_fd_frames(codecs):
     ext = codec.encoder("EXT_MSG", ["b", "a"])(-1.5, 7)
     assert (ext.arbitration_id, ext.is_extended_id, ext.dlc) == (0x400, True, 4)
     fd = codec.encoder("FD_MSG", ["last", "mid", "first"])(255, -1.0, 1)
-    assert (fd.is_fd, fd.bitrate_switch, fd.dlc, len(fd.data)) == (True, True, 15, 64)
+    # python-can's dlc is the payload length in bytes for FD frames too (Message(data=...) sets
+    # it so, as the slow path does), not the 4-bit DLC code 15
+    assert (fd.is_fd, fd.bitrate_switch, fd.dlc, len(fd.data)) == (True, True, 64, 64)
+    assert fd.dlc == codec.encode("FD_MSG", {"last": 255, "mid": -1.0, "first": 1}).dlc
     assert codec.tuple_decoder("FD_MSG", ["first", "last"])(fd.data) == (1, 255)
     assert codec.tuple_decoder("EXT_MSG", ["a"])(ext.data) == (7,)
 

@@ -90,7 +90,9 @@ def test_a_point_scenario_round_trips_through_toml(tmp_path: Path) -> None:
 
 def test_shipped_design_space_sweep_loads() -> None:
     sweep = load_sweep("design-space")
-    assert {p.values["bus"] for p in sweep.points} == {"PC/AT backplane", "CAN 500k", "CAN 1M"}
+    assert {p.values["bus"] for p in sweep.points} == {"PC/AT backplane", "CAN 500k", "CAN 1M",
+                                                       "CAN FD 1M/5M"}
+    assert {p.scenario.bus.timing for p in sweep.points} == {"backplane", "can", "canfd"}
     assert {len(p.scenario.boards) for p in sweep.points} == {0, 1, 2, 3}
     assert {p.scenario.host.clock_mhz for p in sweep.points} == {16, 20, 25, 33}
     assert {p.scenario.ident[0][1].na for p in sweep.points} == {1, 2, 3}
