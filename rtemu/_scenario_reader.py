@@ -182,10 +182,11 @@ class _Reader:
             from rtemu.plant.trajectory import trajectory_from_csv
 
             try:
-                trajectory_from_csv(traj_file)
+                traj = trajectory_from_csv(traj_file)
             except ValueError as exc:
                 raise self.fail(f"{p}.trajectory_file", f"a readable trajectory CSV ({exc})",
                                 t["trajectory_file"]) from None
+            self.check_trajectory_range(traj, overrides, f"{p}.trajectory_file")
         active = self.joints(t, "active_joints", p, (1, 2, 3))
         if not active:
             raise self.fail(f"{p}.active_joints", "at least one joint", [])
@@ -197,6 +198,23 @@ class _Reader:
             substep_ns=substep_ns,
             overrides=tuple(sorted(overrides.items())),
         )
+
+    def check_trajectory_range(self, traj, overrides: Mapping, key: str) -> None:
+        """Every reference position within the joint limits (``qlim_lower``/``qlim_upper``,
+        overrides applied): a setpoint beyond them cannot be sent (its frame's range) or
+        followed, and would fail mid-run."""
+        import numpy as np
+
+        from rtemu.plant.params import apply_overrides, default_table
+
+        table = apply_overrides(default_table(), dict(overrides))
+        lo, hi = table["qlim_lower"].array(), table["qlim_upper"].array()
+        bad = (traj.q < lo) | (traj.q > hi)
+        if bad.any():
+            k, j = (int(v) for v in np.argwhere(bad)[0])
+            raise self.fail(key, f"joint positions within the joint limits (q{j + 1} in "
+                            f"[{lo[j]:.4g}, {hi[j]:.4g}] rad)",
+                            f"q{j + 1} = {traj.q[k, j]:.6g} rad at t = {traj.t_ns[k] / 1e9:g} s")
 
     def node(self, raw: Mapping, p: str, *, default_name: str, default_processor: str
              ) -> NodeSpec:
@@ -362,3 +380,59 @@ class _Reader:
             mirror_interface=m_iface,
             mirror_channel=m_chan,
         )
+
+
+# --- checks before a run ---------------------------------------------------------------------
+
+
+def pre_run_checks(scenario: Scenario) -> None:
+    """What a run would find only once it had started, checked before anything is written:
+    the start pose's joint inertias (a zero one leaves the joint without a control law), and
+    that the mirror bus opens. Each failure is a :class:`ScenarioError` naming the file and
+    the key.
+    """
+    _check_start_inertia(scenario)
+    _check_mirror(scenario)
+
+
+def _check_start_inertia(s: Scenario) -> None:
+    import numpy as np
+
+    from rtemu.plant import Puma560
+    from rtemu.plant.trajectory import HOME
+
+    keys = [k for k, _ in s.plant.overrides if k in ("inertia", "Jm", "mass", "G", "r")]
+    where = f"plant.overrides.{keys[0]}" if keys else "plant.overrides"
+    try:
+        robot = Puma560(payload_kg=s.plant.payload_kg, **dict(s.plant.overrides))
+        q0 = HOME
+        if s.plant.trajectory == "file":
+            from rtemu.plant.trajectory import trajectory_from_csv
+
+            q0 = trajectory_from_csv(s.plant.trajectory_file).q[0]
+        inertia = np.diag(robot.inertia(q0)).copy()
+    except (ValueError, TypeError, ArithmeticError) as exc:
+        raise ScenarioError(f"{s.path}: {where}: expected parameters the PUMA 560 model "
+                            f"accepts, found {dict(s.plant.overrides)!r} ({exc})") from None
+    for j in s.plant.active_joints:
+        value = float(inertia[j - 1])
+        if not (value > 0 and np.isfinite(value)):
+            raise ScenarioError(
+                f"{s.path}: {where}: expected a positive effective inertia of every active "
+                f"joint at the start pose (link inertia + Jm G^2), found joint {j}: "
+                f"{value:g} kg m^2")
+
+
+def _check_mirror(s: Scenario) -> None:
+    if s.bus.mirror_interface is None:
+        return
+    import can
+
+    try:
+        bus = can.Bus(interface=s.bus.mirror_interface, channel=s.bus.mirror_channel)
+    except Exception as exc:  # python-can raises CanError, OSError, ImportError, ...
+        raise ScenarioError(
+            f"{s.path}: bus.mirror: expected a python-can bus that opens, found interface="
+            f"{s.bus.mirror_interface!r} channel={s.bus.mirror_channel!r} "
+            f"({type(exc).__name__}: {exc})") from None
+    bus.shutdown()

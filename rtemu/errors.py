@@ -29,3 +29,11 @@ class BusError(RtemuError, OSError):
 
 class RunInterrupted(RtemuError, KeyboardInterrupt):
     """A run was stopped before its end; its logs are flushed and its summary marked incomplete."""
+
+
+class RtemuWarning(UserWarning):
+    """Base of the notes rtemu gives without stopping (the command line prints one line)."""
+
+
+class TruncatedRecord(RtemuWarning):
+    """A log's last record was cut off (a killed run) and was ignored."""

@@ -49,7 +49,7 @@ def test_decode(log_file, capsys):
 def test_decode_unknown_identifier(tmp_path, capsys):
     path = tmp_path / "odd.log"
     path.write_text("(0.000100) vcan0 010#05\n(0.000200) vcan0 7FF#01\n")
-    assert main(["bus", "decode", str(path)]) == 2
+    assert main(["bus", "decode", str(path)]) == 1  # bad input
     err = capsys.readouterr().err
     assert "frame 1" in err and "0x7FF is not in the frame database" in err
     assert main(["bus", "decode", str(path), "--skip-unknown"]) == 0
@@ -64,7 +64,7 @@ def test_decode_unknown_identifier(tmp_path, capsys):
 )
 def test_bad_files(log_file, capsys, argv, match):
     argv = [a.replace("{log}", str(log_file)) for a in argv]
-    assert main(argv) == 2
+    assert main(argv) == 1  # bad input
     assert match in capsys.readouterr().err
 
 
@@ -123,5 +123,5 @@ def test_replay_onto_virtual(log_file, capsys):
 
 
 def test_replay_to_missing_interface(log_file, capsys):
-    assert main(["bus", "replay", str(log_file), "--interface", "nope", "--channel", "x"]) == 2
+    assert main(["bus", "replay", str(log_file), "--interface", "nope", "--channel", "x"]) == 1
     assert "cannot open" in capsys.readouterr().err

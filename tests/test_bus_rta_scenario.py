@@ -27,5 +27,5 @@ def test_six_joint_scenario_does_not_fit_classic_can(capsys: pytest.CaptureFixtu
 
 
 def test_unknown_scenario_is_named(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["bus", "rta", "no-such-scenario"]) == 2
+    assert main(["bus", "rta", "no-such-scenario"]) == 1  # bad input
     assert "no-such-scenario" in capsys.readouterr().err

@@ -67,7 +67,7 @@ def test_single_structure_single_joint_orders(
         ("u,y\n" + "1,2\n" * 20, ["--na", "0"], "na: expected an integer >= 1, got 0"),
     ],
 )
-def test_errors_exit_2_with_a_message(
+def test_errors_exit_1_with_a_message(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], text: str | None, extra: list,
     message: str,
 ) -> None:
@@ -75,7 +75,7 @@ def test_errors_exit_2_with_a_message(
     if text is not None:
         data.write_text(text)
     args = ["ident", "--data", str(data), "--out", str(tmp_path / "o"), "--no-plots", *extra]
-    assert main(args) == 2
+    assert main(args) == 1  # bad input
     err = capsys.readouterr().err
     assert err.startswith("rtemu ident: error:") and message in err
 
@@ -109,5 +109,5 @@ def test_data_and_trajectory_are_exclusive(capsys: pytest.CaptureFixture[str]) -
 
 
 def test_trajectory_with_bad_joint_is_named(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["ident", "--trajectory", "fast", "--joints", "7", "--no-plots"]) == 2
+    assert main(["ident", "--trajectory", "fast", "--joints", "7", "--no-plots"]) == 1  # bad input
     assert "joints" in capsys.readouterr().err

@@ -62,7 +62,7 @@ def test_misses_table_and_limit(run_dir: Path, capsys) -> None:
 
 
 def test_not_a_run_directory(tmp_path: Path, capsys) -> None:
-    assert main(["log", "summary", str(tmp_path)]) == 2
+    assert main(["log", "summary", str(tmp_path)]) == 1  # bad input
     assert "no misses.jsonl" in capsys.readouterr().err
 
 

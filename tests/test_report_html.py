@@ -163,7 +163,7 @@ def test_cli_report(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
     assert main(["report", str(run_dir), "--out", str(out)]) == 0
     assert out.is_file() and (out.parent / "r_gantt.png").is_file()
     (run_dir / "trace.json").unlink()
-    assert main(["report", str(run_dir)]) == 2
+    assert main(["report", str(run_dir)]) == 1  # bad input
     assert "trace.json" in capsys.readouterr().err
 
 

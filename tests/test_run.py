@@ -164,7 +164,7 @@ def test_cli_run_prints_the_verdict_first(tmp_path: Path, capsys) -> None:
 def test_cli_run_bad_scenario_is_an_error(capsys) -> None:
     from rtemu.cli import main
 
-    assert main(["run", "no-such-scenario"]) == 2
+    assert main(["run", "no-such-scenario"]) == 1  # bad input
     assert "unknown scenario 'no-such-scenario'" in capsys.readouterr().err
 
 

@@ -80,7 +80,7 @@ def test_processor_and_budget_options(capsys: pytest.CaptureFixture[str]) -> Non
 
 @pytest.mark.parametrize("argv", [["--budget-us", "0"], ["--processor", "z80"]])
 def test_bad_arguments_fail_cleanly(capsys: pytest.CaptureFixture[str], argv: list[str]) -> None:
-    assert main(["table1", *argv]) == 2
+    assert main(["table1", *argv]) == 1  # bad input
     assert "rtemu table1: error:" in capsys.readouterr().err
 
 

@@ -27,6 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
             "Real-time controller emulator with a DSP cost model: does an adaptive "
             "controller, on given hardware, meet its sampling deadline?"
         ),
+        epilog=EXIT_TEXT,
     )
     parser.add_argument("--version", action="version", version=f"rtemu {__version__}")
     subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
@@ -36,6 +37,19 @@ def build_parser() -> argparse.ArgumentParser:
         module = importlib.import_module(f"{__name__}.{info.name}")
         module.add_subparser(subparsers)
     return parser
+
+
+#: exit statuses of every subcommand (``rtemu --help`` lists them)
+EXIT_OK, EXIT_INPUT, EXIT_USAGE, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_TEXT = ("exit status: 0 success (a run that finished and meets its deadline); 1 bad "
+             "input (one line names the file or argument, the key, expected and found) or a "
+             "negative verdict (misses, does not fit); 2 usage error; 3 a run that failed (no "
+             "verdict) or an internal error; 130 interrupted")
+
+
+def _note(message, category, filename, lineno, file=None, line=None) -> None:
+    # rtemu's notes (a cut last record ignored, ...) as one line each, no source line
+    print(f"rtemu: note: {message}", file=sys.stderr)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -49,25 +63,46 @@ def main(argv: Sequence[str] | None = None) -> int:
     Returns
     -------
     int
-        0 on success, 1 when a run finished with a negative verdict (as the subcommand
-        decides), 2 on a usage or input error, 130 when interrupted.
+        0 on success; 1 on bad input (one line naming the file or argument, the key, what was
+        expected and found) or when a run finished with a negative verdict (as the subcommand
+        decides); 2 on a usage error; 3 when a run failed or on an internal error (one line,
+        no traceback; ``RTEMU_TRACEBACK=1`` shows it); 130 when interrupted.
     """
+    import warnings
+
+    from rtemu.errors import RtemuWarning
+
     parser = build_parser()
     args = parser.parse_args(argv)
     func = getattr(args, "func", None)
     if func is None:
         parser.print_help()
-        return 2
+        return EXIT_USAGE
+    command = getattr(args, "command", "")
     try:
-        return int(func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.simplefilter("always", RtemuWarning)
+            warnings.showwarning = _note
+            return int(func(args) or 0)
     except BrokenPipeError:
         # `rtemu bus decode LOG | head`: the reader left; stop quietly, as Unix tools do.
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 0
+        return EXIT_OK
     except KeyboardInterrupt:
         print("rtemu: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except (RtemuError, ValueError, OSError) as exc:
-        print(f"rtemu {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        print(f"rtemu {command}: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except Exception as exc:  # a bug: one line that says so, not a traceback
+        if os.environ.get("RTEMU_TRACEBACK"):
+            raise
+        print(f"rtemu {command}: internal error (a bug; please report it with the command "
+              f"line; RTEMU_TRACEBACK=1 shows the traceback): {type(exc).__name__}: "
+              f"{_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__

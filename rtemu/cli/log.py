@@ -107,10 +107,15 @@ def _do_log(args: argparse.Namespace) -> int:
         raise InputError("rtemu log: expected an action: summary or misses")
     records = read_misses(args.run_dir)
     if args.action == "summary":
+        from rtemu.report.tables import run_state_text, summary_verdict
+
         summary = read_summary(args.run_dir)
-        state = "complete" if summary.get("complete") else "INCOMPLETE (interrupted)"
+        verdict = summary_verdict(summary)
         print(f"run {args.run_dir}: scenario {summary.get('scenario')}, "
-              f"{summary.get('cycles')} cycles, {state}")
+              f"{summary.get('cycles')} cycles, {run_state_text(summary)}, "
+              + ("no verdict" if verdict is None else f"verdict {verdict}"
+                 + ("" if summary.get("complete") is True
+                    else f" (over the first {summary.get('verdict_cycles')} cycles only)")))
         print(summarize_misses(records))
         return 0
     chosen = filter_misses(records, node=args.node, task=args.task, cause=args.cause,

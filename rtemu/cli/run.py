@@ -19,7 +19,10 @@ def add_subparser(subparsers) -> None:
             "Run a scenario cycle by cycle in emulated time: the plant, the host and the DSP "
             "boards on the emulated bus. Prints the verdict first, then per-node, bus and "
             "per-joint tables, and writes the run directory (summary.json, misses.jsonl, "
-            "jobs.csv, frames.log, trace.json). Command-line values override the file's."
+            "jobs.csv, frames.log, trace.json). Command-line values override the file's. "
+            "Exit status: 0 the run finished and meets its deadline; 1 it misses (or bad "
+            "input); 2 usage error; 3 the run failed (no verdict); 130 interrupted (the "
+            "verdict covers only the cycles that ran)."
         ),
     )
     parser.add_argument("scenario", nargs="?", default="paper-1ms",
@@ -29,7 +32,11 @@ def add_subparser(subparsers) -> None:
     parser.add_argument("--seed", type=nonnegative_int, metavar="N",
                         help="seed (overrides the scenario)")
     parser.add_argument("--out", metavar="DIR",
-                        help="run directory (default runs/<scenario>-<seed>)")
+                        help="run directory (default runs/<scenario>-<seed>, the name made a "
+                             "safe file name); a previous run there is replaced")
+    parser.add_argument("--force", action="store_true",
+                        help="write into --out even if it holds files rtemu did not write "
+                             "(only rtemu's own files are removed)")
     parser.add_argument("--live", type=positive_float, metavar="FACTOR", default=None,
                         help="pace against the wall clock (1 = real time, 2 = half speed)")
     parser.add_argument("--quiet", action="store_true", help="no progress line")
@@ -64,17 +71,29 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _static_line(scenario, summary: dict) -> str:
-    """One line comparing the run with the static budget (``rtemu budget``)."""
-    from rtemu.engine.budget import static_budget
-
-    b = static_budget(scenario)
-    bounds = [c.chain_bound_ns for c in b.chains]
-    bound = "unbounded" if None in bounds else f"{max(bounds) / 1000:.1f} us"
+def _static_line(budget, summary: dict) -> str:
+    """One line comparing the run with the static budget (``rtemu budget``), computed before
+    the run (:func:`rtemu.engine.budget.static_budget`)."""
+    bounds = [c.chain_bound_ns for c in budget.chains]
+    bound = ("none" if not bounds else "unbounded" if None in bounds
+             else f"{max(bounds) / 1000:.1f} us")
     seen = summary.get("worst_chain_ns")
     seen_text = "none" if seen is None else f"{seen / 1000:.1f} us"
-    return (f"  static budget ({'meets' if b.verdict == 'meets' else 'misses'}): worst "
+    return (f"  static budget ({'meets' if budget.verdict == 'meets' else 'misses'}): worst "
             f"sampling-to-voltage bound {bound}, observed {seen_text} (see `rtemu budget`)")
+
+
+def _report_text(budget, summary: dict, out: Path) -> str:
+    """Everything printed after a run, built whole before the first line is printed (so
+    nothing can fail after the verdict is out)."""
+    from rtemu.report.tables import summary_text
+
+    text = summary_text(summary)
+    first, _, rest = text.partition("\n")
+    speed = summary["emulated_s"] / summary["wall_s"] if summary["wall_s"] else 0.0
+    return "\n".join([first, _static_line(budget, summary), rest,
+                      f"\nrun directory: {out}  ({summary['emulated_s']:g} s emulated in "
+                      f"{summary['wall_s']:.1f} s wall, {speed:.2f}x real time)"])
 
 
 def _stop_cleanly_on_signals() -> None:
@@ -92,22 +111,38 @@ def _stop_cleanly_on_signals() -> None:
         signal.signal(sig, interrupt)
 
 
+def _default_out(scenario) -> Path:
+    """``runs/<name>-<seed>``, the name made a safe file name (never a path)."""
+    from rtemu.report.records import safe_file_name
+
+    return Path("runs") / f"{safe_file_name(scenario.name)}-{scenario.seed}"
+
+
 def _do_run(args: argparse.Namespace) -> int:
     import json
 
+    from rtemu._scenario_reader import pre_run_checks
+    from rtemu.engine.budget import static_budget
     from rtemu.engine.run import Emulation
     from rtemu.errors import RunInterrupted
-    from rtemu.report.tables import summary_text
+    from rtemu.report.records import prepare_run_dir
     from rtemu.scenario import load_scenario, with_overrides
 
+    # --- everything checkable is checked before anything is written ---------------------
     scenario = with_overrides(load_scenario(args.scenario), duration_s=args.duration,
                               seed=args.seed)
-    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{scenario.seed}"
+    out = Path(args.out) if args.out else _default_out(scenario)
+    pre_run_checks(scenario)
+    budget = static_budget(scenario)  # also printed after the run
     env = None
     if args.live is not None:
         from rtemu.engine.rt import RealtimeEnvironment
 
         env = RealtimeEnvironment(factor=args.live)
+    replaced = prepare_run_dir(out, force=args.force, where="--out")
+    if replaced:
+        print(f"rtemu run: note: replaced the previous run in {out} ({len(replaced)} files)",
+              file=sys.stderr)
     progress = _Progress(not args.quiet)
     _stop_cleanly_on_signals()
     emu = Emulation(scenario, out=out, progress=progress,
@@ -116,18 +151,28 @@ def _do_run(args: argparse.Namespace) -> int:
         summary = emu.run()
     except RunInterrupted as exc:
         progress.done()
-        print(f"rtemu run: {exc}; summary marked incomplete", file=sys.stderr)
+        # the verdict then covers the cycles that ran, and the lines say so
+        summary = emu.summary()
+        if summary.get("verdict") is not None and not args.json:
+            print(_report_text(budget, summary, out))
+        elif args.json:
+            print(json.dumps(summary, indent=2))
+        sys.stdout.flush()
+        print(f"rtemu run: INTERRUPTED: {exc}; "
+              + ("no verdict" if summary.get("verdict") is None else
+                 f"verdict {summary['verdict']} over those {summary['verdict_cycles']} cycles "
+                 "only") + "; summary marked incomplete", file=sys.stderr)
         return 130
+    except Exception as exc:
+        progress.done()
+        sys.stdout.flush()
+        # a failure inside the run (a bug, or something no check could foresee): one line,
+        # no verdict, the logs up to the failure kept
+        print(f"rtemu run: FAILED after {emu.cycles_done} of {scenario.n_cycles} cycles: "
+              f"{type(exc).__name__}: {exc}; no verdict (summary.json says state \"failed\"); "
+              f"logs up to the failure in {out}", file=sys.stderr)
+        return 3
     progress.done()
-    if args.json:
-        print(json.dumps(summary, indent=2))
-    else:
-        text = summary_text(summary)
-        first, _, rest = text.partition("\n")
-        print(first)
-        print(_static_line(scenario, summary))
-        print(rest)
-        speed = summary["emulated_s"] / summary["wall_s"] if summary["wall_s"] else 0.0
-        print(f"\nrun directory: {out}  ({summary['emulated_s']:g} s emulated in "
-              f"{summary['wall_s']:.1f} s wall, {speed:.2f}x real time)")
+    text = json.dumps(summary, indent=2) if args.json else _report_text(budget, summary, out)
+    print(text)
     return 0 if summary["verdict"] == "meets" else 1

@@ -112,6 +112,9 @@ class Emulation:
         self.worst_lateness: int | None = None
         self.wall_s = 0.0
         self.complete = False
+        # how a run that did not finish ended (rtemu.engine.summary.run_state)
+        self.interrupted = False
+        self.failure: str | None = None
 
     # --- set-up -----------------------------------------------------------------------
 
@@ -259,11 +262,17 @@ class Emulation:
                                   self._backlogged)
             self.complete = True
         except KeyboardInterrupt:
-            interrupted = True
+            interrupted = self.interrupted = True
+        except BaseException as exc:
+            # a crash: summary.json says "failed" and carries no verdict
+            self.failure = f"{type(exc).__name__}: {exc}"
+            raise
         finally:
             self.wall_s = time.perf_counter() - wall0
             self.bus_stats = self.medium.stats()
             self.close()
+            if self.failure is not None:
+                self._write_failed_summary()
         summary = self.summary()
         if self.rundir is not None:
             self.rundir.write_summary(summary)
@@ -272,6 +281,14 @@ class Emulation:
                 f"run of {self.scenario.name} interrupted after {self.cycles_done} of "
                 f"{self.n_cycles} cycles" + (f"; logs in {self.out}" if self.out else ""))
         return summary
+
+    def _write_failed_summary(self) -> None:
+        # best effort: the run's own exception is what propagates
+        if self.rundir is not None:
+            try:
+                self.rundir.write_summary(self.summary())
+            except Exception:  # the initial summary (no verdict) stays
+                pass
 
     def _backlogged(self, node: str) -> bool:
         # still running or queuing earlier work at the sweep instant (a sampling instant,

@@ -23,15 +23,49 @@ class RunState(Protocol):
     err_max: Any
     cycles_done: int
     complete: bool
+    #: optional on a RunState: stopped cleanly before its end (Ctrl-C, SIGTERM)
+    #: ``interrupted: bool``; failed with an exception, its one-line text, ``failure: str``
     wall_s: float
     worst_lateness: int | None
 
 
+#: the states of a run a summary records (``state``); only the first two carry a verdict
+STATES = ("finished", "interrupted", "running", "failed")
+
+
+def run_state(emu: RunState) -> str:
+    """``finished``, ``interrupted`` (stopped cleanly), ``failed`` or ``running`` (the summary
+    written at the start, and what a killed run leaves)."""
+    if emu.complete:
+        return "finished"
+    if getattr(emu, "failure", None):
+        return "failed"
+    if getattr(emu, "interrupted", False):
+        return "interrupted"
+    return "running"
+
+
+def verdict_fields(emu: RunState, state: str) -> dict[str, Any]:
+    """The verdict of a run and the cycles it covers: ``meets`` or ``misses`` only for a
+    finished run or a cleanly interrupted one that ran at least one cycle (its verdict then
+    covers those cycles only and ``verdict_scope`` says so); ``None`` otherwise."""
+    n, planned = emu.cycles_done, emu.scenario.n_cycles
+    if state == "finished" or (state == "interrupted" and n > 0):
+        verdict = "meets" if emu.monitor.count == 0 else "misses"
+        scope = (f"all {n} cycles" if state == "finished"
+                 else f"the first {n} of {planned} planned cycles (interrupted)")
+        return {"verdict": verdict, "verdict_cycles": n, "verdict_scope": scope}
+    why = {"running": "the run has not finished (or was killed)",
+           "failed": "the run failed", "interrupted": "interrupted before its first cycle"}
+    return {"verdict": None, "verdict_cycles": 0, "verdict_scope": f"none: {why[state]}"}
+
+
 def build_summary(emu: RunState) -> dict[str, Any]:
-    """The summary of ``emu`` as it stands (complete or not)."""
+    """The summary of ``emu`` as it stands (complete or not); see :func:`verdict_fields`."""
     s = emu.scenario
     n = emu.cycles_done
     mon = emu.monitor
+    state = run_state(emu)
     nodes = {}
     for spec in s.nodes:
         proc = emu.processors[spec.name]
@@ -91,6 +125,7 @@ def build_summary(emu: RunState) -> dict[str, Any]:
         "scenario": s.name,
         "description": s.description,
         "complete": bool(emu.complete),
+        "state": state,
         "seed": s.seed,
         "period_ns": s.period_ns,
         "deadline_ns": s.deadline_ns,
@@ -99,7 +134,8 @@ def build_summary(emu: RunState) -> dict[str, Any]:
         "wall_s": emu.wall_s,
         "cycles": n,
         "cycles_planned": s.n_cycles,
-        "verdict": "meets" if mon.count == 0 else "misses",
+        **verdict_fields(emu, state),
+        "failure": getattr(emu, "failure", None),
         "misses": mon.count,
         "misses_by_cause": dict(mon.by_cause),
         "skipped_releases": mon.skipped,
@@ -109,6 +145,7 @@ def build_summary(emu: RunState) -> dict[str, Any]:
         "bus": bus,
         "joints": joints,
         "plant_limit_events": len(emu.sim.events),
+        "frame_log": s.bus.log,
     }
 
 

@@ -180,8 +180,11 @@ def frame_charges(model, size: Callable[[str], int], joints: tuple[int, ...],
     message's payload length and ``remote`` the joints whose setpoints the node sends."""
     fr = model.frame_ns
     enc = max((size(encoder_message(j)) for j in joints), default=0)  # 0: no joint jobs
-    sp = fr(size("SP_J1"))
-    return FrameCharges(fr(enc) + sp + fr(size("VOLT_J1")), fr(8), fr(size("SYNC")),
+    # the setpoint and voltage frames of a joint the scenario has (every joint's are the same
+    # length in the shipped database; SP_J1 is absent from a scenario without joint 1)
+    ref = min((*joints, *remote), default=1)
+    sp = fr(size(f"SP_J{ref}"))
+    return FrameCharges(fr(enc) + sp + fr(size(f"VOLT_J{ref}")), fr(8), fr(size("SYNC")),
                         len(remote) * sp)
 
 

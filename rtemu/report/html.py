@@ -21,6 +21,7 @@ td.n{text-align:right;font-variant-numeric:tabular-nums}th{background:#f2f2f2}
 .verdict{padding:12px 16px;border-radius:6px;font-size:1.2em;margin:1em 0}
 .meets{background:#e6f4ea;border:1px solid #34a853}
 .misses{background:#fce8e6;border:1px solid #d93025}
+.none{background:#eeeeee;border:1px solid #777}
 .warn{background:#fff4e5;border:1px solid #f9ab00;padding:8px 12px;border-radius:6px}
 img{max-width:100%;border:1px solid #eee}.muted{color:#666;font-size:0.9em}
 """
@@ -57,13 +58,24 @@ def _img(path: Path, alt: str) -> str:
 
 
 def _verdict(run: RunData) -> str:
+    from rtemu.report.tables import run_state_text, summary_verdict
+
     s = run.summary
-    verdict = str(s.get("verdict"))
-    cls = "meets" if verdict == "meets" else "misses"
-    words = "meets its deadlines" if verdict == "meets" else "misses deadlines"
-    out = [f"<div class='verdict {cls}'><b>Verdict: {_e(verdict)}</b>: the run {words}; "
-           f"{_e(s.get('misses', len(run.misses)))} deadline miss(es) in "
-           f"{_e(s.get('cycles'))} cycles ({_num(s.get('emulated_s'), fmt='{:.3f}')} s emulated)."]
+    verdict = summary_verdict(s)
+    if verdict is None:
+        # a summary without a verdict (a run that never finished) is never drawn as a pass
+        out = [f"<div class='verdict none'><b>No verdict</b>: {_e(run_state_text(s))}. "
+               f"{_e(len(run.misses))} deadline miss(es) logged so far."]
+    else:
+        cls = "meets" if verdict == "meets" else "misses"
+        words = "meets its deadlines" if verdict == "meets" else "misses deadlines"
+        scope = "" if s.get("complete") is True else (
+            f" (the verdict covers only the first {_e(s.get('verdict_cycles'))} of "
+            f"{_e(s.get('cycles_planned'))} planned cycles)")
+        out = [f"<div class='verdict {cls}'><b>Verdict: {_e(verdict)}</b>: the run {words}; "
+               f"{_e(s.get('misses', len(run.misses)))} deadline miss(es) in "
+               f"{_e(s.get('cycles'))} cycles ({_num(s.get('emulated_s'), fmt='{:.3f}')} s "
+               f"emulated){scope}."]
     worst = max((m.get("lateness_ns") or 0 for m in run.misses), default=0)
     if worst:
         out.append(f" Worst lateness {worst / 1e3:.1f} us.")
@@ -75,8 +87,8 @@ def _verdict(run: RunData) -> str:
                    + (f"{margin:.1f} us to spare" if margin >= 0 else f"{-margin:.1f} us over")
                    + ").")
     out.append("</div>")
-    if s.get("complete") is False:
-        out.append("<p class='warn'>This run is <b>incomplete</b> (interrupted before its end): "
+    if s.get("complete") is not True:
+        out.append(f"<p class='warn'>This run is <b>incomplete</b> ({_e(run_state_text(s))}): "
                    "the figures cover only what was logged.</p>")
     meta = [("scenario", s.get("scenario")), ("seed", s.get("seed")),
             ("period", f"{run.period_ns / 1e3:g} us"),

@@ -2,26 +2,28 @@
 
 from __future__ import annotations
 
-import csv
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from rtemu.errors import DataFileError
-from rtemu.report.rundir import (
+from rtemu.report.records import (
+    FRAME_LOG_SUFFIXES,
     JOBS,
     JOBS_HEADER,
     MISSES,
     SUMMARY,
     TRACE,
+    read_jobs_rows,
     read_misses,
     read_summary,
+    read_trace,
 )
 
-#: Files a run directory must hold for a report (the design's "Outputs of a run").
-REQUIRED_FILES: tuple[str, ...] = (SUMMARY, MISSES, JOBS, "frames.log", TRACE)
+#: Files a run directory must hold for a report (the design's "Outputs of a run"), and a
+#: frame log: the one summary.json names (``frame_log``), else frames.log/.asc/.blf/.csv/.trc
+REQUIRED_FILES: tuple[str, ...] = (SUMMARY, MISSES, JOBS, TRACE)
 #: jobs.csv's columns, as the run directory writes them
 JOB_COLUMNS: tuple[str, ...] = tuple(JOBS_HEADER.split(","))
 SUMMARY_KEYS: tuple[str, ...] = ("verdict", "nodes", "bus", "joints")
@@ -71,39 +73,49 @@ class RunData:
     extra: dict
 
 
+def frame_log_of(path: Path) -> Path | None:
+    """The frame log of run directory ``path``: the file summary.json names (``frame_log``,
+    any suffix rtemu writes: .log, .asc, .blf, .csv, .trc), else the first ``frames.*``."""
+    path = Path(path)
+    try:
+        named = read_summary(path).get("frame_log")
+    except DataFileError:
+        named = None
+    if isinstance(named, str) and Path(named).name == named:
+        return path / named if (path / named).is_file() else None
+    for suffix in FRAME_LOG_SUFFIXES:
+        if (path / f"frames{suffix}").is_file():
+            return path / f"frames{suffix}"
+    return None
+
+
 def check_run_dir(path: Path) -> None:
     """Raise :class:`DataFileError` naming every required file missing from ``path``."""
     path = Path(path)
     if not path.is_dir():
         raise DataFileError(f"run directory {str(path)!r}: not a directory")
     missing = [f for f in REQUIRED_FILES if not (path / f).is_file()]
+    if frame_log_of(path) is None:
+        missing.append("a frame log (frames.log, .asc, .blf, .csv or .trc)")
     if missing:
         raise DataFileError(
             f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
-            f"(a run directory holds {', '.join(REQUIRED_FILES)})"
+            f"(a run directory holds {', '.join(REQUIRED_FILES)} and a frame log)"
         )
 
 
-def _int(text: str) -> int:
-    return int(text) if text not in ("", "None", "null") else -1
+_JOB_INTS = ("cycle", "joint", "release_ns", "start_ns", "finish_ns", "cost_ns")
 
 
 def _read_jobs(path: Path) -> Jobs:
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        header = tuple(reader.fieldnames or ())
-        missing = [c for c in JOB_COLUMNS if c not in header]
-        if missing:
-            raise DataFileError(
-                f"{path}: missing column(s) {missing}; expected header {','.join(JOB_COLUMNS)}"
-            )
-        rows = list(reader)
-    def col(name: str, conv=_int, dtype=np.int64) -> np.ndarray:
-        return np.array([conv(r[name]) for r in rows], dtype=dtype)
+    rows = read_jobs_rows(path, JOB_COLUMNS, _JOB_INTS)
+
+    def col(name: str, dtype=np.int64) -> np.ndarray:
+        return np.array([r[name] for r in rows], dtype=dtype)
     return Jobs(
         cycle=col("cycle"),
-        node=col("node", str, object),
-        task=col("task", str, object),
+        node=col("node", object),
+        task=col("task", object),
         joint=col("joint"),
         release_ns=col("release_ns"),
         start_ns=col("start_ns"),
@@ -112,50 +124,94 @@ def _read_jobs(path: Path) -> Jobs:
     )
 
 
-def _read_trace(path: Path) -> object:
-    """A Chrome trace; the JSON-array form may lack its closing bracket (interrupted run)."""
-    text = path.read_text()
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        body = text.rstrip().rstrip(",")
-        if body.startswith("["):
-            try:
-                return json.loads(body + "]")
-            except json.JSONDecodeError:
-                pass
-        raise DataFileError(f"{path}: not valid JSON ({exc})") from None
-
-
 def _read_bus_frames(path: Path) -> list[Span]:
     """Frames on the bus track(s) of a Chrome trace: complete ('X') events on a bus track."""
-    doc = _read_trace(path)
+    doc = read_trace(path)
     events = doc.get("traceEvents", []) if isinstance(doc, dict) else doc
     if not isinstance(events, list):
         raise DataFileError(f"{path}: expected a list of trace events or {{'traceEvents': [...]}}")
     names: dict[tuple[str, object], str] = {}
-    for ev in events:
+    for i, ev in enumerate(events):
+        if not isinstance(ev, dict):
+            raise DataFileError(f"{path}: event {i}: expected a JSON object, found {ev!r:.40}")
         if ev.get("ph") == "M" and ev.get("name") in ("process_name", "thread_name"):
             key = ("pid", ev.get("pid")) if ev["name"] == "process_name" else (
                 "tid", (ev.get("pid"), ev.get("tid")))
-            names[key] = str(ev.get("args", {}).get("name", ""))
+            args = ev.get("args")
+            names[_hashable(key)] = str(args.get("name", "") if isinstance(args, dict) else "")
     spans = []
-    for ev in events:
+    for i, ev in enumerate(events):
         if ev.get("ph") != "X":
             continue
-        track = names.get(("tid", (ev.get("pid"), ev.get("tid"))), "")
-        proc = names.get(("pid", ev.get("pid")), "")
+        track = names.get(_hashable(("tid", (ev.get("pid"), ev.get("tid")))), "")
+        proc = names.get(_hashable(("pid", ev.get("pid"))), "")
         if "bus" not in f"{proc} {track} {ev.get('cat', '')}".lower():
             continue
         # Chrome trace times are microseconds (floats); emulated time is integer ns.
-        start = round(float(ev.get("ts", 0.0)) * 1000)
-        end = start + round(float(ev.get("dur", 0.0)) * 1000)
         args = ev.get("args") or {}
+        if not isinstance(args, dict):
+            raise DataFileError(f"{path}: event {i}: args: expected an object, found {args!r:.40}")
+        ts = _number(path, i, "ts", ev.get("ts", 0.0))
+        dur = _number(path, i, "dur", ev.get("dur", 0.0))
+        queued = _number(path, i, "args.queued_ns", args.get("queued_ns", -1))
+        start = round(ts * 1000)
         spans.append(Span(track=track or proc or "bus", label=str(ev.get("name", "")),
-                          start_ns=start, end_ns=end, sender=str(args.get("sender", "")),
-                          queued_ns=int(args.get("queued_ns", -1))))
+                          start_ns=start, end_ns=start + round(dur * 1000),
+                          sender=str(args.get("sender", "")), queued_ns=int(queued)))
     spans.sort(key=lambda s: (s.start_ns, s.end_ns))
     return spans
+
+
+def _hashable(key: object) -> object:
+    # a pid or tid of any JSON type (a list, an object) as a dictionary key
+    try:
+        hash(key)
+    except TypeError:
+        return repr(key)
+    return key
+
+
+def _number(path: Path, i: int, key: str, value: object) -> float:
+    import math
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(
+            value) or abs(value) > 1e15:
+        raise DataFileError(f"{path}: event {i}: {key}: expected a finite number, found "
+                            f"{value!r:.40}")
+    return float(value)
+
+
+#: summary.json keys the report reads, with what they must be when present
+_SUMMARY_TYPES: dict[str, tuple[type, ...]] = {
+    "nodes": (dict,), "bus": (dict,), "joints": (dict,), "misses_by_cause": (dict,),
+    "period_ns": (int,), "deadline_ns": (int, float), "cycles": (int,),
+    "cycles_planned": (int,), "emulated_s": (int, float), "wall_s": (int, float),
+    "worst_chain_ns": (int, float, type(None)), "misses": (int,),
+}
+
+
+def check_summary(path: Path, summary: dict) -> None:
+    """Raise :class:`DataFileError` naming the first key of summary.json the report would
+    misread: a required key missing, or a value of the wrong type."""
+    where = path / SUMMARY
+    absent = [k for k in SUMMARY_KEYS if k not in summary]
+    if absent:
+        raise DataFileError(f"{where}: missing key(s) {absent}")
+    for key, kinds in _SUMMARY_TYPES.items():
+        if key in summary and (not isinstance(summary[key], kinds)
+                               or isinstance(summary[key], bool)):
+            kind = " or ".join(k.__name__ for k in kinds)
+            raise DataFileError(f"{where}: {key}: expected {kind}, found {summary[key]!r:.60}")
+    for group in ("nodes", "joints"):
+        for name, value in summary[group].items():
+            if not isinstance(value, dict):
+                raise DataFileError(f"{where}: {group}.{name}: expected an object, found "
+                                    f"{value!r:.60}")
+            tasks = value.get("tasks", {}) if group == "nodes" else {}
+            if not isinstance(tasks, dict) or not all(isinstance(t, dict)
+                                                      for t in tasks.values()):
+                raise DataFileError(f"{where}: {group}.{name}.tasks: expected an object of "
+                                    f"objects, found {tasks!r:.60}")
 
 
 def _period_ns(summary: dict, jobs: Jobs) -> int:
@@ -180,11 +236,7 @@ def load_run(path: Path) -> RunData:
     path = Path(path)
     check_run_dir(path)
     summary = read_summary(path)
-    if not isinstance(summary, dict):
-        raise DataFileError(f"{path / 'summary.json'}: expected a JSON object")
-    absent = [k for k in SUMMARY_KEYS if k not in summary]
-    if absent:
-        raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
+    check_summary(path, summary)
     jobs = _read_jobs(path / "jobs.csv")
     extra = {"joints.csv": path / "joints.csv"} if (path / "joints.csv").is_file() else {}
     return RunData(

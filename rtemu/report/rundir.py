@@ -2,8 +2,9 @@
 
 jobs.csv and trace.json capture each record as integers and format them in bulk at
 :meth:`RunDirectory.flush`, at close and every few thousand records; ``summary.json`` is written
-with ``complete: false`` at the start and rewritten at the end, so an interrupted run still
-leaves parseable files. frames.log is written by the bus's log writer (:mod:`rtemu.bus`).
+at the start with ``state: "running"`` and no verdict, and rewritten at the end, so a killed
+run leaves parseable files and never a verdict (readers: :mod:`rtemu.report.records`).
+frames.log is written by the bus's log writer (:mod:`rtemu.bus`).
 """
 
 from __future__ import annotations
@@ -14,11 +15,16 @@ import struct
 from pathlib import Path
 from typing import Any
 
-JOBS_HEADER = "cycle,node,task,joint,release_ns,start_ns,finish_ns,mul,add,div,cost_ns"
-SUMMARY = "summary.json"
-MISSES = "misses.jsonl"
-JOBS = "jobs.csv"
-TRACE = "trace.json"
+# the file names and the readers live with the readers (rtemu.report.records)
+from rtemu.report.records import (  # noqa: F401 - re-exported
+    JOBS,
+    JOBS_HEADER,
+    MISSES,
+    SUMMARY,
+    TRACE,
+    read_misses,
+    read_summary,
+)
 
 #: captured values a writer holds before it formats them (bounds its memory between flushes)
 BUFFER_VALUES = 32_768
@@ -370,35 +376,3 @@ class RunDirectory:
                 self._jobs.close()
         finally:
             self.trace.close()
-
-
-def read_summary(run_dir: Path) -> dict[str, Any]:
-    """Read summary.json of a run directory (a clear error when missing or damaged)."""
-    from rtemu.errors import DataFileError
-
-    path = Path(run_dir) / SUMMARY
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise DataFileError(f"{path}: no summary.json: is {run_dir} a run directory?") from None
-    except json.JSONDecodeError as exc:
-        raise DataFileError(f"{path}: not valid JSON ({exc})") from None
-
-
-def read_misses(run_dir: Path) -> list[dict[str, Any]]:
-    """Read misses.jsonl of a run directory; a damaged line is an error naming it."""
-    from rtemu.errors import DataFileError
-
-    path = Path(run_dir) / MISSES
-    if not path.is_file():
-        raise DataFileError(f"{path}: no misses.jsonl: is {run_dir} a run directory?")
-    out = []
-    with open(path, encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError as exc:
-                raise DataFileError(f"{path}: line {n}: not valid JSON ({exc})") from None
-    return out

@@ -7,28 +7,68 @@ from typing import Any
 from rtemu.cli._common import format_table
 
 
+def summary_verdict(summary: dict[str, Any]) -> str | None:
+    """The verdict a summary carries, ``"meets"`` or ``"misses"``, or None: no verdict.
+
+    Only a finished run (``complete: true``) or a cleanly interrupted one (``state:
+    "interrupted"``, its verdict covering the cycles it ran) has one. The summary a run writes
+    at its start, what a killed or failed run leaves, and a summary of an older rtemu that wrote
+    ``"meets"`` at the start have none, whatever their ``verdict`` key says.
+    """
+    verdict = summary.get("verdict")
+    if verdict not in ("meets", "misses"):
+        return None
+    if summary.get("complete") is True:
+        return verdict
+    if summary.get("state") == "interrupted" and summary.get("verdict_cycles"):
+        return verdict
+    return None
+
+
+def run_state_text(summary: dict[str, Any]) -> str:
+    """How the run ended, in a few words (for readers of a summary)."""
+    if summary.get("complete") is True:
+        return "complete"
+    state = summary.get("state")
+    cycles, planned = summary.get("cycles"), summary.get("cycles_planned")
+    of = f"{cycles} of {planned} cycles" if planned is not None else f"{cycles} cycles"
+    if state == "interrupted":
+        return f"INCOMPLETE: interrupted after {of}"
+    if state == "failed":
+        return f"INCOMPLETE: failed after {of} ({summary.get('failure')})"
+    return (f"INCOMPLETE: the run never finished ({of} recorded; killed, or still running)")
+
+
 def verdict_line(summary: dict[str, Any]) -> str:
-    """The verdict first: meets the budget or not, and by how much."""
-    name = summary["scenario"]
-    deadline_us = summary["deadline_ns"] / 1000
-    state = "" if summary.get("complete", False) else " (INCOMPLETE: interrupted run)"
+    """The verdict first: meets the budget or not, and by how much; "no verdict" when the
+    summary carries none (:func:`summary_verdict`)."""
+    name = summary.get("scenario")
+    deadline_ns = summary.get("deadline_ns")
+    deadline_us = deadline_ns / 1000 if isinstance(deadline_ns, (int, float)) else None
+    deadline = f"{deadline_us:g} us deadline" if deadline_us is not None else "deadline"
+    verdict = summary_verdict(summary)
+    if verdict is None:
+        return f"{name}: NO VERDICT ({run_state_text(summary)})"
+    state = "" if summary.get("complete") is True else (
+        f" (INCOMPLETE: the verdict covers only the first {summary.get('verdict_cycles')} of "
+        f"{summary.get('cycles_planned')} planned cycles; interrupted)")
     worst = summary.get("worst_chain_ns")
-    if summary["verdict"] == "meets":
-        if worst is None:
-            return f"{name}: MEETS its {deadline_us:g} us deadline (no voltage frames){state}"
-        spare = summary["deadline_ns"] - worst
+    if verdict == "meets":
+        if worst is None or deadline_us is None:
+            return f"{name}: MEETS its {deadline} (no voltage frames){state}"
+        spare = deadline_ns - worst
         return (
-            f"{name}: MEETS its {deadline_us:g} us deadline in every one of "
+            f"{name}: MEETS its {deadline} in every one of "
             f"{summary['cycles']} cycles: worst voltage arrival {worst / 1000:.1f} us after "
-            f"sampling, {spare / 1000:.1f} us ({100 * spare / summary['deadline_ns']:.0f} %) "
+            f"sampling, {spare / 1000:.1f} us ({100 * spare / deadline_ns:.0f} %) "
             f"to spare{state}"
         )
-    causes = ", ".join(f"{c} {n}" for c, n in summary["misses_by_cause"].items() if n)
+    causes = ", ".join(f"{c} {n}" for c, n in summary.get("misses_by_cause", {}).items() if n)
     late = summary.get("worst_lateness_ns")
     late_text = f", worst {late / 1000:.1f} us late" if late is not None else ""
     return (
-        f"{name}: MISSES its {deadline_us:g} us deadline: {summary['misses']} misses in "
-        f"{summary['cycles']} cycles ({causes}){late_text}{state}"
+        f"{name}: MISSES its {deadline}: {summary.get('misses')} misses in "
+        f"{summary.get('cycles')} cycles ({causes}){late_text}{state}"
     )
 
 
