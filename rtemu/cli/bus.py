@@ -157,6 +157,14 @@ def _do_stats(args: argparse.Namespace) -> int:
     print(f"frames {st.frames}, duration {st.duration_s * 1e3:.3f} ms, bus load "
           f"{100 * st.load:.2f} % ({args.stuffing} stuffing at {args.bitrate:g} bit/s), "
           f"longest busy period {st.longest_busy_s * 1e6:.1f} us")
+    if st.frames and st.short:
+        print(f"note: the load is over the {st.duration_s * 1e3:.3f} ms from the first frame's "
+              "start to the last frame's end, shorter than two periods of any identifier: "
+              "the load of a burst, not of the traffic")
+    if st.overlapping:
+        print(f"note: {st.overlapping} frame(s) start before the previous one ends at "
+              f"{args.bitrate:g} bit/s (the timestamps are not completion times at this bit "
+              "rate, or --bitrate is wrong); overlapping time is counted once")
     return 0
 
 
