@@ -91,7 +91,13 @@ def load_scenario(
     """
     path = resolve(name_or_path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = path.read_bytes()
+        # UTF-8 as TOML requires; a byte-order mark (some editors write one) is skipped
+        raw = tomllib.loads(data.decode("utf-8-sig"))
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"{path}: line {line}: expected UTF-8 text (TOML), found byte "
+                            f"0x{data[exc.start]:02X}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:

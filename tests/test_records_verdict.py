@@ -104,12 +104,24 @@ def test_a_summary_of_an_older_rtemu_without_state_is_no_verdict(tmp_path: Path,
     assert "No verdict" in html and "class='verdict meets'" not in html
 
 
-def test_joints_4_to_6_run_and_print_no_traceback(tmp_path: Path) -> None:
-    path = _scenario(tmp_path, "[plant]\nactive_joints = [4, 5, 6]\n"
-                     + "".join(f"[[board]]\njoints = [{j}]\n" for j in (4, 5, 6)))
+@pytest.mark.parametrize("body, code", [
+    # boards that only carry joints 4-6 (SP_J1's length was looked up: KeyError)
+    ("[plant]\nactive_joints = [4, 5, 6]\n"
+     + "".join(f"[[board]]\njoints = [{j}]\n" for j in (4, 5, 6)), 0),
+    # a 1 us period on the backplane: the bus bounds no frame (KeyError 'ENC_A', found by
+    # the scenario fuzzer)
+    (BOARDS, 1),
+])
+def test_unusual_valid_scenarios_run_and_print_no_traceback(tmp_path: Path, body: str,
+                                                             code: int) -> None:
+    path = _scenario(tmp_path, body)
+    if code == 1:
+        path.write_text(path.read_text().replace("period_us = 1000", "period_us = 1")
+                        .replace("duration_s = 0.05", "duration_s = 0.00002"))
     got = _rtemu("run", str(path), "--out", str(tmp_path / "o"), "--quiet")
-    assert got.returncode == 0, got.stderr
+    assert got.returncode == code, got.stderr
     assert "Traceback" not in got.stderr and "static budget" in got.stdout
+    assert _rtemu("budget", str(path)).returncode == code
 
 
 @pytest.mark.parametrize("body, key", [

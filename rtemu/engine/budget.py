@@ -190,11 +190,12 @@ def static_budget(s: Scenario) -> Budget:
     chains = []
     for j in s.plant.active_joints:
         node = s.controller_of(j)
-        enc = frames_bound[encoder_message(j)]
+        # a bus that cannot carry a cycle's frames bounds none of them (absent: unbounded)
+        enc = frames_bound.get(encoder_message(j))
         if node is s.host:
             sp = host_bound  # computed on the node itself
         else:
-            sp = frames_bound[f"SP_J{j}"]
+            sp = frames_bound.get(f"SP_J{j}")
         release = None if enc is None or sp is None else max(enc, sp)
         jb = job_bound[f"j{j}"]
         volt = frames_bound.get(("chain", j))
