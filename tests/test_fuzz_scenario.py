@@ -68,11 +68,11 @@ def _near(value: object) -> st.SearchStrategy:
     if isinstance(value, bool):
         return st.booleans()
     if isinstance(value, int):
-        return st.integers(max(value // 10, -3), value * 10 + 3) | st.sampled_from(
+        return st.integers(min(value, 0) * 10 - 3, max(value, 0) * 10 + 3) | st.sampled_from(
             [1, 2, 3, 4, 5, 6, 10, 50, 999, 1000, 1001])
     if isinstance(value, float):
-        return st.floats(value / 100 if value else -1.0, value * 100 if value else 1.0,
-                         allow_nan=False)
+        a, b = (value / 100, value * 100) if value else (-1.0, 1.0)
+        return st.floats(min(a, b), max(a, b), allow_nan=False)
     if isinstance(value, str):
         return st.sampled_from(WORDS)
     if isinstance(value, list):

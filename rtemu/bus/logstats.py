@@ -117,7 +117,10 @@ def read_log(path: str | Path) -> list[can.Message]:
 
     path = Path(path)
     if not path.is_file():
-        raise DataFileError(f"FILE: log {str(path)!r} does not exist")
+        what = "a directory" if path.is_dir() else "does not exist"
+        raise DataFileError(f"FILE: expected a CAN log file (python-can's formats: "
+                            f"{', '.join(sorted(MESSAGE_READERS))}), found {str(path)!r} "
+                            f"({what})")
     suffix = path.suffix.lower()
     if suffix in _TEXT_SUFFIXES:
         lines = _Lines(path)
@@ -139,7 +142,8 @@ def read_log(path: str | Path) -> list[can.Message]:
     try:
         return [m for m in can.LogReader(str(path)) if not m.is_error_frame]
     except Exception as exc:  # python-can raises ValueError, struct.error, ... per format
-        raise DataFileError(f"FILE: cannot read log {str(path)!r}: {exc}") from exc
+        raise DataFileError(f"FILE: expected a CAN log python-can reads, found {str(path)!r} "
+                            f"({type(exc).__name__}: {exc})") from None
 
 
 def _read_blf(path: Path) -> list[can.Message]:

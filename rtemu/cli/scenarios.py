@@ -17,12 +17,14 @@ def add_subparser(subparsers) -> None:
 
 
 def _do_scenarios(args: argparse.Namespace) -> int:
+    from rtemu.resources import scenario_dir
     from rtemu.scenario import DEFAULT_SCENARIO, load_scenario, scenario_names
 
     names = scenario_names()
     width = max((len(n) for n in names), default=0)
     for name in names:
-        s = load_scenario(name, check_deps=False)
+        # the shipped file itself: a file of that name in the current directory is not it
+        s = load_scenario(scenario_dir() / f"{name}.toml", check_deps=False)
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
         line = f"{name:<{width}}  {s.description}{mark}"
         if args.paths:

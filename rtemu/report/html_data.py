@@ -92,16 +92,17 @@ def frame_log_of(path: Path) -> Path | None:
 def check_run_dir(path: Path) -> None:
     """Raise :class:`DataFileError` naming every required file missing from ``path``."""
     path = Path(path)
+    holds = f"{', '.join(REQUIRED_FILES)} and a frame log"
     if not path.is_dir():
-        raise DataFileError(f"run directory {str(path)!r}: not a directory")
+        raise DataFileError(f"RUN_DIR: expected a run directory ({holds}), found "
+                            f"{str(path)!r}, not a directory")
     missing = [f for f in REQUIRED_FILES if not (path / f).is_file()]
     if frame_log_of(path) is None:
         missing.append("a frame log (frames.log, .asc, .blf, .csv or .trc)")
     if missing:
         raise DataFileError(
-            f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
-            f"(a run directory holds {', '.join(REQUIRED_FILES)} and a frame log)"
-        )
+            f"RUN_DIR: expected a run directory ({holds}), found {str(path)!r}, incomplete: "
+            f"missing {', '.join(missing)}")
 
 
 _JOB_INTS = ("cycle", "joint", "release_ns", "start_ns", "finish_ns", "cost_ns")

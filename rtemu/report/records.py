@@ -127,7 +127,8 @@ def read_summary(run_dir: Path) -> dict[str, Any]:
     try:
         data = json.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
-        raise DataFileError(f"{path}: no summary.json: is {run_dir} a run directory?") from None
+        raise DataFileError(f"RUN_DIR: expected a run directory holding summary.json, found "
+                            f"{str(run_dir)!r} with no summary.json") from None
     except IsADirectoryError:
         raise DataFileError(f"{path}: expected a file, found a directory") from None
     except UnicodeDecodeError as exc:
@@ -148,7 +149,8 @@ def read_misses(run_dir: Path) -> list[dict[str, Any]]:
     last line (a killed run) is ignored with a note."""
     path = Path(run_dir) / MISSES
     if not path.is_file():
-        raise DataFileError(f"{path}: no misses.jsonl: is {run_dir} a run directory?")
+        raise DataFileError(f"RUN_DIR: expected a run directory holding misses.jsonl, found "
+                            f"{str(run_dir)!r} with no misses.jsonl")
     out = []
     for n, line in complete_lines(path, what="miss record"):
         if not line.strip():
