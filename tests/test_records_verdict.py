@@ -143,3 +143,31 @@ def test_what_can_be_checked_before_a_run_is_and_nothing_is_written(
     assert len(lines) == 1 and str(path) in lines[0] and f"{key}:" in lines[0], got.stderr
     assert "expected" in lines[0] and "found" in lines[0]
     assert not out.exists()
+
+
+def test_an_interrupted_run_says_so_last_and_exits_130(tmp_path: Path) -> None:
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "rtemu", "run", "--duration", "60", "--out", str(out),
+         "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # wait until a few progress steps are on disk
+            jobs = out / "jobs.csv"
+            if jobs.exists() and jobs.stat().st_size > 20_000:
+                break
+            time.sleep(0.1)
+        proc.send_signal(signal.SIGTERM)
+        text, _ = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, text
+    lines = text.strip().splitlines()
+    assert lines[0].startswith("paper-1ms: MEETS") and "only the first" in lines[0], text
+    assert lines[-1].startswith("rtemu run: INTERRUPTED") and "over those" in lines[-1], text
+    summary = read_summary(out)
+    assert summary["state"] == "interrupted" and summary["verdict"] == "meets"
+    assert 0 < summary["verdict_cycles"] == summary["cycles"] < summary["cycles_planned"]

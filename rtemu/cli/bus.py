@@ -261,7 +261,13 @@ def _do_replay(args: argparse.Namespace) -> int:
                 if delay > 0:
                     time.sleep(delay)
             msg.channel = None
-            bus.send(msg)
+            try:
+                bus.send(msg)
+            except can.CanError as exc:
+                raise BusError(f"--interface {args.interface!r} --channel {args.channel!r}: "
+                               f"expected the bus to take frame {sent} of {args.file} "
+                               f"({msg.arbitration_id:X}#{bytes(msg.data).hex()}), found "
+                               f"{type(exc).__name__}: {exc}") from None
             sent += 1
     finally:
         bus.shutdown()

@@ -265,14 +265,17 @@ class RunDirectory:
     Parameters
     ----------
     out : Path
-        The directory (created if missing; existing run files in it are replaced).
+        The directory (created if missing; a previous run's files in it, and only those, are
+        removed first: :func:`rtemu.report.records.prepare_run_dir`).
     tracks : list of str
         Trace tracks, one per processor, then the bus.
     """
 
     def __init__(self, out: Path, *, tracks: list[str]) -> None:
+        from rtemu.report.records import prepare_run_dir
+
         self.out = Path(out)
-        self.out.mkdir(parents=True, exist_ok=True)
+        prepare_run_dir(self.out, force=True)  # never two runs' files in one directory
         self._misses = open(self.out / MISSES, "w", encoding="utf-8")
         self._jobs = open(self.out / JOBS, "wb")
         self._jobs.write((JOBS_HEADER + "\n").encode("utf-8"))
