@@ -95,6 +95,23 @@ def _mutate_summary(data: bytes, draw) -> bytes:
     return json.dumps(doc).encode()
 
 
+def _mutate_record(data: bytes, draw) -> bytes:
+    """One JSON line of misses.jsonl with one key set to a random JSON value or deleted."""
+    lines = data.split(b"\n")
+    full = [i for i, ln in enumerate(lines) if ln.strip()]
+    if not full:
+        return data
+    k = draw(st.sampled_from(full))
+    rec = json.loads(lines[k])
+    key = draw(st.sampled_from(sorted(rec)))
+    if draw(st.integers(0, 3)) == 0:
+        del rec[key]
+    else:
+        rec[key] = draw(_JSON)
+    lines[k] = json.dumps(rec).encode()
+    return b"\n".join(lines)
+
+
 def _cli(argv: list[str]) -> tuple[int, str, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -131,9 +148,10 @@ def test_fuzz_run_directory_readers(originals: Path, tmp_path_factory) -> None:
                 path.unlink(missing_ok=True)
                 continue
             raw = path.read_bytes() if path.exists() else b""
-            if name == "summary.json" and raw and data.draw(st.booleans()):
+            structured = {"summary.json": _mutate_summary, "misses.jsonl": _mutate_record}
+            if name in structured and raw.strip() and data.draw(st.booleans()):
                 try:
-                    raw = _mutate_summary(raw, data.draw)
+                    raw = structured[name](raw, data.draw)
                 except (ValueError, AttributeError, TypeError):
                     pass
             else:

@@ -141,7 +141,10 @@ def read_summary(run_dir: Path) -> dict[str, Any]:
     return data
 
 
-_MISS_KEYS = {"cycle": int, "node": str, "task": str, "cause": str}
+#: a miss record's keys (rtemu.engine.monitor.Miss.as_dict): required, and may be null
+_MISS_KEYS = {"cycle": int, "node": str, "task": str, "cause": str, "release_ns": int,
+              "deadline_ns": int}
+_MISS_NULLABLE = ("joint", "lateness_ns", "finish_ns")
 
 
 def read_misses(run_dir: Path) -> list[dict[str, Any]]:
@@ -167,8 +170,11 @@ def read_misses(run_dir: Path) -> list[dict[str, Any]]:
             if not isinstance(value, kind) or isinstance(value, bool):
                 raise DataFileError(f"{path}: line {n}: {key}: expected {kind.__name__}, "
                                     f"found {value!r}")
-        for key in ("lateness_ns", "finish_ns", "release_ns", "deadline_ns"):
-            value = rec.get(key)
+        for key in _MISS_NULLABLE:
+            if key not in rec:
+                raise DataFileError(f"{path}: line {n}: {key}: expected an integer or null, "
+                                    "found no such key")
+            value = rec[key]
             if value is not None and (not isinstance(value, int) or isinstance(value, bool)):
                 raise DataFileError(f"{path}: line {n}: {key}: expected an integer or null, "
                                     f"found {value!r}")
