@@ -99,8 +99,9 @@ def test_sigkill_at_a_random_instant_leaves_readable_logs(tmp_path: Path, k: int
 
 def test_cut_records_are_ignored_with_a_note(tmp_path: Path) -> None:
     # what a kill mid-write leaves, made on purpose: every log cut inside its last record
+    # (host-only misses its deadlines, so misses.jsonl has records too)
     out = tmp_path / "run"
-    proc = _start(out)
+    proc = _start(out, "host-only")
     try:
         _wait_for_start(out, proc)
         deadline = time.monotonic() + 120
@@ -114,17 +115,18 @@ def test_cut_records_are_ignored_with_a_note(tmp_path: Path) -> None:
     for name in ("jobs.csv", "trace.json", "frames.log", "misses.jsonl"):
         path = out / name
         data = path.read_bytes()
-        if not data.strip():
-            continue
+        assert data.strip(), name
         whole = data[: data.rfind(b"\n") + 1]  # a kill may already have cut the last one
         last = whole.rstrip(b"\n").rfind(b"\n") + 1
         path.write_bytes(whole[: last + (len(whole) - last) // 2])
     notes: list[str] = []
     after = _read_back(out, notes)
     cut = {n.split(":")[0] for n in notes}
-    assert {str(out / "jobs.csv"), str(out / "trace.json"), str(out / "frames.log")} <= cut
+    assert cut == {str(out / n) for n in ("jobs.csv", "trace.json", "frames.log",
+                                          "misses.jsonl")}
     # exactly the cut record is left out, nothing else
     assert after["jobs"] == before["jobs"] - 1
+    assert after["misses"] == before["misses"] - 1
     assert after["frames"] == before["frames"] - 1
     assert after["bus_spans"] <= before["bus_spans"]
     assert main(["bus", "replay", str(out / "frames.log"), "--interface", "virtual",
