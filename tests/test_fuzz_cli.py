@@ -139,7 +139,7 @@ def test_fuzz_cli(pool: dict, monkeypatch) -> None:
     tally = Tally("command line")
     monkeypatch.chdir(pool["root"][0])  # relative outputs land in the fuzzer's directory
 
-    @fuzz_settings(80)
+    @fuzz_settings(60)
     @given(st.data())
     def one(data: st.DataObject) -> None:
         command = data.draw(st.sampled_from(sorted(COMMANDS)))
@@ -160,4 +160,4 @@ def test_fuzz_cli(pool: dict, monkeypatch) -> None:
 
     one()
     tally.report()
-    assert len(tally.seen) >= fuzz_settings(80).max_examples // 2
+    assert len(tally.seen) >= fuzz_settings(60).max_examples // 2

@@ -8,7 +8,9 @@ from typing import Any, Protocol
 
 class RunState(Protocol):
     """What a summary reads off a run (:class:`rtemu.engine.run.Emulation` is one); the
-    summary depends on this shape, not on the run loop."""
+    summary depends on this shape, not on the run loop. Optional too: ``interrupted: bool``
+    (stopped cleanly before its end: Ctrl-C, SIGTERM) and ``failure: str | None`` (the one-line
+    text of the exception a run failed with)."""
 
     scenario: Any
     monitor: Any
@@ -23,8 +25,6 @@ class RunState(Protocol):
     err_max: Any
     cycles_done: int
     complete: bool
-    #: optional on a RunState: stopped cleanly before its end (Ctrl-C, SIGTERM)
-    #: ``interrupted: bool``; failed with an exception, its one-line text, ``failure: str``
     wall_s: float
     worst_lateness: int | None
 
