@@ -111,8 +111,10 @@ def _do_log(args: argparse.Namespace) -> int:
 
         summary = read_summary(args.run_dir)
         verdict = summary_verdict(summary)
+        # the summary written at the start (still running, or killed) counts no cycles yet
+        cycles = "" if summary.get("state") == "running" else f"{summary.get('cycles')} cycles, "
         print(f"run {args.run_dir}: scenario {summary.get('scenario')}, "
-              f"{summary.get('cycles')} cycles, {run_state_text(summary)}, "
+              f"{cycles}{run_state_text(summary)}, "
               + ("no verdict" if verdict is None else f"verdict {verdict}"
                  + ("" if summary.get("complete") is True
                     else f" (over the first {summary.get('verdict_cycles')} cycles only)")))

@@ -36,7 +36,8 @@ def run_state_text(summary: dict[str, Any]) -> str:
         return f"INCOMPLETE: interrupted after {of}"
     if state == "failed":
         return f"INCOMPLETE: failed after {of} ({summary.get('failure')})"
-    return (f"INCOMPLETE: the run never finished ({of} recorded; killed, or still running)")
+    return ("INCOMPLETE: the run never finished (killed, or still running): this is the "
+            "summary written at its start, the logs hold what was flushed before it stopped")
 
 
 def verdict_line(summary: dict[str, Any]) -> str:
