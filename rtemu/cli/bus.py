@@ -112,6 +112,9 @@ def _do_decode(args: argparse.Namespace) -> int:
     from rtemu.bus.logstats import read_log
     from rtemu.errors import DbcError
 
+    if args.dbc is not None and not args.dbc.is_file():
+        what = "a directory" if args.dbc.is_dir() else "does not exist"
+        raise DbcError(f"--dbc: expected a DBC file, found {str(args.dbc)!r} ({what})")
     codec = FrameCodec(args.dbc)
     units = {m.name: {s.name: s.unit or "" for s in m.signals} for m in codec.db.messages}
     for k, msg in enumerate(read_log(args.file)):
