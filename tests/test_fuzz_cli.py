@@ -53,8 +53,9 @@ def pool(tmp_path_factory) -> dict[str, list[str]]:
     (root / "garbage.toml").write_text("name = [\n")
     (root / "data.csv").write_text("t_s,q1,u1\n0,0,0\n0.005,0.1,1\n0.01,0.2,1\n")
     (root / "empty").write_text("")
-    outs = [str(root / "out-new"), str(root / "o.html"), str(root / "x.blf"), str(run),
-            str(bad), str(root / "empty"), str(root), "", "-", "rel-out", "x.dbc"]
+    shutil.copytree(run, root / "out-run")  # an output may replace it; the inputs stay
+    outs = [str(root / "out-new"), str(root / "o.html"), str(root / "x.blf"),
+            str(root / "out-run"), str(root / "empty"), str(root), "", "-", "rel-out", "x.dbc"]
     paths = [str(run), str(bad), str(run / "frames.log"), str(bad / "frames.log"),
              str(run / "summary.json"), str(run / "jobs.csv"), str(root / "garbage.toml"),
              str(root / "data.csv"), str(root / "empty"), str(root / "missing"), str(root),

@@ -141,7 +141,7 @@ def _do_run(args: argparse.Namespace) -> int:
         env = RealtimeEnvironment(factor=args.live)
     replaced = prepare_run_dir(out, force=args.force, where="--out")
     if replaced:
-        print(f"rtemu run: note: replaced the previous run in {out} ({len(replaced)} files)",
+        print(f"rtemu: note: replaced the previous run in {out} ({len(replaced)} files)",
               file=sys.stderr)
     progress = _Progress(not args.quiet)
     _stop_cleanly_on_signals()
