@@ -171,3 +171,13 @@ def test_an_interrupted_run_says_so_last_and_exits_130(tmp_path: Path) -> None:
     summary = read_summary(out)
     assert summary["state"] == "interrupted" and summary["verdict"] == "meets"
     assert 0 < summary["verdict_cycles"] == summary["cycles"] < summary["cycles_planned"]
+
+
+@pytest.mark.parametrize("argv", [["run", "--live", "inf"], ["run", "--duration", "inf"],
+                                  ["run", "--duration", "nan"], ["bus", "stats", "x.log",
+                                                                 "--bitrate", "inf"]])
+def test_non_finite_numbers_are_usage_errors(argv: list[str], capsys) -> None:
+    # found by the CLI fuzzer: --live inf reached the pacing layer as NaN
+    with pytest.raises(SystemExit) as info:
+        main(argv)
+    assert info.value.code == 2 and "expected a finite number > 0" in capsys.readouterr().err
