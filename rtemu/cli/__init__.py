@@ -105,4 +105,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and not isinstance(exc, RtemuError) and exc.filename:
+        # the operating system's refusal of a path, said the way rtemu's own errors are
+        return (f"{str(exc.filename)!r}: expected a file path that can be used here, found: "
+                f"{exc.strerror or exc}")
     return " ".join(str(exc).split()) or type(exc).__name__
