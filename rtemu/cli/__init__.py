@@ -14,6 +14,7 @@ import os
 import pkgutil
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from rtemu import __version__
 from rtemu.errors import RtemuError
@@ -36,7 +37,25 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         module = importlib.import_module(f"{__name__}.{info.name}")
         module.add_subparser(subparsers)
+    _refuse_empty_paths(parser)
     return parser
+
+
+def _nonempty_path(text: str) -> Path:
+    # argparse type for every Path argument: '' would silently mean the current directory
+    if not text:
+        raise argparse.ArgumentTypeError("expected a path, found an empty string")
+    return Path(text)
+
+
+def _refuse_empty_paths(parser: argparse.ArgumentParser) -> None:
+    """Give every ``type=Path`` argument of every subcommand :func:`_nonempty_path`."""
+    for action in parser._actions:
+        if action.type is Path:
+            action.type = _nonempty_path
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _refuse_empty_paths(sub)
 
 
 #: exit statuses of every subcommand (``rtemu --help`` lists them)

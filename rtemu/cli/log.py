@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
+from pathlib import Path
 
 from rtemu.cli._common import format_table, nonnegative_int
 from rtemu.engine.monitor import CAUSES
@@ -20,9 +21,9 @@ def add_subparser(subparsers) -> None:
     summary = actions.add_parser(
         "summary", help="counts by node, task and cause; worst lateness; first and last miss"
     )
-    summary.add_argument("run_dir", metavar="RUN_DIR")
+    summary.add_argument("run_dir", metavar="RUN_DIR", type=Path)
     misses = actions.add_parser("misses", help="the miss records, filtered, as a table")
-    misses.add_argument("run_dir", metavar="RUN_DIR")
+    misses.add_argument("run_dir", metavar="RUN_DIR", type=Path)
     misses.add_argument("--node", help="only this node")
     misses.add_argument("--task", help="only this task")
     misses.add_argument("--cause", choices=CAUSES)

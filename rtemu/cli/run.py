@@ -31,7 +31,7 @@ def add_subparser(subparsers) -> None:
                         help="emulated seconds (overrides the scenario)")
     parser.add_argument("--seed", type=nonnegative_int, metavar="N",
                         help="seed (overrides the scenario)")
-    parser.add_argument("--out", metavar="DIR",
+    parser.add_argument("--out", metavar="DIR", type=Path,
                         help="run directory (default runs/<scenario>-<seed>, the name made a "
                              "safe file name); a previous run there is replaced")
     parser.add_argument("--force", action="store_true",
@@ -131,7 +131,7 @@ def _do_run(args: argparse.Namespace) -> int:
     # --- everything checkable is checked before anything is written ---------------------
     scenario = with_overrides(load_scenario(args.scenario), duration_s=args.duration,
                               seed=args.seed)
-    out = Path(args.out) if args.out else _default_out(scenario)
+    out = args.out if args.out is not None else _default_out(scenario)
     pre_run_checks(scenario)
     budget = static_budget(scenario)  # also printed after the run
     env = None
