@@ -53,10 +53,15 @@ def scenario_names() -> list[str]:
 def resolve(name_or_path: str | Path) -> Path:
     """The file of a shipped scenario name, or the given path."""
     text = str(name_or_path)
+    if not text.strip():
+        raise ScenarioError(f"SCENARIO: expected a shipped scenario name "
+                            f"({', '.join(scenario_names())}) or a .toml path, found {text!r}")
     path = Path(text)
     if path.suffix == ".toml" or path.exists() or "/" in text:
         if not path.is_file():
-            raise ScenarioError(f"{path}: scenario file not found")
+            what = "a directory" if path.is_dir() else "no such file"
+            raise ScenarioError(f"{path}: scenario file not found: expected a scenario "
+                                f".toml file, found {what}")
         return path
     shipped = scenario_dir() / f"{text}.toml"
     if not shipped.is_file():
