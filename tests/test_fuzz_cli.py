@@ -154,7 +154,8 @@ def test_fuzz_cli(pool: dict, monkeypatch) -> None:
         tally.outcome(f"exit {code}")
         if code == 1 and "error:" in err:
             line = one_line_error(err, prefix=f"rtemu {command[0]}")
-            named = [t for t in argv[len(command):] if len(t) > 1 and t in line]
+            named = [t for t in argv[len(command):]
+                     if t and (repr(t) in line or (len(t) > 1 and t in line))]
             assert named or "expected" in line, (argv, line)
         elif code == 1:  # a negative verdict, said on stdout
             assert any(w in out for w in VERDICT_WORDS), (argv, out, err)
