@@ -38,7 +38,10 @@ class _Reader:
         self.check_deps = check_deps
 
     def fail(self, key: str, expected: str, found: object) -> ScenarioError:
-        return ScenarioError(f"{self.path}: {key}: expected {expected}, found {found!r}")
+        # a key path with spaces, line ends or other unprintable characters is quoted, so
+        # the message stays one line that shows the key as it is
+        shown = key if all(c.isprintable() and not c.isspace() for c in key) else repr(key)
+        return ScenarioError(f"{self.path}: {shown}: expected {expected}, found {found!r}")
 
     def table(self, raw: Mapping, key: str, allowed: set[str]) -> dict:
         if not isinstance(raw, Mapping):
