@@ -56,10 +56,15 @@ def scenario_names() -> list[str]:
 def resolve(name_or_path: str | Path) -> Path:
     """The file of a shipped scenario name, or the given path."""
     text = str(name_or_path)
+    if not text.strip():
+        raise ScenarioError(f"SCENARIO: expected a shipped scenario name "
+                            f"({', '.join(scenario_names())}) or a .toml path, found {text!r}")
     path = Path(text)
     if path.suffix == ".toml" or path.exists() or "/" in text:
         if not path.is_file():
-            raise ScenarioError(f"{path}: scenario file not found")
+            what = "a directory" if path.is_dir() else "no such file"
+            raise ScenarioError(f"{path}: scenario file not found: expected a scenario "
+                                f".toml file, found {what}")
         return path
     shipped = scenario_dir() / f"{text}.toml"
     if not shipped.is_file():
@@ -94,7 +99,13 @@ def load_scenario(
     """
     path = resolve(name_or_path)
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        data = path.read_bytes()
+        # UTF-8 as TOML requires; a byte-order mark (some editors write one) is skipped
+        raw = tomllib.loads(data.decode("utf-8-sig"))
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"{path}: line {line}: expected UTF-8 text (TOML), found byte "
+                            f"0x{data[exc.start]:02X}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     except OSError as exc:

@@ -125,6 +125,9 @@ def _do_decode(args: argparse.Namespace) -> int:
     from rtemu.bus.logstats import read_log
     from rtemu.errors import DbcError
 
+    if args.dbc is not None and not args.dbc.is_file():
+        what = "a directory" if args.dbc.is_dir() else "does not exist"
+        raise DbcError(f"--dbc: expected a DBC file, found {str(args.dbc)!r} ({what})")
     codec = FrameCodec(args.dbc)
     units = {m.name: {s.name: s.unit or "" for s in m.signals} for m in codec.db.messages}
     for k, msg in enumerate(read_log(args.file)):
@@ -170,6 +173,14 @@ def _do_stats(args: argparse.Namespace) -> int:
     print(f"frames {st.frames}, duration {st.duration_s * 1e3:.3f} ms, bus load "
           f"{100 * st.load:.2f} % ({args.stuffing} stuffing at {args.bitrate:g} bit/s), "
           f"longest busy period {st.longest_busy_s * 1e6:.1f} us")
+    if st.frames and st.short:
+        print(f"note: the load is over the {st.duration_s * 1e3:.3f} ms from the first frame's "
+              "start to the last frame's end, shorter than two periods of any identifier: "
+              "the load of a burst, not of the traffic")
+    if st.overlapping:
+        print(f"note: {st.overlapping} frame(s) start before the previous one ends at "
+              f"{args.bitrate:g} bit/s (the timestamps are not completion times at this bit "
+              "rate, or --bitrate is wrong); overlapping time is counted once")
     return 0
 
 
@@ -301,8 +312,11 @@ def _rta_scenario(args: argparse.Namespace, scenario, *, source: str | None,
 def _do_replay(args: argparse.Namespace) -> int:
     import time
 
+    import can
+
     from rtemu.bus.logstats import read_log
     from rtemu.bus.realbus import open_bus, resolve_bus
+    from rtemu.errors import BusError
 
     address = resolve_bus(args.bus, interface=args.interface, channel=args.channel)
     messages = read_log(args.file)
@@ -317,7 +331,12 @@ def _do_replay(args: argparse.Namespace) -> int:
                 if delay > 0:
                     time.sleep(delay)
             msg.channel = None
-            bus.send(msg)
+            try:
+                bus.send(msg)
+            except can.CanError as exc:
+                raise BusError(f"{address}: expected the bus to take frame {sent} of {args.file} "
+                               f"({msg.arbitration_id:X}#{bytes(msg.data).hex()}), found "
+                               f"{type(exc).__name__}: {exc}") from None
             sent += 1
     finally:
         bus.shutdown()

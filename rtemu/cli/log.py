@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 from collections import Counter
+from pathlib import Path
 
 from rtemu.cli._common import format_table, nonnegative_int
 from rtemu.engine.monitor import CAUSES
@@ -20,9 +21,9 @@ def add_subparser(subparsers) -> None:
     summary = actions.add_parser(
         "summary", help="counts by node, task and cause; worst lateness; first and last miss"
     )
-    summary.add_argument("run_dir", metavar="RUN_DIR")
+    summary.add_argument("run_dir", metavar="RUN_DIR", type=Path)
     misses = actions.add_parser("misses", help="the miss records, filtered, as a table")
-    misses.add_argument("run_dir", metavar="RUN_DIR")
+    misses.add_argument("run_dir", metavar="RUN_DIR", type=Path)
     misses.add_argument("--node", help="only this node")
     misses.add_argument("--task", help="only this task")
     misses.add_argument("--cause", choices=CAUSES)
@@ -107,10 +108,17 @@ def _do_log(args: argparse.Namespace) -> int:
         raise InputError("rtemu log: expected an action: summary or misses")
     records = read_misses(args.run_dir)
     if args.action == "summary":
+        from rtemu.report.tables import run_state_text, summary_verdict
+
         summary = read_summary(args.run_dir)
-        state = "complete" if summary.get("complete") else "INCOMPLETE (interrupted)"
+        verdict = summary_verdict(summary)
+        # the summary written at the start (still running, or killed) counts no cycles yet
+        cycles = "" if summary.get("state") == "running" else f"{summary.get('cycles')} cycles, "
         print(f"run {args.run_dir}: scenario {summary.get('scenario')}, "
-              f"{summary.get('cycles')} cycles, {state}")
+              f"{cycles}{run_state_text(summary)}, "
+              + ("no verdict" if verdict is None else f"verdict {verdict}"
+                 + ("" if summary.get("complete") is True
+                    else f" (over the first {summary.get('verdict_cycles')} cycles only)")))
         print(summarize_misses(records))
         return 0
     chosen = filter_misses(records, node=args.node, task=args.task, cause=args.cause,

@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from rtemu.errors import DataFileError
+from rtemu.report.records import complete_lines, miss_record
 
 
 def trace_events(path: Path) -> Iterator[dict]:
@@ -84,23 +85,27 @@ def job_rows(path: Path, columns: tuple[str, ...]) -> Iterator[tuple]:
     DataFileError
         A missing column, or a cell that is not an integer (naming the line).
     """
-    with path.open(newline="") as fh:
-        reader = csv.reader(fh)
-        header = tuple(next(reader, ()))
-        missing = [c for c in columns if c not in header]
-        if missing:
-            raise DataFileError(
-                f"{path}: missing column(s) {missing}; expected header {','.join(columns)}")
-        ix = [header.index(c) for c in ("cycle", "node", "task", "joint", "release_ns",
-                                         "start_ns", "finish_ns", "cost_ns")]
-        conv = int_or_missing
-        for i, row in enumerate(reader):
-            try:
-                c, node, task, j, r, s, f, cost = (row[k] for k in ix)
-                yield (i, conv(c), node, task, conv(j), conv(r), conv(s), conv(f), conv(cost))
-            except (ValueError, IndexError):
-                raise DataFileError(f"{path}: line {i + 2}: expected {len(header)} cells of "
-                                    f"integers but node and task, found {row!r}") from None
+    # complete lines only: a row cut by a kill is left out with a note, never counted
+    lines = complete_lines(path, what="job row")
+    first = next(lines, None)
+    header = tuple(next(csv.reader([first[1]]))) if first is not None else ()
+    missing = [c for c in columns if c not in header]
+    if missing:
+        raise DataFileError(f"{path}: line 1: missing column(s) {missing}; expected header "
+                            f"{','.join(columns)}, found {','.join(header)!r}")
+    ix = [header.index(c) for c in ("cycle", "node", "task", "joint", "release_ns",
+                                     "start_ns", "finish_ns", "cost_ns")]
+    conv = int_or_missing
+    for i, (n, line) in enumerate(lines):
+        row = next(csv.reader([line]), [])
+        try:
+            if len(row) != len(header):
+                raise IndexError
+            c, node, task, j, r, s, f, cost = (row[k] for k in ix)
+            yield (i, conv(c), node, task, conv(j), conv(r), conv(s), conv(f), conv(cost))
+        except (ValueError, IndexError):
+            raise DataFileError(f"{path}: line {n}: expected {len(header)} cells of "
+                                f"integers but node and task, found {row!r}") from None
 
 
 def percentiles(counts: dict[int, int], qs: list[float]) -> list[float]:
@@ -133,26 +138,21 @@ def scan_misses(path: Path, limit: int) -> tuple[list[dict], int, dict, dict | N
         raise DataFileError(f"{path}: no misses.jsonl: is {path.parent} a run directory?")
     top: list = []
     count, causes, worst, worst_key = 0, Counter(), None, None
-    with open(path, encoding="utf-8") as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
-                continue
-            try:
-                m = json.loads(line)
-            except json.JSONDecodeError as exc:
-                raise DataFileError(f"{path}: line {n}: not valid JSON ({exc})") from None
-            if not isinstance(m, dict):
-                raise DataFileError(f"{path}: line {n}: expected a JSON object, found {m!r}")
-            count += 1
-            causes[str(m.get("cause"))] += 1
-            late = m.get("lateness_ns") or 0
-            key = (late, -(m.get("cycle") or 0))
-            if worst_key is None or key > worst_key:
-                worst, worst_key = m, key
-            entry = (late, -count, m)  # the earlier of equal lateness first, as sorted() did
-            if len(top) < limit:
-                heapq.heappush(top, entry)
-            elif entry > top[0]:
-                heapq.heapreplace(top, entry)
+    # a cut last line (a killed run) is left out with a note, as every reader does
+    for n, line in complete_lines(path, what="miss record"):
+        if not line.strip():
+            continue
+        m = miss_record(path, n, line)
+        count += 1
+        causes[str(m.get("cause"))] += 1
+        late = m.get("lateness_ns") or 0
+        key = (late, -(m.get("cycle") or 0))
+        if worst_key is None or key > worst_key:
+            worst, worst_key = m, key
+        entry = (late, -count, m)  # the earlier of equal lateness first, as sorted() did
+        if len(top) < limit:
+            heapq.heappush(top, entry)
+        elif entry > top[0]:
+            heapq.heapreplace(top, entry)
     latest = [m for _, _, m in sorted(top, key=lambda e: (-e[0], -e[1]))]
     return latest, count, dict(causes), worst

@@ -16,7 +16,8 @@ import numpy as np
 
 from rtemu.errors import DataFileError
 from rtemu.report._stream import job_rows, scan_misses, trace_events
-from rtemu.report.rundir import (
+from rtemu.report.records import (
+    FRAME_LOG_SUFFIXES,
     JOBS,
     JOBS_HEADER,
     MISSES,
@@ -25,8 +26,9 @@ from rtemu.report.rundir import (
     read_summary,
 )
 
-#: Files a run directory must hold for a report (the design's "Outputs of a run").
-REQUIRED_FILES: tuple[str, ...] = (SUMMARY, MISSES, JOBS, "frames.log", TRACE)
+#: Files a run directory must hold for a report (the design's "Outputs of a run"), and a
+#: frame log: the one summary.json names (``frame_log``), else frames.log/.asc/.blf/.csv/.trc
+REQUIRED_FILES: tuple[str, ...] = (SUMMARY, MISSES, JOBS, TRACE)
 #: jobs.csv's columns, as the run directory writes them
 JOB_COLUMNS: tuple[str, ...] = tuple(JOBS_HEADER.split(","))
 SUMMARY_KEYS: tuple[str, ...] = ("verdict", "nodes", "bus", "joints")
@@ -70,22 +72,43 @@ class Span:
     queued_ns: int = -1
 
 
+def frame_log_of(path: Path) -> Path | None:
+    """The frame log of run directory ``path``: the file summary.json names (``frame_log``,
+    any suffix rtemu writes: .log, .asc, .blf, .csv, .trc), else the first ``frames.*``."""
+    path = Path(path)
+    try:
+        named = read_summary(path).get("frame_log")
+    except DataFileError:
+        named = None
+    if isinstance(named, str) and Path(named).name == named:
+        return path / named if (path / named).is_file() else None
+    for suffix in FRAME_LOG_SUFFIXES:
+        if (path / f"frames{suffix}").is_file():
+            return path / f"frames{suffix}"
+    return None
+
+
+
+
 def check_run_dir(path: Path) -> None:
     """Raise :class:`DataFileError` naming every required file missing from ``path``."""
     path = Path(path)
+    holds = f"{', '.join(REQUIRED_FILES)} and a frame log"
     if not path.is_dir():
-        raise DataFileError(f"run directory {str(path)!r}: not a directory")
+        raise DataFileError(f"RUN_DIR: expected a run directory ({holds}), found "
+                            f"{str(path)!r}, not a directory")
     missing = [f for f in REQUIRED_FILES if not (path / f).is_file()]
+    if frame_log_of(path) is None:
+        missing.append("a frame log (frames.log, .asc, .blf, .csv or .trc)")
     if missing:
         off = _outputs_off(path)
         why = [f"--{o} {off[o]}" for f, o in (("trace.json", "trace"), ("frames.log", "frames"),
                                               ("jobs.csv", "jobs")) if f in missing and o in off]
         raise DataFileError(
-            f"run directory {str(path)!r} is incomplete: missing {', '.join(missing)} "
-            f"(a run directory holds {', '.join(REQUIRED_FILES)})"
+            f"RUN_DIR: expected a run directory ({holds}), found {str(path)!r}, incomplete: "
+            f"missing {', '.join(missing)}"
             + (f"; the run was made with {', '.join(why)}: a report needs all three files"
-               if why else "")
-        )
+               if why else ""))
 
 
 def _outputs_off(path: Path) -> dict[str, str]:
@@ -95,6 +118,41 @@ def _outputs_off(path: Path) -> dict[str, str]:
         return {k: v for k, v in outputs.items() if v == "none"}
     except (OSError, ValueError, AttributeError):
         return {}
+
+
+#: summary.json keys the report reads, with what they must be when present
+_SUMMARY_TYPES: dict[str, tuple[type, ...]] = {
+    "nodes": (dict,), "bus": (dict,), "joints": (dict,), "misses_by_cause": (dict,),
+    "period_ns": (int,), "deadline_ns": (int, float), "cycles": (int,),
+    "cycles_planned": (int,), "emulated_s": (int, float), "wall_s": (int, float),
+    "worst_chain_ns": (int, float, type(None)), "misses": (int,),
+}
+
+
+def check_summary(path: Path, summary: dict) -> None:
+    """Raise :class:`DataFileError` naming the first key of summary.json the report would
+    misread: a required key missing, or a value of the wrong type."""
+    where = path / SUMMARY
+    absent = [k for k in SUMMARY_KEYS if k not in summary]
+    if absent:
+        raise DataFileError(f"{where}: missing key(s) {absent}")
+    for key, kinds in _SUMMARY_TYPES.items():
+        if key in summary and (not isinstance(summary[key], kinds)
+                               or isinstance(summary[key], bool)):
+            kind = " or ".join(k.__name__ for k in kinds)
+            raise DataFileError(f"{where}: {key}: expected {kind}, found {summary[key]!r:.60}")
+    for group in ("nodes", "joints"):
+        for name, value in summary[group].items():
+            if not isinstance(value, dict):
+                raise DataFileError(f"{where}: {group}.{name}: expected an object, found "
+                                    f"{value!r:.60}")
+            tasks = value.get("tasks", {}) if group == "nodes" else {}
+            if not isinstance(tasks, dict) or not all(isinstance(t, dict)
+                                                      for t in tasks.values()):
+                raise DataFileError(f"{where}: {group}.{name}.tasks: expected an object of "
+                                    f"objects, found {tasks!r:.60}")
+
+
 
 
 @dataclass(frozen=True)
@@ -246,11 +304,7 @@ def load_run(path: Path) -> RunData:
     path = Path(path)
     check_run_dir(path)
     summary = read_summary(path)
-    if not isinstance(summary, dict):
-        raise DataFileError(f"{path / 'summary.json'}: expected a JSON object")
-    absent = [k for k in SUMMARY_KEYS if k not in summary]
-    if absent:
-        raise DataFileError(f"{path / 'summary.json'}: missing key(s) {absent}")
+    check_summary(path, summary)
     misses, miss_count, causes, worst_miss = scan_misses(path / MISSES, MISS_LIMIT)
     T = _period_ns(summary, path / JOBS)
     cycles = int(summary.get("cycles", 0) or 0)
