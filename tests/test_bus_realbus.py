@@ -140,7 +140,7 @@ def test_replay_reads_a_canrc(log_file: Path, chan: str, tmp_path: Path) -> None
 def test_replay_bad_bus_is_one_clear_line(log_file: Path, tmp_path: Path, args: list,
                                           message: str) -> None:
     got = _rtemu("bus", "replay", str(log_file), *args, env=_clean_env(tmp_path))
-    assert got.returncode == 2
+    assert got.returncode == 1  # a bus that cannot be used: bad input
     assert got.stderr.startswith("rtemu bus replay: error: ")
     assert message in got.stderr
     assert len(got.stderr.strip().splitlines()) == 1 and "Traceback" not in got.stderr
@@ -173,10 +173,11 @@ def test_scenario_mirror_in_the_spec_form(tmp_path: Path, chan: str) -> None:
 
 @pytest.mark.parametrize("mirror, message", [
     ('"vcan0"', "bus.mirror: expected INTERFACE:CHANNEL"),
-    ('"nope:x"', "mirror: cannot open: unknown python-can interface 'nope'"),
+    # checked before the run (the mirror is opened once up front), naming the file and key
+    ('"nope:x"', "bus.mirror: expected a python-can bus that opens, found interface='nope'"),
 ])
 def test_scenario_mirror_bad_spec(tmp_path: Path, mirror: str, message: str) -> None:
     got = _rtemu("run", str(_variant(tmp_path, mirror)), "--out", str(tmp_path / "run"),
                  "--quiet")
-    assert got.returncode == 2
+    assert got.returncode == 1
     assert message in got.stderr and "Traceback" not in got.stderr

@@ -158,7 +158,8 @@ def test_bad_live_input_is_one_clear_line(args, message, tmp_path) -> None:
     env = {k: v for k, v in __import__("os").environ.items()
            if not k.startswith("CAN_")} | {"HOME": str(tmp_path)}
     got = _rtemu(*args, "--out", str(tmp_path / "out"), cwd=tmp_path, env=env)
-    assert got.returncode == 2, got.stderr
+    # usage (a flag without the --live it needs) is 2, a value that cannot be used 1
+    assert got.returncode == (2 if "together with --live" in message else 1), got.stderr
     assert message in got.stderr
     assert "Traceback" not in got.stderr
     assert not (tmp_path / "out").exists()  # nothing started
@@ -190,7 +191,8 @@ def test_strict_ends_a_run_that_falls_behind(tmp_path) -> None:
     # 1000x faster than real time: behind at once
     got = _rtemu("run", "--live", "0.001", "--strict", "--duration", "0.5", "--quiet",
                  "--out", str(tmp_path / "r"), cwd=tmp_path)
-    assert got.returncode == 2
+    assert got.returncode == 3  # a failed run: stopped, no verdict
+    assert "no verdict" in got.stderr
     assert "behind the wall clock" in got.stderr and "Traceback" not in got.stderr
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["complete"] is False and summary["live"]["stopped_by"] == "strict"

@@ -80,7 +80,7 @@ def test_duration_beyond_the_bound_is_one_clear_line(tmp_path) -> None:
     r = subprocess.run([sys.executable, "-m", "rtemu", "run", "--duration", "1e9", "--quiet",
                         "--out", str(tmp_path / "x")], capture_output=True, text=True,
                        timeout=120)
-    assert r.returncode == 2
+    assert r.returncode == 1  # a value the scenario cannot take: bad input
     assert "Traceback" not in r.stderr
     assert f"expected at most {MAX_DURATION_S:g} s" in r.stderr and "1000000000.0" in r.stderr
     assert not (tmp_path / "x").exists()

@@ -118,7 +118,7 @@ def test_resume_after_a_kill_runs_only_the_missing_points(small: tuple[Path, Pat
     (out / "sweep.json").write_text(json.dumps({**manifest, "mode": "static"}))
     (out / "results.jsonl").write_text("")
     proc = _sweep(out, path, "--resume", check=False)
-    assert proc.returncode == 2 and "static" in proc.stderr
+    assert proc.returncode == 1 and "static" in proc.stderr  # bad input, not usage
     assert sorted(p.name for p in out.iterdir()) == ["results.jsonl", "sweep.json"]
     # what SIGKILL leaves: two rows flushed, a torn third line, no csv
     out = tmp_path / "resumed"

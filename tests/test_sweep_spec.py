@@ -148,7 +148,7 @@ def test_cli_bad_sweep_is_one_line_and_nothing_runs(tmp_path: Path) -> None:
     out = tmp_path / "out"
     proc = subprocess.run([sys.executable, "-m", "rtemu", "sweep", str(path), "--out", str(out)],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2
+    assert proc.returncode == 1  # a bad sweep file is bad input
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr
     assert str(path) in lines[0] and "joint 2 already assigned" in lines[0]
@@ -160,7 +160,7 @@ def test_cli_bad_map_axis_is_one_line(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "rtemu", "sweep", str(path), "--out",
                            str(tmp_path / "out"), "--map", "boards,colour"],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert "--map" in proc.stderr and "'colour'" in proc.stderr
     assert not (tmp_path / "out").exists()
 
@@ -172,7 +172,7 @@ def test_missing_dask_names_the_extra(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-c", code, "sweep", str(path), "--out",
                            str(tmp_path / "out"), "--dask", "local", "--quiet"],
                           capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2, proc.stderr
+    assert proc.returncode == 1, proc.stderr
     assert "rtemu[sweep]" in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()
 

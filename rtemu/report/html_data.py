@@ -98,12 +98,13 @@ def check_run_dir(path: Path) -> None:
         raise DataFileError(f"RUN_DIR: expected a run directory ({holds}), found "
                             f"{str(path)!r}, not a directory")
     missing = [f for f in REQUIRED_FILES if not (path / f).is_file()]
-    if frame_log_of(path) is None:
+    no_log = frame_log_of(path) is None
+    if no_log:
         missing.append("a frame log (frames.log, .asc, .blf, .csv or .trc)")
     if missing:
         off = _outputs_off(path)
-        why = [f"--{o} {off[o]}" for f, o in (("trace.json", "trace"), ("frames.log", "frames"),
-                                              ("jobs.csv", "jobs")) if f in missing and o in off]
+        gone = {"trace": TRACE in missing, "frames": no_log, "jobs": JOBS in missing}
+        why = [f"--{o} {off[o]}" for o in ("trace", "frames", "jobs") if gone[o] and o in off]
         raise DataFileError(
             f"RUN_DIR: expected a run directory ({holds}), found {str(path)!r}, incomplete: "
             f"missing {', '.join(missing)}"
