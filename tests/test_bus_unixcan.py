@@ -94,7 +94,7 @@ class BusContract:
         self.check_same(got, msg)
         assert got.is_rx
         assert got.channel == self.channel_of(a)
-        assert before <= got.timestamp <= after  # the receive instant, as socketcan stamps it
+        assert before <= got.timestamp <= after  # when it came, as socketcan stamps it
 
     def channel_of(self, bus: can.BusABC) -> object:
         """The channel a received frame must name."""
@@ -199,6 +199,27 @@ class TestUnixCanContract(BusContract):
                 notifier.stop()
 
         assert asyncio.run(main()) == [0, 1, 2]
+
+    def test_a_frame_read_late_keeps_the_instant_it_came(self, make) -> None:
+        a, b = make(), make()
+        assert a.peers
+        sent = time.time()
+        a.send(can.Message(arbitration_id=7))
+        time.sleep(0.05)  # the reader is busy; on vcan the kernel stamps the frame meanwhile
+        read = time.time()
+        got = b.recv(RECV)
+        assert sent <= got.timestamp < read - 0.04
+
+    def test_waits_shorter_than_a_millisecond(self, make) -> None:
+        # epoll's own timeout is in whole milliseconds, rounded up: every 0.1 ms wait would
+        # take at least 1 ms, which a live run's deadline loop cannot spin away
+        b = make()
+        took = []
+        for _ in range(21):
+            t0 = time.monotonic()
+            assert b.recv(0.0001) is None
+            took.append(time.monotonic() - t0)
+        assert sorted(took)[10] < 0.0008
 
     def test_fileno_readable_when_a_frame_waits(self, make) -> None:
         a, b = make(), make()

@@ -121,3 +121,34 @@ def test_source_may_become_due_now_from_an_event() -> None:
     env.schedule(10, 2, lambda: got.append((env.now, "later")))
     env.run(source=src, fire=src.fire)
     assert got == [(10, "wake"), (10, "src"), (10, "later")]
+
+
+def test_realtime_frame_behind_the_wall_clock_enters_at_its_arrival() -> None:
+    # A frame that arrives while the run is behind (a long event) enters at its own arrival
+    # instant, after the events before it, not at the next event: delivered there, it would
+    # enter early by the lag
+    import can
+
+    with can.Bus(interface="virtual", channel="rt-behind") as inbox, \
+            can.Bus(interface="virtual", channel="rt-behind") as peer:
+        env = RealtimeEnvironment(factor=1.0)
+        got: list[tuple[str, int]] = []
+        ended = []
+
+        def busy() -> None:  # 30 ms of work; a frame is sent 5 ms into it
+            time.sleep(0.005)
+            peer.send(can.Message(arbitration_id=0x20, is_extended_id=False))
+            time.sleep(0.025)
+            ended.append(env.emulated_of(time.monotonic_ns()))
+
+        env.take_frames(inbox, lambda msg, t: got.append(("frame", t)))
+        env.schedule(0, 1, busy)
+        for k in range(1, 40):
+            env.schedule(k * 1_000_000, 1, lambda k=k: got.append(("event", k * 1_000_000)))
+        env.run(until=40_000_000)
+    frame = [t for kind, t in got if kind == "frame"]
+    assert len(frame) == 1
+    t = frame[0]
+    assert 5_000_000 <= t < ended[0]  # sent 5 ms in, stamped before the busy event ended
+    # in time order with the events: those before its instant ran before it, the rest after
+    assert [v for _, v in got] == sorted(v for _, v in got)

@@ -36,14 +36,16 @@ def encode(msg: can.Message, token: int) -> bytes:
 
 def decode(data: bytes, token: int, channel: object) -> can.Message | None:
     """The frame of a record received by the member ``token`` (None if it is not one):
-    stamped with the receive time, ``is_rx`` unless ``token`` sent it."""
+    ``is_rx`` unless ``token`` sent it, stamped (``time.time()`` seconds) with the instant it
+    was put on the bus, as SocketCAN stamps a frame with the instant the kernel received it:
+    a reader that was busy when it came still sees when it came."""
     if len(data) < HEADER_SIZE:
         return None
-    version, flags, dlc, length, ident, sender, _ = _HEADER.unpack_from(data)
+    version, flags, dlc, length, ident, sender, sent = _HEADER.unpack_from(data)
     if version != _VERSION or len(data) != HEADER_SIZE + length:
         return None
     return can.Message(
-        timestamp=time.time(),
+        timestamp=time.time() - (time.monotonic_ns() - sent) / 1e9,
         arbitration_id=ident,
         is_extended_id=bool(flags & _EXT),
         is_remote_frame=bool(flags & _RTR),

@@ -163,6 +163,9 @@ class UnixCanBus(can.BusABC):
         self._listener, self._own = listener, own
         self._ep = select.epoll()
         self._ep.register(listener.fileno(), select.EPOLLIN)
+        # select() takes descriptors below FD_SETSIZE only: above, waits use epoll's own
+        # (millisecond) timeout
+        self._ep_fds = (self._ep.fileno(),) if self._ep.fileno() < 1024 else ()
         self._conns: dict[int, socket.socket] = {}  # fd -> accepted connection
         self.channel = path
         self.channel_info = f"unixcan directory {path!r}"
@@ -334,7 +337,15 @@ class UnixCanBus(can.BusABC):
                 raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
             wait = -1.0 if deadline is None else max(0.0, deadline - time.monotonic())
             try:
-                events = self._ep.poll(wait)
+                if wait > 0.0 and self._ep_fds:
+                    # epoll's timeout is in whole milliseconds, rounded up (a 0.1 ms wait
+                    # sleeps 1.1 ms, which a live run's deadline loop cannot spin away);
+                    # select's is in microseconds, and the epoll descriptor is readable
+                    # exactly when a poll would return events
+                    select.select(self._ep_fds, (), (), wait)
+                    events = self._ep.poll(0)
+                else:
+                    events = self._ep.poll(wait)
             except (OSError, ValueError) as exc:  # closed by shutdown() in another thread
                 raise can.CanOperationError(f"{self.channel_info}: {exc}") from exc
             ready = []

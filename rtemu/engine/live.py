@@ -110,7 +110,7 @@ class LiveLink:
                 raise BusError(f"--external plant: no encoder frame from the plant on "
                                f"{self.bus_name} within {JOIN_TIMEOUT_S:g} s (is `rtemu plant "
                                f"--bus {self.bus_name}` running?)")
-            now = time.monotonic_ns()
+            now = env.arrival_ns(msg)  # its arrival, not when this process read it
             entry = None if msg.is_extended_id else self._enc.get(msg.arbitration_id)
             values = entry[0](msg.data) if entry is not None else None
             if values is None:

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from functools import partial
 
 import numpy as np
 
-from rtemu.engine.core import NEVER, EmptySchedule, Environment
+from rtemu.engine.core import NEVER, PRIO_BUS, EmptySchedule, Environment
 from rtemu.errors import InputError, RtemuError
 
 _now_ns = time.monotonic_ns
@@ -24,8 +25,12 @@ _now_ns = time.monotonic_ns
 #: 150 us gave the same lateness (p50 1.5-1.6 us) for 191 and 81 us of CPU per 1 ms; 80 us let
 #: the sleep's overshoot through (p50 29 us). The CPU a spin costs is the other live process's.
 SPIN_NS = 150_000
-#: Behind the wall clock, the real bus is read at most this often (wall ns).
-POLL_NS = 50_000
+#: Behind the wall clock, the real bus is still read this often (wall ns): its frames wait
+#: in the heap for their instants rather than in a sender's socket queue, which may fill.
+POLL_NS = 1_000_000
+#: A frame whose timestamp is older than this when read (or lies ahead) is taken to be on
+#: another clock than ``time.time()``: it counts as arrived when read.
+MAX_AGE_NS = 1_000_000_000
 
 
 class FellBehind(RtemuError, RuntimeError):
@@ -169,33 +174,52 @@ class RealtimeEnvironment(Environment):
 
     def take_frames(self, inbox, on_frame: Callable[[object, int], None]) -> None:
         """While waiting, read ``inbox`` (a python-can bus) and call ``on_frame(msg, t_ns)``
-        for each frame at its emulated arrival instant (``now`` is set to it)."""
+        for each frame at its emulated arrival instant (``now`` is set to it).
+
+        The arrival instant is the frame's own ``timestamp`` (python-can's receive time, in
+        ``time.time()`` seconds: the kernel's on SocketCAN, the send instant on ``unixcan``),
+        so a frame read late (the process was busy, or descheduled) still enters at the
+        instant it arrived; a timestamp on another clock (older than :data:`MAX_AGE_NS`, or
+        in the future) counts as arrived when read."""
         self._inbox = inbox
         self._on_frame = on_frame
 
+    def arrival_ns(self, msg) -> int:
+        """The wall instant (``time.monotonic_ns``) at which ``msg`` arrived, from its
+        timestamp (now when the timestamp is not a recent ``time.time()`` instant)."""
+        now = _now_ns()
+        age = int((time.time() - msg.timestamp) * 1e9)
+        return now - age if 0 <= age < MAX_AGE_NS else now
+
     def _wait(self, target: int):
         # Deadline loop: sleep (or wait on the inbox) until spin_ns before target, then spin.
-        # Returns a frame that arrived first, or None at target.
+        # Returns a frame that arrived first, or None at target. ``_polled``: an instant at
+        # which the inbox was seen empty, so every frame that arrived before it was taken.
         inbox, spin = self._inbox, self._spin_ns
         while True:
             now = _now_ns()
             rem = target - now
             if rem <= 0:
-                # due (or behind): a frame that came in meanwhile still goes first; behind,
-                # events run back to back, and the inbox is looked at every POLL_NS only (a
-                # look costs a system call, and its frames arrive at the same instant anyway)
-                if inbox is None or now - self._polled < POLL_NS:
+                # due (or behind): a frame that arrived before ``target`` still goes first.
+                # Behind, events run back to back and the inbox is looked at only when an
+                # event lies beyond the last look (frames come stamped with their arrival,
+                # so one look covers every event due before it; a look is a system call),
+                # and every POLL_NS, so that a sender's queue to this process never fills
+                if inbox is None or (self._polled >= target and now - self._polled < POLL_NS):
                     return None
-                self._polled = now
-                return inbox.recv(0)
+                msg = inbox.recv(0)
+                if msg is None:
+                    self._polled = now
+                return msg
             if inbox is None:
                 if rem > spin:
                     time.sleep((rem - spin) / 1e9)
                 continue
-            msg = inbox.recv((rem - spin) / 1e9 if rem > spin else 0)
-            self._polled = _now_ns()
+            wait = rem - spin if rem > spin else 0
+            msg = inbox.recv(wait / 1e9)
             if msg is not None:
                 return msg
+            self._polled = now + wait
 
     def _late(self, target: int) -> None:
         # after an event's wait: record its lateness; behind the wall clock when over slack
@@ -226,8 +250,18 @@ class RealtimeEnvironment(Environment):
         self._late(target)
 
     def _arrived(self, msg, due: int) -> None:
-        t = self.emulated_of(_now_ns())
-        t = min(max(t, self._now), due)
+        # a frame from the inbox enters at its wall arrival instant, in emulated time. Behind
+        # the wall clock, that instant lies beyond the next event (``due``): it becomes an
+        # event of its own there, after the events before it. Delivered at ``due`` instead,
+        # it would enter the emulation early by the lag (an external plant's encoder frame
+        # ahead of the setpoint its cycle needs, a voltage frame on time at a plant that is
+        # late), and the lag would turn into misses that the run cannot catch up from.
+        t = self.emulated_of(self.arrival_ns(msg))
+        if t > due:
+            self.schedule(t, PRIO_BUS, partial(self._on_frame, msg, t))
+            return
+        if t < self._now:
+            t = self._now
         self._now = t
         self._on_frame(msg, t)
 
