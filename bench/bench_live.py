@@ -82,6 +82,9 @@ def _lat(block: dict) -> str:
 
 def _deadline_loop(n: int, spin_ns: int) -> int:
     # the deadline loop of rtemu.engine.rt without the engine: the floor of what pacing gives
+    from rtemu.engine.rt import fine_timer_slack
+
+    fine_timer_slack()  # as RealtimeEnvironment.run does
     lat = []
     t0, cpu = time.monotonic_ns(), time.process_time()
     for k in range(1, n + 1):
@@ -105,7 +108,7 @@ def main() -> int:
     ap.add_argument("--deadline-loop", type=int, metavar="N",
                     help="only time N bare 1 ms deadlines of the pacing loop (sleep, then spin "
                          "the last --spin-us), no rtemu, and print their lateness")
-    ap.add_argument("--spin-us", type=float, default=150.0,
+    ap.add_argument("--spin-us", type=float, default=80.0,
                     help="with --deadline-loop: spin this long before each deadline")
     args = ap.parse_args()
     if args.deadline_loop:

@@ -9,6 +9,7 @@ are recorded; ``strict`` ends the run with :class:`FellBehind`.
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from functools import partial
@@ -23,14 +24,34 @@ _now_ns = time.monotonic_ns
 #: The deadline loop spins (instead of sleeping) for this long before an event is due. On this
 #: 2-core machine (`bench/bench_live.py --deadline-loop 2000 --spin-us N`, load 2.9) 300 us and
 #: 150 us gave the same lateness (p50 1.5-1.6 us) for 191 and 81 us of CPU per 1 ms; 80 us let
-#: the sleep's overshoot through (p50 29 us). The CPU a spin costs is the other live process's.
-SPIN_NS = 150_000
+#: the sleep's overshoot through (p50 29 us) until the pacing thread's timer slack went from
+#: Linux's default 50 us to 1 ns (:func:`fine_timer_slack`): then 80 us gave p50 1.1 us, p99
+#: 3.7 us for 68 us of CPU per 1 ms, against 91 us at 150 us (load 0.6). A live controller
+#: waits for about ten events a cycle: the CPU a spin costs is the other live process's.
+SPIN_NS = 80_000
 #: Behind the wall clock, the real bus is still read this often (wall ns): its frames wait
 #: in the heap for their instants rather than in a sender's socket queue, which may fill.
 POLL_NS = 1_000_000
 #: A frame whose timestamp is older than this when read (or lies ahead) is taken to be on
 #: another clock than ``time.time()``: it counts as arrived when read.
 MAX_AGE_NS = 1_000_000_000
+
+
+def fine_timer_slack() -> bool:
+    """Let the calling thread's sleeps end on time: Linux lets a timed wait (``select``,
+    ``nanosleep``) end up to the thread's timer slack late, 50 us by default; this sets it to
+    1 ns (``prctl(PR_SET_TIMERSLACK)``). Returns False where that is not available."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None).prctl(_PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+_PR_SET_TIMERSLACK = 29
 
 
 class FellBehind(RtemuError, RuntimeError):
@@ -280,6 +301,7 @@ class RealtimeEnvironment(Environment):
         instant, taking in frames to the end."""
         if until is not None and until < self.now:
             raise InputError(f"until={until} lies before now={self.now}")
+        fine_timer_slack()  # this thread paces: its sleeps must end when asked (SPIN_NS)
         limit = NEVER if until is None else until
         while True:
             due = self.peek()
