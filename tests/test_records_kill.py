@@ -17,7 +17,8 @@ import pytest
 from rtemu.bus.logstats import read_log
 from rtemu.cli import main
 from rtemu.errors import TruncatedRecord
-from rtemu.report.html_data import load_run
+from rtemu.report._stream import job_rows, trace_events
+from rtemu.report.html_data import JOB_COLUMNS, load_run
 from rtemu.report.records import read_misses, read_summary
 from rtemu.report.tables import summary_verdict, verdict_line
 
@@ -61,13 +62,16 @@ def _read_back(out: Path, notes: list | None = None) -> dict:
         warnings.simplefilter("always", TruncatedRecord)
         misses = read_misses(out)
         run = load_run(out)  # jobs.csv and trace.json, as the report reads them
+        # the report streams and keeps only the worst cycle's window: count with its readers
+        jobs = sum(1 for _ in job_rows(out / "jobs.csv", JOB_COLUMNS))
+        events = sum(1 for _ in trace_events(out / "trace.json"))
         frames = read_log(out / "frames.log")
     if notes is not None:
         notes += [str(n.message) for n in seen if issubclass(n.category, TruncatedRecord)]
     assert len(frames) == len(_python_can_frames(out / "frames.log"))
     assert all(len(m.data) in (1, 3, 6, 8) for m in frames)  # the database's lengths
-    return {"misses": len(misses), "jobs": len(run.jobs.cycle), "frames": len(frames),
-            "bus_spans": len(run.bus_frames)}
+    assert run.summary == summary
+    return {"misses": len(misses), "jobs": jobs, "frames": len(frames), "bus_spans": events}
 
 
 @pytest.mark.parametrize("k", range(KILLS))
@@ -128,6 +132,6 @@ def test_cut_records_are_ignored_with_a_note(tmp_path: Path) -> None:
     assert after["jobs"] == before["jobs"] - 1
     assert after["misses"] == before["misses"] - 1
     assert after["frames"] == before["frames"] - 1
-    assert after["bus_spans"] <= before["bus_spans"]
+    assert after["bus_spans"] <= before["bus_spans"]  # trace events (a line may hold several)
     assert main(["bus", "replay", str(out / "frames.log"), "--interface", "virtual",
                  "--channel", "records-kill"]) == 0

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from rtemu.errors import DataFileError
-from rtemu.report.records import complete_lines, miss_record
+from rtemu.report.records import complete_lines, miss_record, note
 
 
 def trace_events(path: Path) -> Iterator[dict]:
@@ -50,6 +50,9 @@ def trace_events(path: Path) -> Iterator[dict]:
                 continue
             if isinstance(event, dict):
                 yield event
+        if bad is not None:
+            note(f"{path}: line {bad[0]}: the last trace event is cut off (the writer was "
+                 "stopped mid-record): ignored")
 
 
 def _whole(path: Path) -> Iterator[dict]:
@@ -96,16 +99,28 @@ def job_rows(path: Path, columns: tuple[str, ...]) -> Iterator[tuple]:
     ix = [header.index(c) for c in ("cycle", "node", "task", "joint", "release_ns",
                                      "start_ns", "finish_ns", "cost_ns")]
     conv = int_or_missing
+    names = ("cycle", "node", "task", "joint", "release_ns", "start_ns", "finish_ns", "cost_ns")
     for i, (n, line) in enumerate(lines):
         row = next(csv.reader([line]), [])
+        if len(row) != len(header):
+            raise DataFileError(f"{path}: line {n}: expected {len(header)} fields, found "
+                                f"{len(row)}")
+        c, node, task, j, r, s, f, cost = (row[k] for k in ix)
         try:
-            if len(row) != len(header):
-                raise IndexError
-            c, node, task, j, r, s, f, cost = (row[k] for k in ix)
             yield (i, conv(c), node, task, conv(j), conv(r), conv(s), conv(f), conv(cost))
-        except (ValueError, IndexError):
-            raise DataFileError(f"{path}: line {n}: expected {len(header)} cells of "
-                                f"integers but node and task, found {row!r}") from None
+        except ValueError:
+            bad = next(name for name, k in zip(names, ix, strict=True)
+                       if name not in ("node", "task") and not _is_int_cell(row[k]))
+            raise DataFileError(f"{path}: line {n}: {bad}: expected an integer, found "
+                                f"{row[ix[names.index(bad)]]!r}") from None
+
+
+def _is_int_cell(text: str) -> bool:
+    try:
+        int_or_missing(text)
+    except ValueError:
+        return False
+    return True
 
 
 def percentiles(counts: dict[int, int], qs: list[float]) -> list[float]:
