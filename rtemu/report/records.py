@@ -6,7 +6,6 @@ note) and name the file and line of anything else that is damaged.
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 import warnings
@@ -182,38 +181,6 @@ def miss_record(path: Path, n: int, line: str) -> dict[str, Any]:
             raise DataFileError(f"{path}: line {n}: {key}: expected an integer or null, "
                                 f"found {value!r}")
     return rec
-
-
-def read_jobs_rows(path: Path, columns: tuple[str, ...], ints: tuple[str, ...]
-                   ) -> list[dict[str, Any]]:
-    """Rows of jobs.csv as dicts, ``ints`` converted (an empty cell is -1); a missing column,
-    a short row or a non-integer cell is an error naming the line, a cut last line (a killed
-    run) is ignored with a note."""
-    lines = complete_lines(path, what="job row")
-    first = next(lines, None)
-    header = tuple(next(csv.reader([first[1]]))) if first is not None else ()
-    missing = [c for c in columns if c not in header]
-    if missing:
-        raise DataFileError(f"{path}: line 1: missing column(s) {missing}; expected header "
-                            f"{','.join(columns)}, found {','.join(header)!r}")
-    rows = []
-    for n, line in lines:
-        if not line.strip():
-            continue
-        cells = next(csv.reader([line]))
-        if len(cells) != len(header):
-            raise DataFileError(f"{path}: line {n}: expected {len(header)} fields, found "
-                                f"{len(cells)}")
-        row: dict[str, Any] = dict(zip(header, cells, strict=True))
-        for c in ints:
-            text = row[c]
-            try:
-                row[c] = int(text) if text not in ("", "None", "null") else -1
-            except ValueError:
-                raise DataFileError(f"{path}: line {n}: {c}: expected an integer, found "
-                                    f"{text!r}") from None
-        rows.append(row)
-    return rows
 
 
 def read_trace(path: Path) -> Any:
