@@ -2,7 +2,8 @@
 
 On every encoder frame (ENC_A, counter k mod 16) it computes u_j = kp_j (ref_j - c_j) - kd_j c'_j
 in encoder counts for joints 1-3 and answers with VOLT_J1..3, echoing k in the cycle field. It
-holds the pose it finds, or moves joint 1 by --move rad; PLANT_ARM re-arms a braked plant.
+holds the pose it finds, or moves joint 1 by --move rad. Once it has answered 100 frames (it
+runs in time by then) it sends PLANT_ARM: the plant's watchdog braked the arm meanwhile.
     python examples/pd_controller.py --bus socketcan:vcan0 --duration 10 --move 0.05
 """
 import argparse
@@ -42,7 +43,7 @@ def main() -> int:
             if msg is None:
                 continue
             sig = db.decode_message(msg.arbitration_id, msg.data)
-            if not ref:  # the plant is there: re-arm it (its watchdog braked it meanwhile)
+            if sent == 300:  # 100 frames answered: arm the plant
                 bus.send(can.Message(arbitration_id=arm.frame_id, is_extended_id=False,
                                      data=arm.encode({"joints": 0b111})))
             for j in KP:

@@ -178,19 +178,24 @@ def test_example_pd_controller_closes_the_loop(kind, tmp_path) -> None:
     assert got.returncode == 0, got.stderr
     assert "import rtemu" not in example.read_text() and "from rtemu" not in example.read_text()
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
-    events = summary["live"]["safety_events"]
-    assert "rearm" in [e["event"] for e in events if e["joint"] == 1]
-    if summary["live"]["behind"]["cycles"] > 0.02 * summary["cycles"]:
-        # a machine too busy for the plant to keep its period: the answers came late, were
-        # dropped (hold) and the watchdog braked; that must be on record, and it is
-        assert summary["misses_by_cause"]["late"] + summary["misses_by_cause"]["lost"] > 0
-        return
+    events = [(e["cycle"], e["event"]) for e in summary["live"]["safety_events"]
+              if e["joint"] == 1]
+    arms = [k for k, what in events if what == "rearm"]
+    assert arms, (events, got.stderr)  # the example armed the plant
     rows = (tmp_path / "run" / "plant_trace.csv").read_text().splitlines()
     head = rows[0].split(",")
-    q = [dict(zip(head, map(float, r.split(",")), strict=True)) for r in rows[1:]
-         if len(r.split(",")) == len(head)]
-    moved = max(r["q1"] for r in q)
+    trace = [dict(zip(head, map(float, r.split(",")), strict=True)) for r in rows[1:]
+             if len(r.split(",")) == len(head)]
+    # from its arm to its end (3 s less its first 100 answers) the example held the loop:
+    # the plant applied its voltages (joint 1 not braked) in nearly every cycle
+    window = [r for r in trace if arms[0] <= r["cycle"] < arms[0] + 2500]
+    armed = sum(1 for r in window if not int(r["braked"]) & 1)
+    assert len(window) == 2500 and armed >= 0.9 * len(window), (armed, events)
+    moved = max(r["q1"] for r in window)
     assert 0.02 < moved < 0.1, moved  # towards the +0.05 rad the example commands
+    # and when the example had gone, the plant's watchdog stopped the arm
+    assert [k for k, what in events if what == "trip" and k > arms[0] + 2500], events
+    assert int(trace[-1]["braked"]) & 0b111 == 0b111
 
 
 def test_report_draws_the_plant_trace(session) -> None:

@@ -330,6 +330,16 @@ class Medium:
         due = self.next_ns  # kept current by every send and advance
         return None if due == NEVER else due
 
+    def next_frame(self) -> can.Message | None:
+        """The frame that completes at :attr:`next_ns`: the one in flight, else the next
+        winner (or first planned frame); None when idle."""
+        plan = self._plan
+        if plan is not None:
+            return plan[0][2] if plan else None
+        if self._flight is not None:
+            return self._flight[0][2]
+        return self._pending[0][2] if self._pending else None
+
     def advance(self, t_ns: int) -> int:
         """Move emulated time to ``t_ns`` and deliver every frame that completes up to it.
 

@@ -48,12 +48,14 @@ def open_live(scenario, *, factor: float, bus: str | None, external: list[str],
 
 
 def warm_up(scenario) -> None:
-    """Run three emulated cycles of ``scenario`` first, so that loading the compiled kernels
-    does not fall into the paced run."""
+    """Run three emulated cycles of ``scenario`` first, and load the log formatters' kernels,
+    so that loading the compiled kernels does not fall into the paced run."""
     from rtemu.engine.run import Emulation
+    from rtemu.report._format import warm
     from rtemu.scenario import with_overrides
 
     Emulation(with_overrides(scenario, duration_s=3 * scenario.period_ns / 1e9)).run()
+    warm()
 
 
 def live_text(summary: dict[str, Any]) -> str:
@@ -79,12 +81,19 @@ def live_text(summary: dict[str, Any]) -> str:
             f"p99 {us(snd['p99_ns'])} us, {live['frames_out_late']} over "
             f"{behind['slack_ns'] / 1000:.0f} us), in {live['frames_in']}, send failures "
             f"{live['send_failures']}")
+    late_in = live.get("frames_entered_late_ns")
+    if late_in and late_in["count"]:
+        lines.append(f"  frames in that entered after their arrival: {late_in['count']} (p50 "
+                     f"{us(late_in['p50_ns'])} us, max {us(late_in['max_ns'])} us)")
     lines += [
         f"  behind the wall clock: {behind['count']} events in {behind['cycles']} cycles, worst "
         f"{us(behind['worst_ns'])} us",
     ]
     if "safety_event_count" in live:
         trips = [e for e in live["safety_events"] if e["event"] == "trip"]
+        excused = live.get("watchdog_excused_cycles")
         lines.append(f"  plant watchdog ({live['watchdog_cycles']} cycles): "
-                     f"{len(trips)} trips, braked at the end: {live['braked_at_end'] or 'none'}")
+                     f"{len(trips)} trips, braked at the end: {live['braked_at_end'] or 'none'}"
+                     + (f"; {excused} cycles sampled behind the wall clock not counted"
+                        if excused else ""))
     return "\n".join(lines)

@@ -151,6 +151,15 @@ class Bridge:
         if self._on_sent is not None:
             self._on_sent(msg, end)
 
+    def next_goes_out(self) -> bool:
+        """Whether the medium's next frame to complete crosses to the real bus (then its end
+        must be on time in wall terms)."""
+        msg = self.medium.next_frame()
+        if msg is None:
+            return False
+        forward = self._forward
+        return forward is None or msg.is_extended_id or msg.arbitration_id in forward
+
     def recv(self, timeout: float | None) -> can.Message | None:
         """The next frame from the real bus, waiting up to ``timeout`` s (the live
         environment's inbox)."""

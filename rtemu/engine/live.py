@@ -21,10 +21,17 @@ from rtemu.errors import BusError
 
 #: How long a run waits for the first encoder frame of an external plant.
 JOIN_TIMEOUT_S = 10.0
-#: While joining an external plant (this long from cycle 0), a PLANT_SAFETY frame that still
-#: says braked makes the run send PLANT_ARM again (a first frame may precede the bus's
-#: discovery of the new member); later trips stay tripped.
-JOIN_ARM_NS = 500_000_000
+#: The run arms an external plant (PLANT_ARM) once the voltage frames of this many
+#: consecutive cycles all left in time (:data:`ARM_IN_TIME`), and after a watchdog trip once
+#: they have again: armed at cycle 0, a run still warming up (its first cycles on this 2-core
+#: machine take several periods each) had its first voltages late and was braked ten cycles
+#: later, every time.
+ARM_AFTER_CYCLES = 100
+#: In time, for arming: sent within this fraction of the deadline after the run's t_k (the
+#: plant's t_k lies a little earlier: the run's clock starts at its encoder frame's arrival).
+ARM_IN_TIME = 0.8
+#: A PLANT_ARM the plant still says braked after (emulated ns) is sent again.
+ARM_RETRY_NS = 50_000_000
 PLANT_TRACE = "plant_trace.csv"
 
 
@@ -55,10 +62,18 @@ class LiveLink:
                                  on_sent=self._sent if self.plant_external else None,
                                  forward=forward)
             env.take_frames(self.bridge, self._inbound)
+            if emu.scenario.bus.mirror_interface is None:  # a mirror gets every frame, on time
+                env.set_precise(self.bridge.next_goes_out)
         self.release = Lateness()
         self.armed_plant = False
         self._arm_msg = None
         self._arm_sent_ns = -1 << 62
+        #: cycles at which this run sent PLANT_ARM
+        self.arms: list[int] = []
+        self._plant_braked = True  # as far as this run knows (a lone plant brakes itself)
+        self._in_time_run = 0  # consecutive cycles whose voltages all left in time
+        self._in_time_last = -1  # the last of them
+        self._in_time_count: dict[int, int] = {}  # cycle -> its voltages sent in time so far
         self._safety_id = (emu.codec.frame_id("PLANT_SAFETY")
                            if "PLANT_SAFETY" in emu.codec.names_by_id.values() else None)
         self._cpu0: float | None = None  # process CPU time at the start of the paced run
@@ -75,6 +90,11 @@ class LiveLink:
             self._enc[codec.frame_id(name)] = (
                 codec.decoder(name, ["cycle", *[f"enc_{j}" for j in js]]), codec.modulus[name],
                 [j - 1 for j in js])
+        # voltage frames as they leave (judged here when the plant is external): id ->
+        # (joint, decoder of (cycle, dac), modulus)
+        self._volt = {ident: (j, codec.decoder(f"VOLT_J{j}", ["cycle", "dac"]),
+                              codec.modulus[f"VOLT_J{j}"])
+                      for j, ident in codec.volt_id.items()}
         from rtemu.engine.system import make_robot
 
         self._cpr = make_robot(emu.scenario).counts_per_rad
@@ -89,7 +109,8 @@ class LiveLink:
     def start(self) -> None:
         """With the plant external: wait for its encoder frame with counter 0 and start the
         run's cycle 0 at its arrival (so the run's cycle numbers agree with the plant's modulo
-        the counter), then re-arm the plant (``PLANT_ARM``) as an operator would."""
+        the counter). The plant is armed (``PLANT_ARM``) later, as an operator would once the
+        controller runs in time (:data:`ARM_AFTER_CYCLES`)."""
         self._cpu0 = time.process_time()
         bridge = self.bridge
         if bridge is not None:
@@ -128,7 +149,9 @@ class LiveLink:
         if "PLANT_ARM" in codec.names_by_id.values():
             self._mask = sum(1 << (j - 1) for j in self.emu.scenario.plant.active_joints)
             self._arm_msg = codec.fc.encode("PLANT_ARM", {"joints": self._mask})
-            self._arm(0)
+            emu = self.emu
+            self._n_volts = len(emu._expects)
+            self._in_time_ns = int(ARM_IN_TIME * emu.deadline * env.factor)
 
     def _arm(self, t_ns: int) -> None:
         try:
@@ -137,14 +160,39 @@ class LiveLink:
             self.bridge.failed += 1
             return
         self._arm_sent_ns = t_ns
+        self._plant_braked = False
         self.armed_plant = True
+        self.arms.append(t_ns // self.emu.period)
+
+    def _in_time(self, cycle: int, t_ns: int) -> None:
+        # a voltage of ``cycle`` left: count it towards arming if in time, else start over
+        emu = self.emu
+        if time.monotonic_ns() > emu.env.wall_of(cycle * emu.period) + self._in_time_ns:
+            self._in_time_run = 0
+            return
+        count = self._in_time_count
+        n = count[cycle] = count.get(cycle, 0) + 1
+        if n < self._n_volts:
+            return
+        del count[cycle]
+        if len(count) > 16:  # cycles whose other voltages never came
+            for k in [k for k in count if k < cycle]:
+                del count[k]
+        self._in_time_run = self._in_time_run + 1 if cycle == self._in_time_last + 1 else 1
+        self._in_time_last = cycle
+        if (self._in_time_run >= ARM_AFTER_CYCLES and self._plant_braked
+                and t_ns - self._arm_sent_ns > ARM_RETRY_NS):
+            self._arm(t_ns)
 
     # --- the loop -----------------------------------------------------------------------------
 
     def sample(self) -> None:
         """The run's sampling instant, paced: record its lateness, run it, trace the plant."""
         emu = self.emu
-        self.release.add(emu.env.last_lag_ns)
+        lag = emu.env.last_lag_ns
+        self.release.add(lag)
+        if lag > emu.env._slack_ns and emu.plant is not None:
+            emu.plant.excuse()  # this process is behind: no controller could answer in time
         emu._sample()
         if self._early:
             early, self._early = self._early, []
@@ -155,8 +203,6 @@ class LiveLink:
                     self._early.append((end_ns, joint, cycle, volts))
         if self._trace is not None:
             self._trace.row(emu.env.now, emu.cycles_done - 1, emu.sim, emu.plant)
-            if emu.cycles_done % emu.progress_every == 0:
-                self._trace.flush()
 
     def _inbound(self, msg, t_ns: int) -> None:
         # a frame from the real bus at emulated instant t_ns: onto the medium, wake the nodes
@@ -164,10 +210,9 @@ class LiveLink:
             entry = None if msg.is_extended_id else self._enc.get(msg.arbitration_id)
             if entry is not None:
                 self._track(entry, msg, t_ns)
-            elif msg.arbitration_id == self._safety_id and self._arm_msg is not None \
-                    and t_ns < JOIN_ARM_NS and t_ns - self._arm_sent_ns > 50_000_000 \
-                    and len(msg.data) >= 1 and msg.data[0] & self._mask:
-                self._arm(t_ns)  # still braked while joining: the first PLANT_ARM was lost
+            elif msg.arbitration_id == self._safety_id and len(msg.data) >= 1 \
+                    and msg.data[0] & self._mask:
+                self._plant_braked = True  # tripped, or a PLANT_ARM lost: arm when in time
         self.bridge.deliver(msg, t_ns)
         self.emu._advance_bus(t_ns)
 
@@ -191,22 +236,28 @@ class LiveLink:
 
     def _sent(self, msg, end_ns: int) -> None:
         # a local voltage frame left for the external plant: judged here, as it leaves
-        emu = self.emu
-        joint = emu.codec.joint_of_volt_id.get(msg.arbitration_id)
-        if joint is None or msg.is_extended_id:
+        entry = None if msg.is_extended_id else self._volt.get(msg.arbitration_id)
+        values = None if entry is None else entry[1](msg.data)
+        if values is None:
             return
-        name = f"VOLT_J{joint}"
-        values = emu.codec.decode(msg)[2]
-        cycle = nearest_cycle(int(values["cycle"]), end_ns // emu.period,
-                              emu.codec.modulus[name])
+        emu = self.emu
+        joint, _, modulus = entry
+        cycle = nearest_cycle(int(values[0]), end_ns // emu.period, modulus)
+        if self._arm_msg is not None:
+            self._in_time(cycle, end_ns)
         if cycle >= emu.cycles_done:
             # before this run's own t_k of that cycle (the plant's encoder frame came a little
             # ahead of it): judged once the cycle's expectation exists; far ahead (this run far
             # behind the plant), it never will be: its miss stays on record as lost
             if cycle < emu.cycles_done + 16:
-                self._early.append((end_ns, joint, cycle, float(values["dac"])))
+                self._early.append((end_ns, joint, cycle, float(values[1])))
             return
-        emu._on_voltage(end_ns, joint, cycle, float(values["dac"]), True)
+        emu._on_voltage(end_ns, joint, cycle, float(values[1]), True)
+
+    def flush(self) -> None:
+        """Write the plant trace's rows held."""
+        if self._trace is not None:
+            self._trace.flush()
 
     # --- the end ------------------------------------------------------------------------------
 
@@ -229,6 +280,7 @@ class LiveLink:
             "external": list(emu.placement.external),
             "release_lateness_ns": self.release.as_dict(),
             "event_lateness_ns": env.lateness.as_dict(),
+            "frames_entered_late_ns": env.entered_late.as_dict(),
             "behind": {"count": env.behind_count, "worst_ns": env.behind_ns,
                        "cycles": env.behind_cycles, "slack_ns": env._slack_ns},
             "stopped_by": emu.stopped_by,
@@ -241,9 +293,13 @@ class LiveLink:
                        frames_out_late=self.bridge.send_lateness.over(env._slack_ns))
         if self.plant_external:
             out["armed_plant"] = self.armed_plant
+            out["plant_arms"] = {"count": len(self.arms), "cycles": self.arms[:100],
+                                 "after_cycles_in_time": ARM_AFTER_CYCLES}
             out["tracking_from"] = "encoder frames of the external plant (count midpoints)"
         if emu.plant is not None:
             out["watchdog_cycles"] = emu.plant.watchdog_cycles
+            # cycles this process sampled behind the wall clock, not held against controllers
+            out["watchdog_excused_cycles"] = emu.plant.excused
             out["braked_at_end"] = sorted(emu.sim.braked)
             out["safety_events"] = [{"t_ns": t, "cycle": c, "joint": j, "event": e}
                                     for t, c, j, e in emu.plant.safety_events[:100]]
@@ -253,8 +309,10 @@ class LiveLink:
 
 class _PlantTrace:
     """plant_trace.csv: per cycle the instant, q, qd and the applied voltage of each active
-    joint, and the braked joints (a bit mask). Rows are held as numbers and formatted in bulk
-    at each flush (a live plant's cycle has little time to spare)."""
+    joint, and the braked joints (a bit mask). A row is held as the arrays it was taken from
+    and the rows are formatted together at each flush (a live plant's cycle has little time
+    to spare: building each row's numbers took 44 us a cycle, ``numpy.savetxt`` 0.4 ms a
+    flush)."""
 
     def __init__(self, path: Path, joints: tuple[int, ...]) -> None:
         self._f = open(path, "w", encoding="utf-8", newline="")
@@ -264,21 +322,27 @@ class _PlantTrace:
         self._f.write(",".join(cols) + "\n")
         self._f.flush()
         n = len(joints)
-        self._fmt = ",".join(["%.6f", "%d", *["%.7g"] * (2 * n), *["%.6g"] * n, "%d"])
-        self._rows: list[list[float]] = []
+        self._fmt = ",".join(["%.6f", "%d", *["%.7g"] * (2 * n), *["%.6g"] * n, "%d"]) + "\n"
+        self._rows: list[tuple] = []
 
     def row(self, t_ns: int, cycle: int, sim, plant) -> None:
-        idx = self._idx
         mask = 0
         for j in sim.braked:
             mask |= 1 << (j - 1)
         q, qd = sim.state()
-        self._rows.append([t_ns / 1e9, cycle, *q[idx], *qd[idx], *sim.voltages[idx], mask])
+        self._rows.append((t_ns / 1e9, cycle, q, qd, sim.voltages, mask))
 
     def flush(self) -> None:
-        if self._rows:
-            np.savetxt(self._f, np.array(self._rows), fmt=self._fmt)
-            self._rows.clear()
+        rows = self._rows
+        if rows:
+            idx = self._idx
+            table = np.column_stack((
+                [r[0] for r in rows], [r[1] for r in rows],
+                np.array([r[2] for r in rows])[:, idx], np.array([r[3] for r in rows])[:, idx],
+                np.array([r[4] for r in rows])[:, idx], [r[5] for r in rows]))
+            fmt = self._fmt
+            self._f.write("".join([fmt % tuple(r) for r in table.tolist()]))
+            rows.clear()
             self._f.flush()
 
     def close(self) -> None:

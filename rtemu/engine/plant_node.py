@@ -13,6 +13,9 @@ from functools import partial
 
 from rtemu.engine.frames import HB_STOPPED, HEARTBEAT_EVERY, Codec, nearest_cycle
 
+#: :meth:`PlantNode.excuse` forgives at most this many times ``watchdog_cycles`` late cycles.
+EXCUSE_FACTOR = 9
+
 
 class PlantNode:
     """The PUMA 560 behind its encoders and DACs, on its own bus.
@@ -69,6 +72,10 @@ class PlantNode:
         # from cycle ``_due`` on (the earliest a joint can trip), so a cycle costs one test
         self.watchdog_cycles = int(watchdog_cycles)
         self._last_ok = dict.fromkeys(codec.volt_id, -1)
+        # cycles excused so far (:meth:`excuse`), and their number at each joint's last
+        # applied voltage
+        self.excused = 0
+        self._excused_at = dict.fromkeys(codec.volt_id, 0)
         self._due = self.watchdog_cycles if self.watchdog_cycles > 0 else 1 << 62
         names = {m.name for m in codec.fc.db.messages}
         self._has_safety = "PLANT_SAFETY" in names
@@ -92,14 +99,26 @@ class PlantNode:
             else:
                 send(self.codec.heartbeat_msg("PLANT"))
 
+    def excuse(self) -> None:
+        """The coming cycle's sampling runs late against the wall clock (a live plant process
+        that fell behind, and now runs its cycles back to back): its encoder frames leave too
+        late for any controller to answer in time, so the watchdog does not count it against
+        them. At most ``EXCUSE_FACTOR`` times ``watchdog_cycles`` such cycles are forgiven
+        since a joint's last applied voltage: a plant that stays behind still brakes a joint
+        its controller left."""
+        self.excused += 1
+
     def _watchdog(self, cycle: int, t_ns: int) -> None:
         # trip every armed joint without an applied voltage for more than watchdog_cycles
+        # (cycles excused since its last one not counted, up to EXCUSE_FACTOR times that)
         limit = self.watchdog_cycles
+        cap = EXCUSE_FACTOR * limit
         due = 1 << 62
         tripped = False
         for joint, last in self._last_ok.items():
             if joint in self.sim.braked or joint not in self.sim.active_joints:
                 continue
+            last += min(self.excused - self._excused_at[joint], cap)
             if cycle - last > limit:
                 self.sim.brake(joint)
                 self.safety_events.append((t_ns, cycle, joint, "trip"))
@@ -126,6 +145,7 @@ class PlantNode:
             self.sim.release(joint)
             self.sim.set_voltage(joint, 0.0, self.sim.time_ns)
             self._last_ok[joint] = self.cycle
+            self._excused_at[joint] = self.excused
             self.safety_events.append((t_ns, self.cycle, joint, "rearm"))
         self._due = min(self._due, self.cycle + self.watchdog_cycles + 1)
         self._send_safety(2, self.cycle)
@@ -169,5 +189,6 @@ class PlantNode:
             apply = True
             self.sim.set_voltage(joint, volts, t_ns)
             self._last_ok[joint] = self.cycle
+            self._excused_at[joint] = self.excused
         for fn in self.observers:
             fn(t_ns, joint, cycle, volts, apply)

@@ -16,7 +16,7 @@ from functools import partial
 
 import numpy as np
 
-from rtemu.engine.core import NEVER, PRIO_BUS, EmptySchedule, Environment
+from rtemu.engine.core import NEVER, PRIO_BUS, PRIO_SAMPLE, EmptySchedule, Environment
 from rtemu.errors import InputError, RtemuError
 
 _now_ns = time.monotonic_ns
@@ -32,6 +32,13 @@ SPIN_NS = 80_000
 #: Behind the wall clock, the real bus is still read this often (wall ns): its frames wait
 #: in the heap for their instants rather than in a sender's socket queue, which may fill.
 POLL_NS = 1_000_000
+#: An event that needs no exact wall instant may run this long (wall ns) before it: waits,
+#: each a system call or two, then cover a run of events close together (a live controller's
+#: chain of jobs and frames between its local nodes) rather than one each.
+AHEAD_NS = 200_000
+#: A wait with more than this to spare (wall ns) first runs the idle hook
+#: (:meth:`RealtimeEnvironment.set_idle`).
+IDLE_NS = 200_000
 #: A frame whose timestamp is older than this when read (or lies ahead) is taken to be on
 #: another clock than ``time.time()``: it counts as arrived when read.
 MAX_AGE_NS = 1_000_000_000
@@ -113,6 +120,10 @@ class Lateness:
                 "p99_ns": self.quantile_ns(0.99), "max_ns": self.max_ns}
 
 
+class _NoSource:
+    next_ns = NEVER
+
+
 class RealtimeEnvironment(Environment):
     """An :class:`Environment` paced against the wall clock.
 
@@ -129,7 +140,13 @@ class RealtimeEnvironment(Environment):
     cycle_ns : int
         Sampling period (emulated): the behind events are also counted by the cycles they fall in.
     spin_ns : int
-        How long before an event the loop stops sleeping and spins.
+        How long before an event that must be on time (a sampling instant, a frame going onto
+        the real bus: :meth:`set_precise`) the loop stops sleeping and spins.
+    ahead_ns : int
+        How far ahead of its wall instant any other event may run: local work done a
+        little early (the emulated instants stay exact). A frame from the inbox that
+        arrives meanwhile enters at the run's current instant, up to about this much after
+        its arrival; such entries are counted in :attr:`entered_late`.
 
     Attributes
     ----------
@@ -139,12 +156,15 @@ class RealtimeEnvironment(Environment):
         Events that ran more than ``slack_ns`` late, and the cycles they fell in.
     behind_ns : int
         Worst lag of the wall clock behind the schedule (wall ns).
+    entered_late : Lateness
+        Frames from the inbox that entered the emulation after their arrival instant, and
+        how much after it (emulated ns).
     """
 
-    __slots__ = ("_behind_cycle", "_cycle_ns", "_factor", "_inbox", "_on_frame", "_polled",
-                 "_slack_ns",
-                 "_spin_ns", "_strict", "_wall0", "behind_count", "behind_cycles", "behind_ns",
-                 "last_lag_ns", "lateness")
+    __slots__ = ("_ahead_ns", "_behind_cycle", "_cycle_ns", "_factor", "_idle", "_inbox",
+                 "_on_frame", "_polled", "_precise", "_slack_ns", "_spin_ns", "_strict", "_wall0",
+                 "behind_count", "behind_cycles", "behind_ns", "entered_late", "last_lag_ns",
+                 "lateness")
 
     def __init__(
         self,
@@ -155,6 +175,7 @@ class RealtimeEnvironment(Environment):
         slack_ns: int = 250_000,
         cycle_ns: int = 1_000_000,
         spin_ns: int = SPIN_NS,
+        ahead_ns: int = AHEAD_NS,
     ) -> None:
         super().__init__(initial_ns)
         if not factor > 0:
@@ -164,16 +185,22 @@ class RealtimeEnvironment(Environment):
         self._slack_ns = int(slack_ns)
         self._cycle_ns = max(1, int(cycle_ns))
         self._spin_ns = int(spin_ns)
+        self._ahead_ns = max(0, int(ahead_ns))
         self._wall0 = _now_ns() - int(initial_ns * self._factor)
         self._inbox = None
         self._polled = 0  # when the inbox was last read (wall ns)
         self._on_frame: Callable[[object, int], None] | None = None
         self.lateness = Lateness()
+        #: frames from the inbox that entered after their arrival instant, by how much
+        #: (emulated ns): local work had run ahead of the wall clock, or was behind it
+        self.entered_late = Lateness()
         self.last_lag_ns = 0
         self.behind_ns = 0
         self.behind_count = 0
         self.behind_cycles = 0
         self._behind_cycle = -1
+        self._idle: Callable[[], None] | None = None
+        self._precise: Callable[[], bool] | None = None
 
     @property
     def factor(self) -> float:
@@ -192,6 +219,25 @@ class RealtimeEnvironment(Environment):
     def emulated_of(self, wall_ns: int) -> int:
         """The emulated instant of wall instant ``wall_ns``."""
         return int((wall_ns - self._wall0) / self._factor)
+
+    def set_idle(self, fn: Callable[[], None] | None) -> None:
+        """Call ``fn()`` when a wait has more than :data:`IDLE_NS` to spare before its event:
+        deferred work (writing the logs out) that must not delay an event. ``fn`` should
+        return quickly, or the event it runs before is late."""
+        self._idle = fn
+
+    def set_precise(self, fn: Callable[[], bool] | None) -> None:
+        """``fn()``: whether the source's next event (the medium's next frame) must happen on
+        time in wall terms, because it goes onto the real bus. Such an event, and a sampling
+        instant (priority ``PRIO_SAMPLE``), is waited for exactly (sleep, then spin). Without
+        this (``fn`` None, the default) every event is.
+
+        Any other event (a job finishing, a frame between local nodes) may run up to
+        ``ahead_ns`` early, with no spin: its emulated instant is exact all the same, a run of
+        such events costs one wait rather than one each, and a spin's CPU is what another
+        live process on the machine may need (a controller has about ten such events a
+        cycle)."""
+        self._precise = fn
 
     def take_frames(self, inbox, on_frame: Callable[[object, int], None]) -> None:
         """While waiting, read ``inbox`` (a python-can bus) and call ``on_frame(msg, t_ns)``
@@ -212,35 +258,46 @@ class RealtimeEnvironment(Environment):
         age = int((time.time() - msg.timestamp) * 1e9)
         return now - age if 0 <= age < MAX_AGE_NS else now
 
-    def _wait(self, target: int):
-        # Deadline loop: sleep (or wait on the inbox) until spin_ns before target, then spin.
-        # Returns a frame that arrived first, or None at target. ``_polled``: an instant at
-        # which the inbox was seen empty, so every frame that arrived before it was taken.
-        inbox, spin = self._inbox, self._spin_ns
+    def _wait(self, target: int, spin: int, ahead: int = 0):
+        # Deadline loop until ``target - ahead`` (``start``): sleep, or wait on the inbox,
+        # until ``spin`` before it, then spin on the clock. Returns a frame that arrived
+        # first, or None at ``start``. ``_polled``: an instant at which the inbox was seen
+        # empty, so every frame that arrived before it was taken.
+        inbox, idle = self._inbox, self._idle
+        start = target - ahead
         while True:
             now = _now_ns()
-            rem = target - now
+            rem = start - now
+            if idle is not None and rem > IDLE_NS:
+                idle()  # once a wait
+                idle = None
+                continue
             if rem <= 0:
-                # due (or behind): a frame that arrived before ``target`` still goes first.
+                # due (or behind): a frame that arrived before ``start`` still goes first.
                 # Behind, events run back to back and the inbox is looked at only when an
                 # event lies beyond the last look (frames come stamped with their arrival,
                 # so one look covers every event due before it; a look is a system call),
                 # and every POLL_NS, so that a sender's queue to this process never fills
-                if inbox is None or (self._polled >= target and now - self._polled < POLL_NS):
+                if inbox is None or (self._polled >= start and now - self._polled < POLL_NS):
                     return None
                 msg = inbox.recv(0)
                 if msg is None:
                     self._polled = now
                 return msg
-            if inbox is None:
-                if rem > spin:
-                    time.sleep((rem - spin) / 1e9)
+            if rem > spin:
+                wait = rem - spin
+                if inbox is None:
+                    time.sleep(wait / 1e9)
+                    continue
+                msg = inbox.recv(wait / 1e9)
+                if msg is not None:
+                    return msg
+                self._polled = now + wait
                 continue
-            wait = rem - spin if rem > spin else 0
-            msg = inbox.recv(wait / 1e9)
-            if msg is not None:
-                return msg
-            self._polled = now + wait
+            # the last stretch on the clock alone (each look at the inbox is a system call,
+            # 10-20 us here): the look at ``start`` takes in what came meanwhile, stamped
+            while _now_ns() < start:
+                pass
 
     def _late(self, target: int) -> None:
         # after an event's wait: record its lateness; behind the wall clock when over slack
@@ -264,7 +321,7 @@ class RealtimeEnvironment(Environment):
         # hold back until ``due`` in wall time, taking in frames on the way
         target = self.wall_of(due)
         while True:
-            msg = self._wait(target)
+            msg = self._wait(target, self._spin_ns)
             if msg is None:
                 break
             self._arrived(msg, due)
@@ -281,7 +338,8 @@ class RealtimeEnvironment(Environment):
         if t > due:
             self.schedule(t, PRIO_BUS, partial(self._on_frame, msg, t))
             return
-        if t < self._now:
+        if t < self._now:  # the run is past its arrival: it enters now, late, and counted
+            self.entered_late.add(self._now - t)
             t = self._now
         self._now = t
         self._on_frame(msg, t)
@@ -297,35 +355,59 @@ class RealtimeEnvironment(Environment):
     def run(self, until: int | None = None, source: object | None = None,
             fire: Callable[[], None] | None = None) -> None:
         """Like :meth:`Environment.run`, but every event (and every firing of ``source``) is
-        held back until its wall-clock instant; with ``until``, the run lasts until its wall
-        instant, taking in frames to the end."""
+        held back until its wall-clock instant (one that needs no exact instant, until up to
+        ``ahead_ns`` before it: :meth:`set_precise`); with ``until``, the run lasts until its
+        wall instant, taking in frames to the end.
+
+        Lateness, and falling behind, are judged on the events held to their exact instant
+        (every sampling instant among them)."""
         if until is not None and until < self.now:
             raise InputError(f"until={until} lies before now={self.now}")
         fine_timer_slack()  # this thread paces: its sleeps must end when asked (SPIN_NS)
         limit = NEVER if until is None else until
+        queue, precise, spin, ahead = self._queue, self._precise, self._spin_ns, self._ahead_ns
+        inbox = self._inbox
+        step = super().step
+        if source is None:
+            source = _NoSource
         while True:
-            due = self.peek()
-            due = NEVER if due is None else due
-            src = source.next_ns if source is not None else NEVER
-            nxt = min(due, src)
+            src = source.next_ns
+            if queue and queue[0][0] < src:
+                nxt = queue[0][0]
+                exact = precise is None or queue[0][1] == PRIO_SAMPLE
+            else:
+                nxt = src
+                exact = precise is None or precise()
             if nxt >= limit:
-                if until is not None and self._inbox is not None:
-                    msg = self._wait(self.wall_of(until))
+                if until is not None and inbox is not None:
+                    msg = self._wait(self.wall_of(until), 0)
                     if msg is not None:
                         self._arrived(msg, until)
                         continue
                 break
-            target = self.wall_of(nxt)
-            msg = self._wait(target)
-            if msg is not None:  # a frame from the real bus came first: it may add events
-                self._arrived(msg, nxt)
-                continue
-            self._late(target)
-            if src <= due:
+            target = self._wall0 + int(nxt * self._factor)
+            if exact:
+                msg = self._wait(target, spin, 0)
+                if msg is not None:  # a frame from the real bus came first: it may add events
+                    self._arrived(msg, nxt)
+                    continue
+                self._late(target)
+            else:
+                # no wait at all when the event may run now and the inbox was looked at
+                # since it could (the usual case within a chain of local events)
+                start = target - ahead
+                now = _now_ns()
+                if now < start or (inbox is not None and (
+                        self._polled < start or now - self._polled >= POLL_NS)):
+                    msg = self._wait(target, 0, ahead)
+                    if msg is not None:
+                        self._arrived(msg, nxt)
+                        continue
+            if nxt == src:
                 if src > self._now:
                     self._now = src
                 fire()
             else:
-                super().step()
+                step()
         if until is not None:
             self._now = until

@@ -8,6 +8,7 @@ deadline check on delivered frames) observes; it never passes data between nodes
 
 from __future__ import annotations
 
+import gc
 import itertools
 import time
 from collections.abc import Callable
@@ -26,6 +27,9 @@ from rtemu.engine.nodes import ControllerNode, HostNode, PlantNode
 from rtemu.engine.processor import Processor
 from rtemu.errors import InputError, RunInterrupted
 from rtemu.scenario import Scenario
+
+#: A live run writes its logs out about this often (emulated ns), in the loop's idle time.
+LIVE_FLUSH_NS = 10_000_000
 
 _channels = itertools.count()
 
@@ -164,6 +168,17 @@ class Emulation:
         self.failure: str | None = None
         self.stopped_by: str | None = None
         self._sample_cb = self._sample if self.live is None else self.live.sample
+        # the logs go to disk every flush_every cycles: paced by the wall clock, in the loop's
+        # idle time (the environment's idle hook; a flush of a progress step's frames took
+        # 2.5-4 ms, two to four sampling periods of a live plant) and in smaller steps, each
+        # overdue one at the next progress step at the latest
+        self.flush_every = self.progress_every
+        self._flush_due = False
+        self._flush_steps: list[Callable[[], None]] = []  # what the idle hook has left to do
+        set_idle = getattr(self.env, "set_idle", None)
+        if set_idle is not None and self.rundir is not None:
+            self.flush_every = max(1, min(self.progress_every, LIVE_FLUSH_NS // self.period))
+            set_idle(self._idle)
         # tracking from the exact state where the plant and the reference (the host) both are;
         # with the plant external, from its encoder frames (LiveLink)
         self._track_here = self.plant is not None and self.host is not None
@@ -276,13 +291,38 @@ class Emulation:
         self.cycles_done = k + 1
         if k + 1 < self.n_cycles:
             env.schedule(t + self.period, PRIO_SAMPLE, self._sample_cb)
+        if (k + 1) % self.flush_every == 0 and self.rundir is not None:
+            self._flush_due = True
+            if self.flush_every != self.progress_every:  # the idle hook's: a writer a time
+                live = self.live
+                self._flush_steps = [self.medium.flush, self.rundir.flush,
+                                     *((live.flush,) if live is not None else ())]
         if (k + 1) % self.progress_every == 0:
-            if self.rundir is not None:
+            if self._flush_due:
                 # the logs on disk never lag more than a progress step (frames.log included)
-                self.medium.flush()
-                self.rundir.flush()
+                self.flush()
             if self.progress is not None:
                 self.progress(k + 1, self.n_cycles)
+
+    def flush(self) -> None:
+        """Write what the logs hold to disk: frames.log, the run directory's files and a live
+        run's plant trace."""
+        self._flush_due = False
+        self._flush_steps = []
+        self.medium.flush()
+        if self.rundir is not None:
+            self.rundir.flush()
+        if self.live is not None:
+            self.live.flush()
+
+    def _idle(self) -> None:
+        # the paced loop has time to spare before its next event: one writer's flush (all
+        # three at once took longer than a live plant's cycle has to spare)
+        steps = self._flush_steps
+        if steps:
+            steps.pop()()
+            if not steps:
+                self._flush_due = False
 
     def _advance_bus(self, t: int | None = None) -> None:
         # Deliver what completes up to t (default: now) and wake the nodes that got frames.
@@ -348,7 +388,12 @@ class Emulation:
         sync = getattr(self.env, "sync", None)
         try:
             if sync is not None:
-                sync()  # live pacing: the wall-clock reference starts now, not at set-up
+                # live pacing. Everything set up so far lives for the whole run: frozen, the
+                # collector no longer walks it (a full collection of the numba and cantools
+                # objects stalled the loop 25-75 ms, behind the wall clock for 25 cycles)
+                gc.collect()
+                gc.freeze()
+                sync()  # the wall-clock reference starts now, not at set-up
             if self.live is not None:
                 self.live.start()  # an external plant: its cycle numbering, and arm it
             self.env.schedule(0, PRIO_SAMPLE, self._sample_cb)

@@ -340,3 +340,15 @@ def format_records(templates: Templates, packed: bytes | bytearray, literals: li
             parts.append(templates.text(t, flat[i + 1:i + 1 + k]))
             i += 1 + k
     return "".join(parts).encode("utf-8")
+
+
+def warm() -> None:
+    """Load the compiled kernels now (from numba's cache, or compiling them) rather than at
+    their first use: a live run calls this before its clock starts, since the first flush
+    of its logs would otherwise stall the paced loop for 20 ms or more."""
+    t = Templates()
+    k = t.add(["(", (OP_SEC6, 0), ") ", (OP_HEX, 1), "\n"])
+    info = np.array([1], dtype=np.int64)
+    candump_records(info, np.zeros(1), 0.0)
+    vals = np.array([k, 1, 0, 1], dtype=np.int64)
+    t.render(vals, [b"x"], np.zeros(1, dtype=np.uint8), lit_skip=3)
