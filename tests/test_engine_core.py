@@ -152,3 +152,91 @@ def test_realtime_frame_behind_the_wall_clock_enters_at_its_arrival() -> None:
     assert 5_000_000 <= t < ended[0]  # sent 5 ms in, stamped before the busy event ended
     # in time order with the events: those before its instant ran before it, the rest after
     assert [v for _, v in got] == sorted(v for _, v in got)
+
+
+def _record_walls(env: RealtimeEnvironment, got: list, tag: str):
+    # an event that records its emulated instant and how far the wall clock was from it
+    return lambda: got.append((tag, env.now, time.monotonic_ns() - env.wall_of(env.now)))
+
+
+def test_realtime_precise_events_wait_exactly_the_others_may_run_ahead() -> None:
+    # with set_precise, only sampling instants (PRIO_SAMPLE) and the source events it names
+    # wait for their wall instant; any other event may run up to ahead_ns early, never more
+    from rtemu.engine.core import PRIO_FINISH, PRIO_SAMPLE
+
+    env = RealtimeEnvironment(factor=1.0, ahead_ns=3_000_000)
+    got: list = []
+    fired: list = []
+    src = _Source(env, [12_000_000, 14_000_000], fired)
+    env.set_precise(lambda: src.next_ns == 12_000_000)  # that one "goes onto the real bus"
+    src_fire = src.fire
+
+    def fire() -> None:
+        _record_walls(env, got, "src")()
+        src_fire()
+
+    for k in range(4):
+        env.schedule(k * 5_000_000, PRIO_SAMPLE, _record_walls(env, got, "sample"))
+        env.schedule(k * 5_000_000 + 2_000_000, PRIO_FINISH, _record_walls(env, got, "job"))
+    env.run(until=20_000_000, source=src, fire=fire)
+    lag = {(tag, t): lag for tag, t, lag in got}
+    assert [t for tag, t in lag if tag == "src"] == [12_000_000, 14_000_000]
+    for (tag, t), ns in lag.items():
+        if tag == "sample" or (tag, t) == ("src", 12_000_000):
+            assert ns >= 0, (tag, t, ns)  # never before its instant
+        else:
+            assert ns >= -3_000_000, (tag, t, ns)  # at most ahead_ns early
+    # the jobs, 2 ms after their samples (within ahead_ns): run before their instants
+    assert sum(1 for (tag, _), ns in lag.items() if tag == "job" and ns < 0) >= 3, lag
+    assert env.now == 20_000_000
+
+
+def test_realtime_without_set_precise_waits_for_every_event() -> None:
+    from rtemu.engine.core import PRIO_FINISH
+
+    env = RealtimeEnvironment(factor=1.0)
+    got: list = []
+    for k in range(1, 6):
+        env.schedule(k * 2_000_000, PRIO_FINISH, _record_walls(env, got, "job"))
+    env.run()
+    assert len(got) == 5 and all(lag >= 0 for _, _, lag in got), got
+
+
+def test_realtime_idle_hook_runs_in_spare_time_only() -> None:
+    from rtemu.engine.rt import IDLE_NS
+
+    env = RealtimeEnvironment(factor=1.0)
+    calls: list[int] = []
+    env.set_idle(lambda: calls.append(env.now))
+    env.schedule(5_000_000, 0, lambda: None)  # 5 ms to spare before it: the hook runs
+    env.schedule(5_000_000 + IDLE_NS // 4, 0, lambda: None)  # too little to spare: it does not
+    env.run()
+    assert calls == [0]
+
+
+def test_realtime_frame_read_after_the_run_passed_it_is_counted_as_entered_late() -> None:
+    # events that may run ahead: a frame that arrives meanwhile enters at the run's current
+    # instant, after its arrival; entered_late counts it and by how much
+    import threading
+
+    import can
+
+    from rtemu.engine.core import PRIO_FINISH
+
+    with can.Bus(interface="virtual", channel="rt-ahead") as inbox, \
+            can.Bus(interface="virtual", channel="rt-ahead") as peer:
+        env = RealtimeEnvironment(factor=1.0, ahead_ns=20_000_000)
+        env.set_precise(lambda: True)
+        got: list = []
+        env.take_frames(inbox, lambda msg, t: got.append(("frame", t)))
+        # the job at 20 ms may run from 0 on, and does; the frame sent 5 ms later then
+        # arrives at about 5 ms of emulated time, with the run at 20 ms already
+        env.schedule(20_000_000, PRIO_FINISH, lambda: got.append(("job", env.now)))
+        env.schedule(40_000_000, PRIO_FINISH, lambda: got.append(("end", env.now)))
+        threading.Timer(0.005, lambda: peer.send(
+            can.Message(arbitration_id=1, is_extended_id=False))).start()
+        env.run(until=41_000_000)
+    assert [g[0] for g in got] == ["job", "frame", "end"], got
+    assert got[1][1] == 20_000_000  # entered at the run's instant, not before it
+    assert env.entered_late.count == 1
+    assert 5_000_000 < env.entered_late.max_ns <= 15_500_000, env.entered_late.max_ns

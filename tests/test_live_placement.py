@@ -102,6 +102,46 @@ def test_watchdog_trips_reports_and_rearms_only_on_plant_arm() -> None:
         assert plant.safety_events[-1][2:] == (2, "rearm")
 
 
+def test_watchdog_does_not_count_cycles_the_plant_itself_sampled_late() -> None:
+    # a live plant that fell behind runs its cycles back to back: no controller could answer
+    # those in time, so they are excused; but only up to EXCUSE_FACTOR x watchdog_cycles
+    from rtemu.engine.plant_node import EXCUSE_FACTOR
+
+    s = load_scenario("paper-1ms")
+    with Medium(IdealTiming(), channel="wd-excuse") as medium:
+        spy = medium.bus("spy")
+        plant = _plant_on(medium, s)  # watchdog: 3 cycles
+        period = s.period_ns
+
+        def cycle(k: int, *, answer: bool, late: bool) -> None:
+            if late:
+                plant.excuse()
+            plant.sample(k, k * period)
+            medium.advance(k * period)
+            if answer:
+                for j in (1, 2, 3):
+                    spy.send(plant.codec.voltage_msg(k, j, 0.5))
+            medium.advance(k * period + 1000)
+            plant.poll()
+
+        for k in range(5):
+            cycle(k, answer=True, late=False)
+        for k in range(5, 25):  # a 20-cycle stall of the plant: nobody answers, excused
+            cycle(k, answer=False, late=True)
+        assert not plant.sim.braked and plant.excused == 20
+        for k in range(25, 28):  # in time again, answered
+            cycle(k, answer=True, late=False)
+        limit = plant.watchdog_cycles
+        # a plant that stays behind and a controller that is gone: braked all the same, once
+        # the excuses run out
+        k = 28
+        while not plant.sim.braked and k < 28 + (EXCUSE_FACTOR + 2) * limit + 2:
+            cycle(k, answer=False, late=True)
+            k += 1
+        assert plant.sim.braked == {1, 2, 3}
+        assert k - 28 == EXCUSE_FACTOR * limit + limit + 1, k
+
+
 def test_plant_without_voltages_in_an_emulated_run_brakes_and_stays_still(tmp_path) -> None:
     # every frame dropped: the controllers never answer; the watchdog holds the arm
     text = (load_scenario("paper-1ms").path.read_text()

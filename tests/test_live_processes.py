@@ -39,11 +39,6 @@ KEPT_UP = 0.02
 bus_spec = pytest.fixture(live_support.bus_spec)
 
 
-def _plant(spec: str, tmp_path, name: str = "plant") -> Proc:
-    return rtemu("plant", "--bus", spec, "--duration", "120", "--out", str(tmp_path / name),
-                 "--quiet", log=tmp_path / f"{name}.txt")
-
-
 def _ready(peer, proc: Proc) -> None:
     assert wait_for(peer, ENC.frame_id, 90.0) is not None, proc.text()
 
@@ -76,17 +71,32 @@ def _on_time(summary: dict, misses_path) -> tuple[bool, int]:
 SLOW = "paper-4ms"  # paper-1ms at a 4 ms period: a quarter of the CPU per second
 
 
+def _slow_scenario(tmp_path) -> str:
+    path = tmp_path / f"{SLOW}.toml"
+    path.write_text(load_scenario("paper-1ms").path.read_text()
+                    .replace("period_us = 1000", "period_us = 4000")
+                    .replace('name = "paper-1ms"', f'name = "{SLOW}"'))
+    return str(path)
+
+
+def _arms_agree(c: dict, p: dict) -> int:
+    """The two records agree on the arming: the plant re-armed only if the controller sent
+    PLANT_ARM, at most once per PLANT_ARM; the number of the plant's re-arms."""
+    arms = c["live"]["plant_arms"]["count"]
+    rearms = sum(1 for e in p["live"]["safety_events"]
+                 if e["joint"] == 1 and e["event"] == "rearm")
+    assert (rearms > 0) == (arms > 0) and rearms <= arms, (arms, rearms)
+    return rearms
+
+
 @pytest.mark.parametrize("bus_spec", KINDS, indirect=True)
 @pytest.mark.parametrize("scenario", ["paper-1ms", SLOW])
 def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario,
                                                               tmp_path) -> None:
     interface, _, channel = bus_spec.partition(":")
-    if scenario == SLOW:
-        path = tmp_path / f"{SLOW}.toml"
-        path.write_text(load_scenario("paper-1ms").path.read_text()
-                        .replace("period_us = 1000", "period_us = 4000")
-                        .replace('name = "paper-1ms"', f'name = "{SLOW}"'))
-        scenario = str(path)
+    slow = scenario == SLOW
+    if slow:
+        scenario = _slow_scenario(tmp_path)
     plant = rtemu("plant", scenario, "--bus", bus_spec, "--duration", "120", "--out",
                   str(tmp_path / "plant"), "--quiet", log=tmp_path / "plant.txt")
     logger = Proc([sys.executable, "-m", "can.logger", "-i", interface, "-c", channel,
@@ -122,14 +132,21 @@ def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario
     print(f"\n{s.name}: RMS tracking error {report}; plant misses while the controller ran: "
           f"{missed}; behind: plant {p['live']['behind']['cycles']} of {p['cycles']} cycles, "
           f"controller {c['live']['behind']['cycles']} of {c['cycles']}")
-    if on_time:
+    rearms = _arms_agree(c, p)
+    if slow or (_kept_up(c) and rearms):
+        # a quarter of the CPU per second (or a machine fast enough for 1 ms): the
+        # controller armed the plant once in time, and the loop tracks as in emulated time
+        assert rearms >= 1 and on_time, (rearms, missed)
         for live, emu in rms.values():
             assert live <= 1.5 * emu, report
         if _kept_up(c) and _kept_up(p):  # a quiet machine: no voltage lost at all
             assert missed == 0, missed
-    else:  # a busy machine: the lag must be on record, never absorbed
-        assert c["live"]["behind"]["count"] + p["live"]["behind"]["count"] > 0
-        assert missed > 0, "the controller never joined the plant (no re-arm)"
+    else:
+        # the 1 ms controller that needs more CPU than a cycle has (this 2-core machine):
+        # its lag is on record, and it never armed the plant while out of time, or the
+        # plant's watchdog stopped the arm when its voltages came late
+        assert c["live"]["behind"]["cycles"] > KEPT_UP * c["cycles"]
+        assert not rearms or p["misses_by_cause"]["late"] + p["misses_by_cause"]["lost"] > 0
     # both processes' logs read back through python-can, and the third process's log
     # decodes with the shipped DBC
     for run in ("ctl", "plant"):
@@ -148,13 +165,17 @@ def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario
 @pytest.mark.parametrize("bus_spec", KINDS, indirect=True)
 def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
         bus_spec, tmp_path) -> None:
-    plant = _plant(bus_spec, tmp_path)
+    # at a 4 ms period the controller keeps time here and arms the plant (at 1 ms on this
+    # 2-core machine it may never be in time long enough to)
+    scenario = _slow_scenario(tmp_path)
+    plant = rtemu("plant", scenario, "--bus", bus_spec, "--duration", "120", "--out",
+                  str(tmp_path / "plant"), "--quiet", log=tmp_path / "plant.txt")
     peer = open_peer(bus_spec)
     ctl = {}
     try:
         _ready(peer, plant)
         for name, sig in (("ctl_int", signal.SIGINT), ("ctl_kill", signal.SIGKILL)):
-            ctl[name] = rtemu("run", "paper-1ms", "--live", "1", "--external", "plant",
+            ctl[name] = rtemu("run", scenario, "--live", "1", "--external", "plant",
                               "--bus", bus_spec, "--duration", "60", "--out",
                               str(tmp_path / name), "--quiet", log=tmp_path / f"{name}.txt")
             # the controller joined: its run directory exists (it is past its start-up), and
@@ -199,9 +220,9 @@ def test_signals_leave_valid_logs_and_a_killed_controller_trips_the_watchdog(
     p = _summary(tmp_path / "plant")
     assert p["complete"] is False and p["live"]["stopped_by"] == "interrupt"
     events = [e["event"] for e in p["live"]["safety_events"] if e["joint"] == 1]
-    # braked with no controller, re-armed by each controller as it joined, braked when it
-    # stopped or died (and, on a machine too busy for the controller to keep its deadlines,
-    # in between: the controller re-arms while joining)
+    # braked with no controller, re-armed by each controller once its voltages were in time,
+    # braked when it stopped or died (and, on a machine too busy for the controller to keep
+    # its deadlines, in between: then it re-arms once in time again)
     assert events[0] == "trip" and events[-1] == "trip", events
     assert events.count("rearm") >= 2, events
     assert all(a != b for a, b in itertools.pairwise(events)), events

@@ -26,13 +26,21 @@ JOIN_TIMEOUT_S = 10.0
 #: they have again: armed at cycle 0, a run still warming up (its first cycles on this 2-core
 #: machine take several periods each) had its first voltages late and was braked ten cycles
 #: later, every time.
-ARM_AFTER_CYCLES = 100
+ARM_AFTER_CYCLES = 20
 #: In time, for arming: sent within this fraction of the deadline after the run's t_k (the
 #: plant's t_k lies a little earlier: the run's clock starts at its encoder frame's arrival).
 ARM_IN_TIME = 0.8
 #: A PLANT_ARM the plant still says braked after (emulated ns) is sent again.
 ARM_RETRY_NS = 50_000_000
 PLANT_TRACE = "plant_trace.csv"
+
+
+def _every_frame() -> bool:
+    return True
+
+
+def _no_frame() -> bool:
+    return False
 
 
 class LiveLink:
@@ -62,8 +70,16 @@ class LiveLink:
                                  on_sent=self._sent if self.plant_external else None,
                                  forward=forward)
             env.take_frames(self.bridge, self._inbound)
-            if emu.scenario.bus.mirror_interface is None:  # a mirror gets every frame, on time
-                env.set_precise(self.bridge.next_goes_out)
+        # which events wait for their exact wall instant: the frames that leave the process
+        # (for a mirror every frame), and the sampling instants where the plant is (a
+        # controller's follow its encoder frames, and a spin there is CPU its chain of jobs
+        # needs); the rest may run a little ahead (RealtimeEnvironment.set_precise)
+        if emu.scenario.bus.mirror_interface is not None:
+            env.set_precise(_every_frame, sampling=emu.plant is not None)
+        elif self.bridge is not None:
+            env.set_precise(self.bridge.next_goes_out, sampling=emu.plant is not None)
+        else:
+            env.set_precise(_no_frame)
         self.release = Lateness()
         self.armed_plant = False
         self._arm_msg = None
@@ -189,9 +205,10 @@ class LiveLink:
     def sample(self) -> None:
         """The run's sampling instant, paced: record its lateness, run it, trace the plant."""
         emu = self.emu
-        lag = emu.env.last_lag_ns
+        env = emu.env
+        lag = time.monotonic_ns() - env.wall_of(env._now)  # (a controller's may be early)
         self.release.add(lag)
-        if lag > emu.env._slack_ns and emu.plant is not None:
+        if lag > env._slack_ns and emu.plant is not None:
             emu.plant.excuse()  # this process is behind: no controller could answer in time
         emu._sample()
         if self._early:

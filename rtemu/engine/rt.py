@@ -161,10 +161,10 @@ class RealtimeEnvironment(Environment):
         how much after it (emulated ns).
     """
 
-    __slots__ = ("_ahead_ns", "_behind_cycle", "_cycle_ns", "_factor", "_idle", "_inbox",
-                 "_on_frame", "_polled", "_precise", "_slack_ns", "_spin_ns", "_strict", "_wall0",
-                 "behind_count", "behind_cycles", "behind_ns", "entered_late", "last_lag_ns",
-                 "lateness")
+    __slots__ = ("_ahead_ns", "_behind_cycle", "_cycle_ns", "_exact_prio", "_factor", "_idle",
+                 "_inbox", "_on_frame", "_polled", "_precise", "_slack_ns", "_spin_ns", "_strict",
+                 "_wall0", "behind_count", "behind_cycles", "behind_ns", "entered_late",
+                 "last_lag_ns", "lateness")
 
     def __init__(
         self,
@@ -201,6 +201,7 @@ class RealtimeEnvironment(Environment):
         self._behind_cycle = -1
         self._idle: Callable[[], None] | None = None
         self._precise: Callable[[], bool] | None = None
+        self._exact_prio = PRIO_SAMPLE
 
     @property
     def factor(self) -> float:
@@ -226,11 +227,12 @@ class RealtimeEnvironment(Environment):
         return quickly, or the event it runs before is late."""
         self._idle = fn
 
-    def set_precise(self, fn: Callable[[], bool] | None) -> None:
+    def set_precise(self, fn: Callable[[], bool] | None, *, sampling: bool = True) -> None:
         """``fn()``: whether the source's next event (the medium's next frame) must happen on
-        time in wall terms, because it goes onto the real bus. Such an event, and a sampling
-        instant (priority ``PRIO_SAMPLE``), is waited for exactly (sleep, then spin). Without
-        this (``fn`` None, the default) every event is.
+        time in wall terms, because it goes onto the real bus. Such an event, and with
+        ``sampling`` a sampling instant (priority ``PRIO_SAMPLE``: where the plant is), is
+        waited for exactly (sleep, then spin). Without this (``fn`` None, the default) every
+        event is.
 
         Any other event (a job finishing, a frame between local nodes) may run up to
         ``ahead_ns`` early, with no spin: its emulated instant is exact all the same, a run of
@@ -238,6 +240,7 @@ class RealtimeEnvironment(Environment):
         live process on the machine may need (a controller has about ten such events a
         cycle)."""
         self._precise = fn
+        self._exact_prio = PRIO_SAMPLE if sampling else -1
 
     def take_frames(self, inbox, on_frame: Callable[[object, int], None]) -> None:
         """While waiting, read ``inbox`` (a python-can bus) and call ``on_frame(msg, t_ns)``
@@ -366,6 +369,7 @@ class RealtimeEnvironment(Environment):
         fine_timer_slack()  # this thread paces: its sleeps must end when asked (SPIN_NS)
         limit = NEVER if until is None else until
         queue, precise, spin, ahead = self._queue, self._precise, self._spin_ns, self._ahead_ns
+        exact_prio = self._exact_prio
         inbox = self._inbox
         step = super().step
         if source is None:
@@ -374,7 +378,7 @@ class RealtimeEnvironment(Environment):
             src = source.next_ns
             if queue and queue[0][0] < src:
                 nxt = queue[0][0]
-                exact = precise is None or queue[0][1] == PRIO_SAMPLE
+                exact = precise is None or queue[0][1] == exact_prio
             else:
                 nxt = src
                 exact = precise is None or precise()
