@@ -1,8 +1,9 @@
 """Live timing across processes: `rtemu plant` and `rtemu run paper-1ms --live 1 --external plant`
-on one real bus; a markdown table of what the two run directories say.
+(or examples/pd_controller.py) on one real bus; a markdown table of what the run directories say.
 
     python bench/bench_live.py                          # unixcan, in a fresh directory
     python bench/bench_live.py --bus socketcan:vcan0    # the same on a virtual SocketCAN bus
+    python bench/bench_live.py --controller example     # the example controller instead
 
 Figures: sampling release lateness (each process), voltage arrival at the plant after t_k per
 joint and the round trip (encoder frame sent by the plant to voltage frame received by it), both
@@ -108,6 +109,8 @@ def main() -> int:
     ap.add_argument("--deadline-loop", type=int, metavar="N",
                     help="only time N bare 1 ms deadlines of the pacing loop (sleep, then spin "
                          "the last --spin-us), no rtemu, and print their lateness")
+    ap.add_argument("--controller", choices=("rtemu", "example"), default="rtemu",
+                    help="the emulated host and boards (default), or examples/pd_controller.py")
     ap.add_argument("--spin-us", type=float, default=80.0,
                     help="with --deadline-loop: spin this long before each deadline")
     args = ap.parse_args()
@@ -123,10 +126,18 @@ def main() -> int:
                    str(work / "plant"), "--quiet", log=work / "plant.txt")
     try:
         _wait_for_plant(spec)
-        ctl = _rtemu("run", "paper-1ms", "--live", "1", "--external", "plant", "--bus", spec,
-                     "--duration", str(args.duration), "--out", str(work / "ctl"), "--quiet",
-                     log=work / "ctl.txt")
-        ctl.wait(args.duration + 300)
+        if args.controller == "example":
+            example = Path(__file__).parents[1] / "examples" / "pd_controller.py"
+            ctl = subprocess.Popen([sys.executable, str(example), "--bus", spec, "--duration",
+                                    str(args.duration), "--move", "0.05"],
+                                   stdout=open(work / "ctl.txt", "w"), stderr=subprocess.STDOUT)
+            _, _, usage = os.wait4(ctl.pid, 0)
+            example_cpu = (usage.ru_utime + usage.ru_stime) / (args.duration * 1000) * 1e6
+        else:
+            ctl = _rtemu("run", "paper-1ms", "--live", "1", "--external", "plant", "--bus",
+                         spec, "--duration", str(args.duration), "--out", str(work / "ctl"),
+                         "--quiet", log=work / "ctl.txt")
+            ctl.wait(args.duration + 300)
         plant.send_signal(signal.SIGINT)
         plant.wait(60)
     finally:
@@ -134,12 +145,19 @@ def main() -> int:
             plant.kill()
         if chan is not None:
             shutil.rmtree(chan, ignore_errors=True)
-    c = json.loads((work / "ctl" / "summary.json").read_text())
     p = json.loads((work / "plant" / "summary.json").read_text())
+    if args.controller == "example":  # no run directory: its CPU (start-up included)
+        c = {"live": {"release_lateness_ns": {"p50_ns": None, "p99_ns": None, "max_ns": None},
+                      "behind": {"cycles": "-"}, "cpu_per_cycle_us": example_cpu,
+                      "plant_arms": {"count": "1 (after 100 answers)"}},
+             "cycles": "-", "verdict": "-", "misses": "-"}
+    else:
+        c = json.loads((work / "ctl" / "summary.json").read_text())
     # the controller's cycles only: from its cycle 0 (its first voltage) on
     after, trips = _arrivals(work / "plant" / "frames.log")
     load = os.getloadavg()[0]
-    print(f"bus {spec}, paper-1ms controller for {args.duration:g} s, load average {load:.1f}, "
+    name = "examples/pd_controller.py" if args.controller == "example" else "paper-1ms"
+    print(f"bus {spec}, {name} controller for {args.duration:g} s, load average {load:.1f}, "
           f"run directories in {work}\n")
     print("| figure | plant process | controller process |")
     print("|---|---|---|")
@@ -158,6 +176,17 @@ def main() -> int:
     print(f"| plant's misses (late / lost) | {p['misses_by_cause'].get('late', 0)} / "
           f"{p['misses_by_cause']['lost']} | |")
     print(f"| controller verdict, misses | | {c['verdict']}, {c['misses']} |")
+    events = [(e["cycle"], e["event"]) for e in p["live"]["safety_events"] if e["joint"] == 1]
+    arms = [k for k, what in events if what == "rearm"]
+    armed = "-"
+    if arms:  # the share of cycles from the first arm to the end that the plant was armed
+        rows = (work / "plant" / "plant_trace.csv").read_text().splitlines()[1:]
+        braked = [int(r.rsplit(",", 1)[1]) & 1 for r in rows if r.count(",") > 3]
+        span = braked[arms[0]:arms[0] + int(args.duration * 1e9 // PERIOD_NS)]
+        armed = f"{100 * (1 - sum(span) / max(len(span), 1)):.1f} %"
+    print(f"| plant's watchdog: trips / re-arms, armed share of the controller's cycles after "
+          f"its first arm | {sum(1 for _, w in events if w == 'trip')} / {len(arms)}, "
+          f"{armed} | PLANT_ARM sent: {c['live']['plant_arms']['count']} |")
     # the same controller in emulated time, in this process, for the CPU figure's scale
     from rtemu.engine.run import Emulation
     from rtemu.scenario import load_scenario, with_overrides

@@ -7,15 +7,14 @@ the default test run); ``RTEMU_FUZZ_LOG`` names a file that each fuzzer appends 
 
 from __future__ import annotations
 
-import datetime as dt
 import hashlib
-import json
-import math
 import os
 from collections import Counter
 from pathlib import Path
 
 from hypothesis import HealthCheck, settings
+
+from rtemu.sweep._toml import inline
 
 #: the default run's examples are scaled by this (RTEMU_FUZZ_EXAMPLES=10 for a long session)
 SCALE = float(os.environ.get("RTEMU_FUZZ_EXAMPLES", "1"))
@@ -68,37 +67,8 @@ def one_line_error(text: str, *, prefix: str) -> str:
 
 # --- TOML ------------------------------------------------------------------------------------
 
-
-def _key(k: str) -> str:
-    return json.dumps(k, ensure_ascii=False)
-
-
-def toml_value(v: object) -> str:
-    """A TOML value (inline tables and arrays nest everything)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v, ensure_ascii=False)
-    if isinstance(v, (dt.datetime, dt.date, dt.time)):
-        return v.isoformat()
-    if isinstance(v, list):
-        return "[" + ", ".join(toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_key(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(type(v))
-
-
-def toml_text(tree: dict) -> str:
-    """A TOML document for ``tree``: top-level keys, each value inline."""
-    return "".join(f"{_key(k)} = {toml_value(v)}\n" for k, v in tree.items())
+#: A TOML document for a tree: top-level keys, each value inline (the sweep's writer).
+toml_text = inline
 
 
 def write(path: Path, data: bytes) -> Path:

@@ -14,36 +14,10 @@ from hypothesis import strategies as st
 from rtemu.engine.analysis import analyse
 from rtemu.engine.run import Emulation
 from rtemu.scenario import load_scenario
+from rtemu.sweep._toml import dumps
 
 STRUCTURES = ["arma", "marma", "armax", "harmax", "varmax"]
 N_EXAMPLES = 200
-
-
-def _toml(d: dict) -> str:
-    lines = []
-
-    def value(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, str):
-            return f'"{v}"'
-        if isinstance(v, list | tuple):
-            return "[" + ", ".join(value(x) for x in v) + "]"
-        return repr(v)
-
-    for k, v in d.items():
-        if not isinstance(v, dict | list) or (isinstance(v, list) and v and
-                                                not isinstance(v[0], dict)):
-            lines.append(f"{k} = {value(v)}")
-    for k, v in d.items():
-        if isinstance(v, dict):
-            lines.append(f"[{k}]")
-            lines += [f"{kk} = {value(vv)}" for kk, vv in v.items()]
-        elif isinstance(v, list) and v and isinstance(v[0], dict):
-            for item in v:
-                lines.append(f"[[{k}]]")
-                lines += [f"{kk} = {value(vv)}" for kk, vv in item.items()]
-    return "\n".join(lines) + "\n"
 
 
 @st.composite
@@ -108,7 +82,7 @@ TALLY = [0, 0]
 def check_never_optimistic(raw: dict) -> None:
     """Emulate ``raw`` (no run directory) and compare every observation with its bound."""
     path = _DIR / "generated.toml"
-    path.write_text(_toml(raw))
+    path.write_text(dumps(raw))
     s = load_scenario(path)
     a = analyse(s)
     summary = Emulation(s).run()
@@ -118,15 +92,15 @@ def check_never_optimistic(raw: dict) -> None:
         TALLY[1] += 1
         TALLY[0] += chain.bound_ns is not None
         if chain.bound_ns is not None and seen is not None:
-            assert seen <= chain.bound_ns, (j, chain.bound_ns, seen, _toml(raw))
+            assert seen <= chain.bound_ns, (j, chain.bound_ns, seen, dumps(raw))
     for node, data in summary["nodes"].items():
         for task, stats in data["tasks"].items():
             cost, bound = a.tasks[(node, task)]
-            assert stats["worst_cost_ns"] <= cost, (node, task, _toml(raw))
+            assert stats["worst_cost_ns"] <= cost, (node, task, dumps(raw))
             if bound is not None and not a.reasons:
                 assert stats["worst_response_ns"] <= bound, (node, task, bound,
                                                               stats["worst_response_ns"],
-                                                              _toml(raw))
+                                                              dumps(raw))
 
 
 @settings(max_examples=N_EXAMPLES, deadline=None, derandomize=True, database=None,

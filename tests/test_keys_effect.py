@@ -20,6 +20,7 @@ from rtemu import _scenario_reader
 from rtemu.errors import ScenarioError
 from rtemu.plant.params import default_table
 from rtemu.resources import scenario_dir
+from rtemu.sweep._toml import dumps
 
 SHIPPED = scenario_dir()
 BASE_TOML = SHIPPED / "paper-1ms.toml"
@@ -59,7 +60,7 @@ def accepted_keys(tmp_path: Path) -> set[str]:
         return original(self, raw, key, allowed)
 
     path = tmp_path / "full.toml"
-    path.write_text(dump_toml(_full_raw(tmp_path)))
+    path.write_text(dumps(_full_raw(tmp_path)))
     _scenario_reader._Reader.table = recording
     try:
         from rtemu.scenario import load_scenario
@@ -81,35 +82,6 @@ def _normal(prefix: str) -> str:
 
     prefix = re.sub(r"^board\[\d+\]", "board", prefix)
     return re.sub(r"^identification\.joint\.\d+", "identification.joint.N", prefix)
-
-
-# --- a tiny TOML writer (the test's own: tomllib only reads) -------------------------------
-
-
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise TypeError(v)
-
-
-def dump_toml(d: dict, prefix: str = "") -> str:
-    """TOML text of ``d`` (scalars, lists, tables and arrays of tables)."""
-    lines, tables = [], []
-    for k, v in d.items():
-        key = f"{prefix}.{k}" if prefix else k
-        if isinstance(v, dict):
-            tables.append(f"\n[{key}]\n" + dump_toml(v, key))
-        elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-            tables.extend(f"\n[[{key}]]\n" + dump_toml(x, key) for x in v)
-        else:
-            lines.append(f"{json.dumps(k) if not k.isidentifier() else k} = {_value(v)}")
-    return "\n".join(lines) + "\n" + "".join(tables)
 
 
 def _set(raw: dict, path: str, value) -> None:
@@ -282,7 +254,7 @@ def _outputs(raw: dict, tmp: Path, tag: str) -> dict:
     from rtemu.scenario import load_scenario
 
     path = tmp / f"{tag}.toml"
-    path.write_text(dump_toml(raw))
+    path.write_text(dumps(raw))
     out = tmp / f"{tag}-run"
     try:
         summary = Emulation(load_scenario(path), out=out).run()

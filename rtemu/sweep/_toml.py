@@ -1,11 +1,14 @@
-"""A TOML writer for resolved scenario tables (scalars, arrays, tables, arrays of tables).
+"""A TOML writer for resolved scenario tables (scalars, dates and times, arrays, tables, arrays
+of tables).
 
 The standard library reads TOML but does not write it; a point's scenario file only needs this
-subset, and ``tomllib.loads(dumps(raw)) == raw`` is tested.
+subset, and ``tomllib.loads(dumps(raw)) == raw`` is tested (the scenario fuzzer writes its
+documents with :func:`inline`).
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import math
 import re
@@ -19,6 +22,12 @@ def dumps(table: dict[str, Any]) -> str:
     lines: list[str] = []
     _table(table, [], lines)
     return "\n".join(lines).lstrip("\n") + "\n"
+
+
+def inline(table: dict[str, Any]) -> str:
+    """The TOML text of ``table`` with each top-level value inline (nested tables as inline
+    tables)."""
+    return "".join(f"{_key(k)} = {_value(v)}\n" for k, v in table.items())
 
 
 def _key(k: str) -> str:
@@ -38,6 +47,8 @@ def _value(v: Any) -> str:
         return repr(v)
     if isinstance(v, str):
         return json.dumps(v, ensure_ascii=False)
+    if isinstance(v, (dt.datetime, dt.date, dt.time)):
+        return v.isoformat()
     if isinstance(v, list):
         return "[" + ", ".join(_value(x) for x in v) + "]"
     if isinstance(v, dict):
