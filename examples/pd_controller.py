@@ -3,7 +3,9 @@
 On every encoder frame (ENC_A, counter k mod 16) it computes u_j = kp_j (ref_j - c_j) - kd_j c'_j
 in encoder counts for joints 1-3 and answers with VOLT_J1..3, echoing k in the cycle field. It
 holds the pose it finds, or moves joint 1 by --move rad. Once it has answered 100 frames (it
-runs in time by then) it sends PLANT_ARM: the plant's watchdog braked the arm meanwhile.
+runs in time by then) it sends PLANT_ARM: the plant's watchdog braked the arm meanwhile. When
+the plant says it is braked after that (PLANT_SAFETY: answers came late), it re-arms 100
+answers later.
     python examples/pd_controller.py --bus socketcan:vcan0 --duration 10 --move 0.05
 """
 import argparse
@@ -29,21 +31,26 @@ def main() -> int:
     ap.add_argument("--move", type=float, default=0.0, help="move joint 1 by this many rad")
     args = ap.parse_args()
     db = cantools.database.load_file(args.dbc)
-    enc, arm = db.get_message_by_name("ENC_A"), db.get_message_by_name("PLANT_ARM")
+    enc, arm, safety = (db.get_message_by_name(n) for n in ("ENC_A", "PLANT_ARM", "PLANT_SAFETY"))
     volt = {j: db.get_message_by_name(f"VOLT_J{j}") for j in KP}
     interface, _, channel = args.bus.partition(":")
     bus = can.Bus(interface=interface, channel=channel,
-                  can_filters=[{"can_id": enc.frame_id, "can_mask": 0x7FF, "extended": False}])
+                  can_filters=[{"can_id": m.frame_id, "can_mask": 0x7FF, "extended": False}
+                               for m in (enc, safety)])
     cpr1 = -9964.866  # counts per rad of joint 1 (signed: the encoder is on the motor)
-    ref, last, sent = {}, {}, 0
+    ref, last, sent, arm_at = {}, {}, 0, 300
     try:
         t0 = time.monotonic()
         while time.monotonic() - t0 < args.duration:
             msg = bus.recv(0.1)
             if msg is None:
                 continue
-            sig = db.decode_message(msg.arbitration_id, msg.data)
-            if sent == 300:  # 100 frames answered: arm the plant
+            sig = db.decode_message(msg.arbitration_id, msg.data, decode_choices=False)
+            if msg.arbitration_id == safety.frame_id:
+                if sig["braked"] and arm_at < sent:  # braked after our arm: again, later
+                    arm_at = sent + 300
+                continue
+            if sent == arm_at:  # 100 frames answered: arm the plant
                 bus.send(can.Message(arbitration_id=arm.frame_id, is_extended_id=False,
                                      data=arm.encode({"joints": 0b111})))
             for j in KP:
