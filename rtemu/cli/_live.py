@@ -16,7 +16,9 @@ def add_bus_args(parser: argparse.ArgumentParser, *, external: bool) -> None:
     if external:
         parser.add_argument("--external", metavar="NODE[,NODE...]",
                             help="nodes that run elsewhere, reached over --bus (e.g. plant, "
-                                 "or host,dsp1,dsp2,dsp3); needs --live")
+                                 "or host,dsp1,dsp2,dsp3); needs --live. An external plant is "
+                                 "armed (PLANT_ARM) once this run's voltages of 20 cycles in a "
+                                 "row left in time, and again after a watchdog trip")
     parser.add_argument("--strict", action="store_true",
                         help="end a live run when it falls behind the wall clock by more than "
                              "a quarter period (otherwise counted in summary.json's live block)")

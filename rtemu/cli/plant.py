@@ -28,7 +28,9 @@ def add_subparser(subparsers) -> None:
             "against the deadline (late or lost, in misses.jsonl). A joint without a valid "
             "voltage for plant.watchdog_cycles cycles gets its amplifier off and its brake on "
             "(PLANT_SAFETY frame, HB_PLANT state 'stopped') until a PLANT_ARM frame re-arms "
-            "it. A voltage frame's cycle field is read modulo 16: a controller echoes the "
+            "it; cycles the plant itself samples behind the wall clock are not counted "
+            "against the controllers. A voltage frame's cycle field is read modulo 16: a "
+            "controller echoes the "
             "encoder frame's counter. Stops at --duration or on Ctrl-C / SIGTERM, with valid "
             "logs (frames.log, summary.json, misses.jsonl, plant_trace.csv)."
         ),
