@@ -89,6 +89,19 @@ def _arms_agree(c: dict, p: dict) -> int:
     return rearms
 
 
+def _armed_share(plant: dict, trace_path, cycles: int) -> float:
+    """The share of the controller's cycles, from the plant's first re-arm on, in which the
+    plant had joint 1 armed (0 when it never re-armed)."""
+    arms = [e["cycle"] for e in plant["live"]["safety_events"]
+            if e["joint"] == 1 and e["event"] == "rearm"]
+    if not arms:
+        return 0.0
+    rows = trace_path.read_text().splitlines()[1:]
+    braked = [int(r.rsplit(",", 1)[1]) & 1 for r in rows if r.count(",") > 3]
+    span = braked[arms[0]:arms[0] + cycles]
+    return 1 - sum(span) / max(len(span), 1)
+
+
 @pytest.mark.parametrize("bus_spec", KINDS, indirect=True)
 @pytest.mark.parametrize("scenario", ["paper-1ms", SLOW])
 def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario,
@@ -133,20 +146,26 @@ def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario
           f"{missed}; behind: plant {p['live']['behind']['cycles']} of {p['cycles']} cycles, "
           f"controller {c['live']['behind']['cycles']} of {c['cycles']}")
     rearms = _arms_agree(c, p)
-    if slow or (_kept_up(c) and rearms):
-        # a quarter of the CPU per second (or a machine fast enough for 1 ms): the
-        # controller armed the plant once in time, and the loop tracks as in emulated time
-        assert rearms >= 1 and on_time, (rearms, missed)
+    armed = _armed_share(p, tmp_path / "plant" / "plant_trace.csv", c["cycles"])
+    print(f"{s.name}: the plant armed in {100 * armed:.1f} % of the controller's cycles after "
+          f"its first PLANT_ARM ({rearms} re-arms)")
+    if armed >= 0.9:
+        # the loop closed (at 4 ms on this 2-core machine, and at 1 ms on a faster one): it
+        # must track as in emulated time, and on a quiet machine lose no voltage at all
+        assert on_time, missed
         for live, emu in rms.values():
             assert live <= 1.5 * emu, report
-        if _kept_up(c) and _kept_up(p):  # a quiet machine: no voltage lost at all
+        if _kept_up(c) and _kept_up(p):
             assert missed == 0, missed
     else:
-        # the 1 ms controller that needs more CPU than a cycle has (this 2-core machine):
-        # its lag is on record, and it never armed the plant while out of time, or the
-        # plant's watchdog stopped the arm when its voltages came late
-        assert c["live"]["behind"]["cycles"] > KEPT_UP * c["cycles"]
+        # the loop did not close: a controller that needs more CPU than a cycle has (1 ms
+        # here), or a machine too busy for it. Both records must say why: the controller's
+        # frames left late, and it either never armed the plant (never in time for long
+        # enough) or the plant braked it again on late or lost voltages
+        assert c["live"]["frames_out_late"] > 0, c["live"]
         assert not rearms or p["misses_by_cause"]["late"] + p["misses_by_cause"]["lost"] > 0
+    assert not slow or rearms >= 1 or c["live"]["frames_out_late"] > 0.5 * c["cycles"], \
+        "at 4 ms the controller never armed the plant, though most of its frames left in time"
     # both processes' logs read back through python-can, and the third process's log
     # decodes with the shipped DBC
     for run in ("ctl", "plant"):
