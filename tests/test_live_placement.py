@@ -115,7 +115,7 @@ def test_watchdog_does_not_count_cycles_the_plant_itself_sampled_late() -> None:
 
         def cycle(k: int, *, answer: bool, late: bool) -> None:
             if late:
-                plant.excuse()
+                plant.excuse(k, 3 * period)
             plant.sample(k, k * period)
             medium.advance(k * period)
             if answer:
@@ -140,6 +140,28 @@ def test_watchdog_does_not_count_cycles_the_plant_itself_sampled_late() -> None:
             k += 1
         assert plant.sim.braked == {1, 2, 3}
         assert k - 28 == EXCUSE_FACTOR * limit + limit + 1, k
+        assert plant.dropped_late == 0
+
+
+def test_a_cycle_the_plant_sampled_late_is_judged_from_its_late_encoder_frames() -> None:
+    # sampled 3 periods late, its encoder frames left 3 periods late: an answer 2 periods
+    # after t_k (beyond D, within D + the lag) is in time and applied; 4.5 periods is late
+    s = load_scenario("paper-1ms")
+    with Medium(IdealTiming(), channel="wd-late") as medium:
+        spy = medium.bus("spy")
+        plant = _plant_on(medium, s, watchdog=50)
+        period = s.period_ns
+        plant.excuse(0, 3 * period)
+        assert plant.deadline_of(0) == s.deadline_ns + 3 * period
+        assert plant.deadline_of(1) == period + s.deadline_ns
+        plant.sample(0, 0)
+        for t, volts in ((2 * period, 1.0), (4 * period + period // 2, 2.0)):
+            medium.advance(t)
+            spy.send(plant.codec.voltage_msg(0, 1, volts))
+            medium.advance(t + 1000)
+            plant.poll()
+        assert plant.dropped_late == 1  # the second one only
+        assert abs(plant.sim.voltages[0] - 1.0) < 0.01  # the first one stays applied
 
 
 def test_plant_without_voltages_in_an_emulated_run_brakes_and_stays_still(tmp_path) -> None:

@@ -168,6 +168,15 @@ def test_example_pd_controller_closes_the_loop(kind, tmp_path) -> None:
         example = Path(__file__).parents[1] / "examples" / "pd_controller.py"
         got = subprocess.run([sys.executable, str(example), "--bus", spec, "--duration", "3",
                               "--move", "0.05"], capture_output=True, text=True, timeout=60)
+        # the example is gone: the plant's watchdog brakes the arm (PLANT_SAFETY, all three)
+        while peer.recv(0) is not None:
+            pass
+        end = time.monotonic() + 20.0
+        while time.monotonic() < end:
+            msg = peer.recv(0.2)
+            if msg is not None and msg.arbitration_id == SAFETY.frame_id and \
+                    db.decode_message(msg.arbitration_id, msg.data)["braked"] == 0b111:
+                break
         plant.signal(signal.SIGINT)
         plant.wait(30)
     finally:

@@ -209,8 +209,16 @@ class LiveLink:
         lag = time.monotonic_ns() - env.wall_of(env._now)  # (a controller's may be early)
         self.release.add(lag)
         if lag > env._slack_ns and emu.plant is not None:
-            emu.plant.excuse()  # this process is behind: no controller could answer in time
-        emu._sample()
+            # this process is behind: its encoder frames leave late, and its voltages are
+            # judged from then (the plant's and the monitor's deadline move by the lag)
+            emu.plant.excuse(env._now // emu.period, lag)
+            emu.deadline_extra_ns = lag
+            try:
+                emu._sample()
+            finally:
+                emu.deadline_extra_ns = 0
+        else:
+            emu._sample()
         if self._early:
             early, self._early = self._early, []
             for end_ns, joint, cycle, volts in early:

@@ -75,6 +75,7 @@ class PlantNode:
         # cycles excused so far (:meth:`excuse`), and their number at each joint's last
         # applied voltage
         self.excused = 0
+        self._late_by: dict[int, int] = {}  # cycle -> lag it was sampled at (excused ones)
         self._excused_at = dict.fromkeys(codec.volt_id, 0)
         self._due = self.watchdog_cycles if self.watchdog_cycles > 0 else 1 << 62
         names = {m.name for m in codec.fc.db.messages}
@@ -99,14 +100,26 @@ class PlantNode:
             else:
                 send(self.codec.heartbeat_msg("PLANT"))
 
-    def excuse(self) -> None:
-        """The coming cycle's sampling runs late against the wall clock (a live plant process
-        that fell behind, and now runs its cycles back to back): its encoder frames leave too
-        late for any controller to answer in time, so the watchdog does not count it against
-        them. At most ``EXCUSE_FACTOR`` times ``watchdog_cycles`` such cycles are forgiven
-        since a joint's last applied voltage: a plant that stays behind still brakes a joint
-        its controller left."""
+    def excuse(self, cycle: int, lag_ns: int) -> None:
+        """Cycle ``cycle`` is sampled ``lag_ns`` late against the wall clock (a live plant
+        process that fell behind, and runs its cycles back to back to catch up): its encoder
+        frames leave that much late, so its voltages are judged against the deadline moved
+        by as much (an answer in time to the frames it got is not late; held as late, it left
+        the last voltage applied), and the watchdog does not count the cycle against the
+        controllers. At most ``EXCUSE_FACTOR`` times ``watchdog_cycles`` such cycles are
+        forgiven since a joint's last applied voltage: a plant that stays behind still brakes
+        a joint its controller left."""
         self.excused += 1
+        late = self._late_by
+        late[cycle] = lag_ns
+        if len(late) > 64:
+            for k in [k for k in late if k < cycle - 32]:
+                del late[k]
+
+    def deadline_of(self, cycle: int) -> int:
+        """The instant by which a voltage of ``cycle`` must arrive: t_k + D, plus the lag at
+        which the plant sampled that cycle (:meth:`excuse`)."""
+        return cycle * self.period_ns + self.deadline_ns + self._late_by.get(cycle, 0)
 
     def _watchdog(self, cycle: int, t_ns: int) -> None:
         # trip every armed joint without an applied voltage for more than watchdog_cycles
@@ -180,7 +193,8 @@ class PlantNode:
         self._apply(joint, cycle, float(values["dac"]), round(msg.timestamp * 1e9))
 
     def _apply(self, joint: int, cycle: int, volts: float, t_ns: int) -> None:
-        if self.hold and t_ns > cycle * self.period_ns + self.deadline_ns:
+        if self.hold and t_ns > cycle * self.period_ns + self.deadline_ns and (
+                t_ns > self.deadline_of(cycle)):
             apply = False  # late, and held: the last on-time voltage stays
             self.dropped_late += 1
         elif joint in self.sim.braked:

@@ -175,6 +175,8 @@ class Emulation:
         self.flush_every = self.progress_every
         self._flush_due = False
         self._flush_steps: list[Callable[[], None]] = []  # what the idle hook has left to do
+        #: added to this cycle's voltage deadline: a live plant sampling it late (LiveLink)
+        self.deadline_extra_ns = 0
         set_idle = getattr(self.env, "set_idle", None)
         if set_idle is not None and self.rundir is not None:
             self.flush_every = max(1, min(self.progress_every, LIVE_FLUSH_NS // self.period))
@@ -270,11 +272,12 @@ class Emulation:
             self._mark(k)
         self.monitor.sweep(t, self._backlogged)
         sim = self.sim
+        deadline = t + self.deadline + self.deadline_extra_ns
         if sim is not None and sim.braked:  # a braked joint expects nothing until re-armed
             self.monitor.expect_all(k, [e for e in self._expects if e[0] not in sim.braked], t,
-                                    t + self.deadline)
+                                    deadline)
         else:
-            self.monitor.expect_all(k, self._expects, t, t + self.deadline)
+            self.monitor.expect_all(k, self._expects, t, deadline)
         plant = self.plant
         if plant is not None:
             plant.sample(k, t)
