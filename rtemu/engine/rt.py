@@ -2,9 +2,11 @@
 
 A thin layer in the manner of SimPy's ``rt.py`` over :class:`~rtemu.engine.core.Environment`.
 ``factor`` is wall seconds per emulated second. Each event waits in a deadline loop (sleep, then
-spin the last few hundred microseconds); while it waits, frames from a real bus (an *inbox*,
-any python-can bus) are taken in at their wall arrival instant. Lateness and falling behind
-are recorded; ``strict`` ends the run with :class:`FellBehind`.
+spin the last tens of microseconds), or, where the run says which events must be on time
+(:meth:`RealtimeEnvironment.set_precise`), only those do and the others may run a little
+early; while it waits, frames from a real bus (an *inbox*, any python-can bus) are taken in at
+their wall arrival instant. Lateness and falling behind are recorded; ``strict`` ends the run
+with :class:`FellBehind`.
 """
 
 from __future__ import annotations
