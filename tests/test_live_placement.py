@@ -164,6 +164,36 @@ def test_a_cycle_the_plant_sampled_late_is_judged_from_its_late_encoder_frames()
         assert abs(plant.sim.voltages[0] - 1.0) < 0.01  # the first one stays applied
 
 
+def test_a_voltage_more_than_half_the_counter_late_is_late_not_early() -> None:
+    # the plant reads an external controller's cycle field modulo 16 as the latest cycle at or
+    # before its own: ten cycles late is late (held, dropped); read as the nearest cycle it
+    # passed for six cycles early, and was applied as on time
+    from rtemu.engine.frames import latest_cycle
+
+    assert latest_cycle(10, 20, 16) == 10 and latest_cycle(4, 20, 16) == 20
+    assert latest_cycle(5, 20, 16) == 5 and latest_cycle(0, 3, 16) == 0
+    s = load_scenario("paper-1ms")
+    with Medium(IdealTiming(), channel="wd-stale") as medium:
+        spy = medium.bus("spy")
+        codec = Codec(s)
+        sim = PlantSim(make_robot(s), np.array([0.0, 0.785, -1.57, 0, 0, 0]),
+                       active_joints=s.plant.active_joints)
+        plant = PlantNode(medium.bus("plant"), sim, codec, period_ns=s.period_ns,
+                          deadline_ns=s.deadline_ns, policy="hold", watchdog_cycles=50,
+                          volt_modulus=16)
+        seen = []
+        plant.observers.append(lambda t, j, k, v, applied: seen.append((k, applied)))
+        period = s.period_ns
+        for k in range(21):
+            plant.sample(k, k * period)
+            medium.advance(k * period)
+        spy.send(codec.voltage_msg(10, 1, 2.0))  # the answer to cycle 10, at cycle 20
+        medium.advance(20 * period + 1000)
+        plant.poll()
+        assert seen == [(10, False)] and plant.dropped_late == 1
+        assert sim.voltages[0] == 0.0
+
+
 def test_plant_without_voltages_in_an_emulated_run_brakes_and_stays_still(tmp_path) -> None:
     # every frame dropped: the controllers never answer; the watchdog holds the arm
     text = (load_scenario("paper-1ms").path.read_text()

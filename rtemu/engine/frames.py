@@ -25,7 +25,8 @@ if TYPE_CHECKING:
     from rtemu.scenario import Scenario
 
 __all__ = ["FD_ENCODER", "HB_OPERATIONAL", "HB_STOPPED", "HEARTBEAT_EVERY", "STATUS_EVERY", "Codec",
-           "as_fd", "encoder_message", "frame_bytes_of", "nearest_cycle", "needed_messages"]
+           "as_fd", "encoder_message", "frame_bytes_of", "latest_cycle", "nearest_cycle",
+           "needed_messages"]
 
 #: The CAN FD frame that carries all six encoders (scenarios/rtemu.dbc).
 FD_ENCODER = "ENC_FD"
@@ -49,6 +50,15 @@ def nearest_cycle(counter: int, ref: int, modulus: int) -> int:
     """The cycle number congruent to ``counter`` modulo ``modulus`` nearest to ``ref``."""
     half = modulus // 2
     return ref + ((counter - ref + half) % modulus) - half
+
+
+def latest_cycle(counter: int, ref: int, modulus: int) -> int:
+    """The latest cycle number at or before ``ref`` congruent to ``counter`` modulo
+    ``modulus``: how the plant reads a voltage frame's cycle field, since no controller can
+    answer an encoder frame the plant has not sent yet. (Read as the nearest cycle instead, a
+    voltage more than half the modulus late passed for one ahead of time, and counted as on
+    time.)"""
+    return ref - ((ref - counter) % modulus)
 
 
 class Codec:

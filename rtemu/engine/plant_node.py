@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from functools import partial
 
-from rtemu.engine.frames import HB_STOPPED, HEARTBEAT_EVERY, Codec, nearest_cycle
+from rtemu.engine.frames import HB_STOPPED, HEARTBEAT_EVERY, Codec, latest_cycle
 
 #: :meth:`PlantNode.excuse` forgives at most this many times ``watchdog_cycles`` late cycles.
 EXCUSE_FACTOR = 9
@@ -62,11 +62,9 @@ class PlantNode:
         self.dropped_late = 0
         #: Observers of every voltage frame received: fn(t_ns, joint, cycle, volts, applied).
         self.observers: list[Callable[[int, int, int, float, bool], None]] = []
-        # per voltage identifier: (joint, tuple decoder of (cycle, dac), counter modulus, half
-        # of it)
+        # per voltage identifier: (joint, tuple decoder of (cycle, dac), counter modulus)
         mod = {j: volt_modulus or codec.modulus[f"VOLT_J{j}"] for j in codec.volt_id}
-        self._rx = {ident: (j, codec.decoder(f"VOLT_J{j}", ["cycle", "dac"]),
-                            mod[j], mod[j] // 2)
+        self._rx = {ident: (j, codec.decoder(f"VOLT_J{j}", ["cycle", "dac"]), mod[j])
                     for j, ident in codec.volt_id.items()}
         # the watchdog: per joint the plant cycle of its last applied voltage; checked only
         # from cycle ``_due`` on (the earliest a joint can trip), so a cycle costs one test
@@ -172,11 +170,11 @@ class PlantNode:
             if values is None:  # not a voltage frame of this run, or a short payload
                 self._take_other(msg)
                 continue
-            joint, _, modulus, half = entry
+            joint, _, modulus = entry
             counter, volts = values
-            # nearest_cycle inlined (every voltage frame)
+            # latest_cycle inlined (every voltage frame)
             ref = self.cycle
-            self._apply(joint, ref + ((counter - ref + half) % modulus) - half, float(volts),
+            self._apply(joint, ref - ((ref - counter) % modulus), float(volts),
                         round(msg.timestamp * 1e9))
 
     def _take_other(self, msg) -> None:
@@ -189,7 +187,7 @@ class PlantNode:
         if kind != "voltage":
             return
         joint = self.codec.joint_of_volt_id[msg.arbitration_id]
-        cycle = nearest_cycle(int(values["cycle"]), self.cycle, self.codec.modulus[name])
+        cycle = latest_cycle(int(values["cycle"]), self.cycle, self.codec.modulus[name])
         self._apply(joint, cycle, float(values["dac"]), round(msg.timestamp * 1e9))
 
     def _apply(self, joint: int, cycle: int, volts: float, t_ns: int) -> None:
