@@ -1,21 +1,34 @@
 """Reading a run directory for the HTML report: files, jobs, bus frames, the worst cycle.
 
-Every large file is streamed (:mod:`rtemu.report._stream`): the figures over the whole run are
-accumulated on the way, and only the records of the worst cycle's window are kept, in a second
-pass once that cycle is known; memory stays bounded in the run's length.
+Every large file is read once, streamed (:mod:`rtemu.report._stream`): the figures over the
+whole run are accumulated on the way, and only the records a candidate worst cycle's window may
+need are kept (:mod:`rtemu.report._window`); memory stays bounded in the run's length.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
+import warnings
 from collections import Counter, defaultdict
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from rtemu.errors import DataFileError
+from rtemu.errors import DataFileError, TruncatedRecord
 from rtemu.report._stream import job_rows, scan_misses, trace_events
+from rtemu.report._window import (
+    Candidate,
+    Jobs,
+    Recent,
+    Span,
+    WorstCycle,
+    cut_window,
+    empty_jobs,
+    pick_cycle,
+)
 from rtemu.report.records import (
     FRAME_LOG_SUFFIXES,
     JOBS,
@@ -41,37 +54,6 @@ LOAD_BINS = 4000
 JOIN_HORIZON = 50
 
 
-@dataclass(frozen=True)
-class Jobs:
-    """Jobs of a run as columns (``finish_ns`` is -1 for a job that never finished)."""
-
-    cycle: np.ndarray
-    node: np.ndarray
-    task: np.ndarray
-    joint: np.ndarray
-    release_ns: np.ndarray
-    start_ns: np.ndarray
-    finish_ns: np.ndarray
-    cost_ns: np.ndarray
-
-    @property
-    def response_ns(self) -> np.ndarray:
-        """Release to finish of every finished job (-1 where it never finished)."""
-        return np.where(self.finish_ns >= 0, self.finish_ns - self.release_ns, -1)
-
-
-@dataclass(frozen=True)
-class Span:
-    """One bar on a timeline: a job on a processor or a frame on the bus (emulated ns)."""
-
-    track: str
-    label: str
-    start_ns: int
-    end_ns: int
-    sender: str = ""
-    queued_ns: int = -1
-
-
 def frame_log_of(path: Path) -> Path | None:
     """The frame log of run directory ``path``: the file summary.json names (``frame_log``,
     any suffix rtemu writes: .log, .asc, .blf, .csv, .trc), else the first ``frames.*``."""
@@ -86,8 +68,6 @@ def frame_log_of(path: Path) -> Path | None:
         if (path / f"frames{suffix}").is_file():
             return path / f"frames{suffix}"
     return None
-
-
 
 
 def check_run_dir(path: Path) -> None:
@@ -154,21 +134,6 @@ def check_summary(path: Path, summary: dict) -> None:
                                     f"objects, found {tasks!r:.60}")
 
 
-
-
-@dataclass(frozen=True)
-class WorstCycle:
-    """The cycle the report draws as a timeline, and why it is the worst."""
-
-    cycle: int
-    start_ns: int
-    deadline_ns: int
-    end_ns: int
-    reason: str
-    miss: dict | None
-    culprit: Span | None
-
-
 @dataclass(frozen=True)
 class RunData:
     """A run directory's contents as the report needs them: the figures over the whole run
@@ -194,13 +159,15 @@ class RunData:
     worst: WorstCycle | None = None
 
 
-def _period_ns(summary: dict, path: Path) -> int:
+def _period_ns(summary: dict, rows: Iterator[tuple]) -> tuple[int, list[tuple]]:
+    """The sampling period, and the job rows read to find it (the pass goes on after them)."""
     if isinstance(summary.get("period_ns"), int) and summary["period_ns"] > 0:
-        return int(summary["period_ns"])
+        return int(summary["period_ns"]), []
     # Otherwise the release spacing of consecutive cycles of one task (the first rows).
     last: dict[tuple[str, str], tuple[int, int]] = {}
-    spacings = []
-    for row in job_rows(path, JOB_COLUMNS):
+    spacings, read = [], []
+    for row in rows:
+        read.append(row)
         _, c, node, task, _, r = row[:6]
         prev = last.get((node, task))
         if prev is not None and c > prev[0]:
@@ -209,11 +176,11 @@ def _period_ns(summary: dict, path: Path) -> int:
         if len(spacings) >= 10_000:
             break
     if spacings:
-        return int(np.median(spacings))
+        return int(np.median(spacings)), read
     cycles = int(summary.get("cycles", 0) or 0)
     if cycles > 0 and summary.get("emulated_s"):
-        return round(float(summary["emulated_s"]) * 1e9 / cycles)
-    return 1_000_000
+        return round(float(summary["emulated_s"]) * 1e9 / cycles), read
+    return 1_000_000, read
 
 
 class _Tracks:
@@ -255,31 +222,81 @@ def _bus_frames(path: Path):
                 yield span
 
 
-class _JobScan:
-    """The first pass over jobs.csv, fed as the trace pass goes: response counts per task,
-    the slowest job, and the joint jobs by (node, finish) for matching their output frames."""
+class _Pass:
+    """The one pass over jobs.csv, fed as the trace pass goes: response counts per task, the
+    slowest job, the joint jobs by (node, finish) for matching their output frames, and the
+    records of the candidate worst cycles' windows (the worst miss's, the latest arrival's,
+    the slowest job's)."""
 
-    def __init__(self, path: Path, period_ns: int) -> None:
-        self.rows = job_rows(path, JOB_COLUMNS)
+    def __init__(self, rows: Iterator[tuple], period_ns: int, miss: dict | None) -> None:
+        self.rows, self.T = rows, period_ns
         self.responses: dict = defaultdict(Counter)
         self.nodes: dict[str, None] = {}
         self.slowest: tuple | None = None
+        self.latest: tuple | None = None  # (chain, -row, cycle, span) of the latest arrival
         self.pending: dict[tuple[str, int], tuple[int, int]] = {}  # -> (cycle, row index)
         self.horizon = JOIN_HORIZON * period_ns
         self.last_finish = -1
+        self.last_cycle = -1  # the latest cycle of a job row read
         self.done = False
+        self.recent_rows = Recent(period_ns, start=lambda r: r[5], end=lambda r: r[7])
+        self.recent_frames = Recent(period_ns, start=lambda s: s.start_ns, end=lambda s: s.end_ns)
+        self.unfinished: list[tuple] = []  # every job that never finished (windows need them)
+        self.windows: dict[str, Candidate] = {}
+        self.miss = miss
+        finish = miss.get("finish_ns") if miss else None
+        self.bus_end = int(finish) + 1 if (
+            miss is not None and str(miss.get("cause")) == "bus" and finish is not None) else None
+        self.near: Span | None = None  # a bus miss's culprit: the last frame ending by bus_end
+        if miss is not None:  # known from the start
+            self.windows["miss"] = self._candidate(int(miss["cycle"]), int(miss["deadline_ns"]),
+                                                   -1 if self.bus_end is None else self.bus_end)
+
+    def _candidate(self, cycle: int, deadline_ns: int, extra_end: int) -> Candidate:
+        return Candidate(cycle, deadline_ns, extra_end, self.T, self.recent_rows,
+                         self.recent_frames, passed=self.last_cycle > cycle)
 
     def _take(self, row: tuple) -> None:
         i, c, node, task, joint, r, s, f, _ = row
         self.nodes.setdefault(node)
-        if f >= 0:
+        self.last_cycle = max(self.last_cycle, c)
+        if f < 0:
+            self.unfinished.append(row)
+            for w in self.windows.values():
+                w.passed = w.passed or c > w.cycle
+        else:
+            self.recent_rows.add(row)
+            for w in self.windows.values():
+                w.see_row(row)
             resp = f - r
             self.responses[(node, task)][resp] += 1
             if self.slowest is None or resp > self.slowest[0]:
                 self.slowest = (resp, c, node, task, s, f)
+                if self.miss is None and self.latest is None:
+                    self.windows["slowest"] = self._candidate(c, (c + 1) * self.T, f)
             if joint >= 0:
                 self.pending.setdefault((node, f), (c, i))
             self.last_finish = max(self.last_finish, f)
+
+    def frame(self, span: Span) -> None:
+        """A bus frame of the trace, in the file's order."""
+        self.recent_frames.add(span)
+        for w in self.windows.values():
+            w.see_frame(span)
+        if self.bus_end is not None and span.end_ns <= self.bus_end and (
+                self.near is None or span.end_ns > self.near.end_ns):
+            self.near = span
+        if span.sender and span.queued_ns >= 0:
+            self.advance_to(span.queued_ns)
+            job = self.pending.pop((span.sender, span.queued_ns), None)
+            if job is not None:
+                key = (span.end_ns - job[0] * self.T, -job[1])
+                if self.latest is None or key > self.latest[:2]:
+                    self.latest = (*key, job[0], span)
+                    if self.miss is None:
+                        self.windows.pop("slowest", None)
+                        self.windows["latest"] = self._candidate(
+                            job[0], (job[0] + 1) * self.T, span.end_ns)
 
     def advance_to(self, t: int) -> None:
         """Read rows until one finishes after ``t``; forget joint jobs long before ``t``."""
@@ -307,14 +324,14 @@ def load_run(path: Path) -> RunData:
     summary = read_summary(path)
     check_summary(path, summary)
     misses, miss_count, causes, worst_miss = scan_misses(path / MISSES, MISS_LIMIT)
-    T = _period_ns(summary, path / JOBS)
+    rows = job_rows(path / JOBS, JOB_COLUMNS)  # read once, alongside the trace
+    T, first = _period_ns(summary, rows)
     cycles = int(summary.get("cycles", 0) or 0)
     width = max(1, -(-(cycles + 1) // LOAD_BINS)) * T  # a bin: whole periods
-    # pass 1: the trace's frames (bus load; output frames matched to their joint jobs) with
-    # jobs.csv read alongside (responses, the slowest job)
-    scan = _JobScan(path / JOBS, T)
+    # the one pass: the trace's frames (bus load; output frames matched to their joint jobs)
+    # with jobs.csv read alongside (responses, the slowest job, the candidate windows)
+    scan = _Pass(itertools.chain(first, rows), T, worst_miss)
     busy: dict[int, int] = defaultdict(int)
-    latest = None  # (chain, -row, cycle, span) of the latest voltage arrival
     t_end = -1
     for span in _bus_frames(path / TRACE):
         a, b = span.start_ns, span.end_ns
@@ -324,13 +341,7 @@ def load_run(path: Path) -> RunData:
             edge = min(b, (k + 1) * width)
             busy[k] += edge - a
             a, k = edge, k + 1
-        if span.sender and span.queued_ns >= 0:
-            scan.advance_to(span.queued_ns)
-            job = scan.pending.pop((span.sender, span.queued_ns), None)
-            if job is not None:
-                key = (span.end_ns - job[0] * T, -job[1])
-                if latest is None or key > latest[:2]:
-                    latest = (*key, job[0], span)
+        scan.frame(span)
     scan.finish()
     if t_end >= 0:
         n = t_end // width + 1
@@ -341,10 +352,10 @@ def load_run(path: Path) -> RunData:
         load_t = np.arange(n) * width / 1e9
     else:
         load, load_t = np.zeros(0), np.zeros(0)
-    wc_cycle, culprit, reason = _pick_cycle(worst_miss, latest, scan.slowest, T)
-    jobs, frames, worst = _empty_jobs(), [], None
+    wc_cycle, culprit, reason = pick_cycle(worst_miss, scan.latest, scan.slowest, T)
+    jobs, frames, worst = empty_jobs(), [], None
     if wc_cycle is not None:
-        jobs, frames, worst = _window(path, wc_cycle, worst_miss, culprit, reason, T)
+        jobs, frames, worst = _window(path, scan, wc_cycle, culprit, reason)
     extra = {"joints.csv": path / "joints.csv"} if (path / "joints.csv").is_file() else {}
     return RunData(
         path=path, summary=summary, misses=misses, jobs=jobs, bus_frames=frames, period_ns=T,
@@ -353,85 +364,22 @@ def load_run(path: Path) -> RunData:
         load_t=load_t, load=load, load_bin_ns=width, worst=worst)
 
 
-def _pick_cycle(miss, latest, slowest, T: int):
-    """The worst cycle: the latest miss's; else the latest voltage arrival's; else the
-    slowest job's. Returns (cycle, culprit, reason) (reason filled in later for a miss)."""
-    if miss is not None:
-        return int(miss["cycle"]), None, ""
-    if latest is not None:
-        _, _, cycle, span = latest
-        chain = (span.end_ns - cycle * T) / 1e3
-        return cycle, span, (
-            f"no deadline misses; the latest arrival is in cycle {cycle}: {span.label} from "
-            f"{span.sender} arrived {chain:.1f} us after the cycle start, "
-            f"{T / 1e3 - chain:.1f} us before the end of the period")
-    if slowest is not None:
-        resp, cycle, node, task, s, f = slowest
-        return cycle, Span(node, task, s, f), (
-            f"no deadline misses; cycle {cycle} has the slowest job ({task} on {node}, "
-            f"{resp / 1e3:.1f} us from release)")
-    return None, None, ""
-
-
-def _empty_jobs() -> Jobs:
-    z = np.zeros(0, dtype=np.int64)
-    o = np.zeros(0, dtype=object)
-    return Jobs(z, o, o, z, z, z, z, z)
-
-
-def _jobs_of(rows: list[tuple]) -> Jobs:
-    if not rows:
-        return _empty_jobs()
-    cols = list(zip(*rows, strict=True))
-
-    def col(i: int, dtype=np.int64) -> np.ndarray:
-        return np.array(cols[i], dtype=dtype)
-
-    return Jobs(cycle=col(1), node=col(2, object), task=col(3, object), joint=col(4),
-                release_ns=col(5), start_ns=col(6), finish_ns=col(7), cost_ns=col(8))
-
-
-def _window(path: Path, cycle: int, miss, culprit, reason: str, T: int):
-    """Pass 2: the worst cycle's jobs and window, its bus culprit, and the records in it."""
-    in_cycle = [row for row in job_rows(path / JOBS, JOB_COLUMNS) if row[1] == cycle]
-    start = min([cycle * T, *(row[5] for row in in_cycle)])
-    deadline = int(miss["deadline_ns"]) if miss else (cycle + 1) * T
-    finish = miss.get("finish_ns") if miss else None
-    ends = [deadline, *(row[7] for row in in_cycle)]
-    if miss is not None:
-        cause = str(miss.get("cause"))
-        if cause in ("compute", "blocked"):
-            for row in in_cycle:
-                if row[2] == miss.get("node") and row[3] == miss.get("task") and (
-                        miss.get("joint") is None or row[4] == int(miss["joint"])):
-                    culprit = Span(row[2], row[3], row[6], row[7])
-                    break
-        late = (miss.get("lateness_ns") or 0) / 1e3
-        what = f"joint {miss.get('joint')} {miss.get('task')} on {miss.get('node')}"
-        reason = (f"cycle {cycle}: {what} never arrived (cause {cause})" if finish is None
-                  else f"cycle {cycle}: {what} late by {late:.1f} us (cause {cause})")
-    bus_culprit = miss is not None and str(miss.get("cause")) == "bus" and finish is not None
-    # the window's end is known up to the bus culprit, which ends by finish + 1
-    hi = max(ends + ([int(finish) + 1] if bus_culprit else [])
-             + ([culprit.end_ns] if culprit is not None else [])) + max(T // 20, 1)
-    frames, near = [], None
-    for span in _bus_frames(path / TRACE):
-        if bus_culprit and span.end_ns <= int(finish) + 1 and (
-                near is None or span.end_ns > near.end_ns):
-            near = span
-        if span.end_ns >= start and span.start_ns <= hi:
-            frames.append(span)
-    if bus_culprit:
-        culprit = near
-    if culprit is not None:
-        ends.append(culprit.end_ns)
-    end = max(ends) + max(T // 20, 1)
-    frames = sorted((s for s in frames if s.start_ns <= end),
-                    key=lambda s: (s.start_ns, s.end_ns))
-    rows = [row for row in job_rows(path / JOBS, JOB_COLUMNS)
-            if row[1] == cycle or (row[6] <= end and (row[7] >= start or row[7] < 0))]
-    return _jobs_of(rows), frames, WorstCycle(cycle, start, deadline, end, reason, miss,
-                                              culprit)
+def _window(path: Path, scan: _Pass, cycle: int, culprit, reason: str):
+    """The worst cycle's window from the records the pass kept; read again only if it let go
+    of some the window needs (records far out of the files' time order)."""
+    miss = scan.miss
+    w = scan.windows["miss"] if miss is not None else (
+        scan.windows["latest"] if scan.latest is not None else scan.windows["slowest"])
+    rows = sorted(w.rows + scan.unfinished, key=lambda row: row[0])
+    got = cut_window(cycle, miss, culprit, reason, scan.T, lambda: rows, lambda: w.frames,
+                     scan.near)
+    if w.holds(got[2]):
+        return got
+    with warnings.catch_warnings():  # the pass has noted any cut record already
+        warnings.simplefilter("ignore", TruncatedRecord)
+        return cut_window(cycle, miss, culprit, reason, scan.T,
+                          lambda: job_rows(path / JOBS, JOB_COLUMNS),
+                          lambda: _bus_frames(path / TRACE), scan.near)
 
 
 def worst_cycle(run: RunData) -> WorstCycle | None:
