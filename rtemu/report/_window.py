@@ -14,6 +14,9 @@ import numpy as np
 
 #: How far back (periods) the recent rows and frames reach when a candidate appears.
 RECENT_PERIODS = 8
+#: How far (periods) past a candidate's window end so far the records may go while the job
+#: rows have not passed its cycle (the trace runs ahead of jobs.csv by about a job's lateness)
+LAG_PERIODS = 256
 
 
 @dataclass(frozen=True)
@@ -81,8 +84,9 @@ class Recent:
 class Candidate:
     """A candidate worst cycle and the records its window may need: the recent ones when it
     appeared, then, after those ending well before its cycle, every one until the job rows
-    pass its cycle, and after that those starting before its window's end can be (job rows of
-    its cycle always). Rows that never finished are kept by the pass, not here.
+    pass its cycle (or the records go :data:`LAG_PERIODS` past its window), and after that
+    those starting before its window's end can be (job rows of its cycle always). Rows that
+    never finished are kept by the pass, not here.
 
     What it lets go of is summed up (the latest end of those ending before, the earliest start
     of those starting after), so that :meth:`holds` tells whether the window lost any.
@@ -95,6 +99,7 @@ class Candidate:
         self.margin = max(T // 20, 1) + 2 * T  # the cut's margin, with two periods to spare
         self.bound = max(deadline_ns, extra_end) + self.margin
         self.passed = passed  # the rows went past this cycle: its window's end is known
+        self.lag = LAG_PERIODS * T
         self.lost_row_end, self.lost_frame_end = rows.lost_end, frames.lost_end
         self.skipped_row_start: int | None = None
         self.skipped_frame_start: int | None = None
@@ -111,7 +116,7 @@ class Candidate:
             self.rows.append(row)
             self.bound = max(self.bound, row[7] + self.margin)
             return
-        if row[1] > self.cycle:
+        if row[1] > self.cycle or row[6] > self.bound + self.lag:
             self.passed = True
         if row[7] < self.floor:
             self.lost_row_end = max(self.lost_row_end, row[7])
@@ -122,6 +127,8 @@ class Candidate:
 
     def see_frame(self, span: Span) -> None:
         """A bus frame, in the trace's order."""
+        if span.start_ns > self.bound + self.lag:
+            self.passed = True
         if span.end_ns < self.floor:
             self.lost_frame_end = max(self.lost_frame_end, span.end_ns)
         elif not self.passed or span.start_ns <= self.bound:
