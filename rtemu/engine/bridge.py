@@ -134,8 +134,7 @@ class Bridge:
         # a frame finished on the medium (now = its end): local ones go out at once
         if dropped or sender == self.edge.node_name or self._closed:
             return
-        if self._forward is not None and msg.arbitration_id not in self._forward \
-                and not msg.is_extended_id:
+        if not self._crosses(msg):
             self.kept += 1
             return
         self.send_lateness.add(time.monotonic_ns() - self._wall_of(end))
@@ -155,8 +154,10 @@ class Bridge:
         """Whether the medium's next frame to complete crosses to the real bus (then its end
         must be on time in wall terms)."""
         msg = self.medium.next_frame()
-        if msg is None:
-            return False
+        return msg is not None and self._crosses(msg)
+
+    def _crosses(self, msg) -> bool:
+        # an external node receives it (every extended frame, and every frame with no list)
         forward = self._forward
         return forward is None or msg.is_extended_id or msg.arbitration_id in forward
 

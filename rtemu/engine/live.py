@@ -81,7 +81,6 @@ class LiveLink:
         else:
             env.set_precise(_no_frame)
         self.release = Lateness()
-        self.armed_plant = False
         self._arm_msg = None
         self._arm_sent_ns = -1 << 62
         #: cycles at which this run sent PLANT_ARM
@@ -177,7 +176,6 @@ class LiveLink:
             return
         self._arm_sent_ns = t_ns
         self._plant_braked = False
-        self.armed_plant = True
         self.arms.append(t_ns // self.emu.period)
 
     def _in_time(self, cycle: int, t_ns: int) -> None:
@@ -212,13 +210,7 @@ class LiveLink:
             # this process is behind: its encoder frames leave late, and its voltages are
             # judged from then (the plant's and the monitor's deadline move by the lag)
             emu.plant.excuse(env._now // emu.period, lag)
-            emu.deadline_extra_ns = lag
-            try:
-                emu._sample()
-            finally:
-                emu.deadline_extra_ns = 0
-        else:
-            emu._sample()
+        emu._sample()
         if self._early:
             early, self._early = self._early, []
             for end_ns, joint, cycle, volts in early:
@@ -317,7 +309,7 @@ class LiveLink:
             out.update(self.bridge.stats(), frames_before_start=self.stale,
                        frames_out_late=self.bridge.send_lateness.over(env._slack_ns))
         if self.plant_external:
-            out["armed_plant"] = self.armed_plant
+            out["armed_plant"] = bool(self.arms)
             out["plant_arms"] = {"count": len(self.arms), "cycles": self.arms[:100],
                                  "after_cycles_in_time": ARM_AFTER_CYCLES}
             out["tracking_from"] = "encoder frames of the external plant (count midpoints)"

@@ -173,10 +173,9 @@ class Emulation:
         # 2.5-4 ms, two to four sampling periods of a live plant) and in smaller steps, each
         # overdue one at the next progress step at the latest
         self.flush_every = self.progress_every
-        self._flush_due = False
-        self._flush_steps: list[Callable[[], None]] = []  # what the idle hook has left to do
-        #: added to this cycle's voltage deadline: a live plant sampling it late (LiveLink)
-        self.deadline_extra_ns = 0
+        # the writers still to flush since the last flush_every step (the idle hook takes one
+        # a call; a progress step flushes what is left)
+        self._flush_steps: list[Callable[[], None]] = []
         set_idle = getattr(self.env, "set_idle", None)
         if set_idle is not None and self.rundir is not None:
             self.flush_every = max(1, min(self.progress_every, LIVE_FLUSH_NS // self.period))
@@ -272,7 +271,8 @@ class Emulation:
             self._mark(k)
         self.monitor.sweep(t, self._backlogged)
         sim = self.sim
-        deadline = t + self.deadline + self.deadline_extra_ns
+        # (a live plant that sampled this cycle late moves its deadline: PlantNode.excuse)
+        deadline = t + self.deadline if self.plant is None else self.plant.deadline_of(k)
         if sim is not None and sim.braked:  # a braked joint expects nothing until re-armed
             self.monitor.expect_all(k, [e for e in self._expects if e[0] not in sim.braked], t,
                                     deadline)
@@ -295,13 +295,11 @@ class Emulation:
         if k + 1 < self.n_cycles:
             env.schedule(t + self.period, PRIO_SAMPLE, self._sample_cb)
         if (k + 1) % self.flush_every == 0 and self.rundir is not None:
-            self._flush_due = True
-            if self.flush_every != self.progress_every:  # the idle hook's: a writer a time
-                live = self.live
-                self._flush_steps = [self.medium.flush, self.rundir.flush,
-                                     *((live.flush,) if live is not None else ())]
+            live = self.live
+            self._flush_steps = [self.medium.flush, self.rundir.flush,
+                                 *((live.flush,) if live is not None else ())]
         if (k + 1) % self.progress_every == 0:
-            if self._flush_due:
+            if self._flush_steps:
                 # the logs on disk never lag more than a progress step (frames.log included)
                 self.flush()
             if self.progress is not None:
@@ -310,7 +308,6 @@ class Emulation:
     def flush(self) -> None:
         """Write what the logs hold to disk: frames.log, the run directory's files and a live
         run's plant trace."""
-        self._flush_due = False
         self._flush_steps = []
         self.medium.flush()
         if self.rundir is not None:
@@ -321,11 +318,8 @@ class Emulation:
     def _idle(self) -> None:
         # the paced loop has time to spare before its next event: one writer's flush (all
         # three at once took longer than a live plant's cycle has to spare)
-        steps = self._flush_steps
-        if steps:
-            steps.pop()()
-            if not steps:
-                self._flush_due = False
+        if self._flush_steps:
+            self._flush_steps.pop()()
 
     def _advance_bus(self, t: int | None = None) -> None:
         # Deliver what completes up to t (default: now) and wake the nodes that got frames.
