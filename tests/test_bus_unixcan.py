@@ -282,14 +282,20 @@ def test_members_joining_and_leaving_are_seen(chan: str) -> None:
         assert a.tx_dropped == 0
 
 
-def test_stale_socket_file_of_a_killed_process(chan: str) -> None:
-    victim = _python("""
+def _member(chan: str):
+    """Another process that joins ``chan`` and stays (until killed); returned once it is in."""
+    proc = _python("""
         import sys, time, can
         bus = can.Bus(interface="unixcan", channel=sys.argv[1])
         print("up", flush=True)
         time.sleep(60)
     """, chan)
-    assert victim.stdout.readline().strip() == "up"
+    assert proc.stdout.readline().strip() == "up"
+    return proc
+
+
+def test_stale_socket_file_of_a_killed_process(chan: str) -> None:
+    victim = _member(chan)
     victim.kill()
     victim.wait(30)
     stale = [n for n in os.listdir(chan) if n.endswith(SUFFIX)]
@@ -307,13 +313,7 @@ def test_stale_socket_file_of_a_killed_process(chan: str) -> None:
 
 
 def test_member_that_dies_after_joining(chan: str) -> None:
-    member = _python("""
-        import sys, time, can
-        bus = can.Bus(interface="unixcan", channel=sys.argv[1])
-        print("up", flush=True)
-        time.sleep(60)
-    """, chan)
-    assert member.stdout.readline().strip() == "up"
+    member = _member(chan)
     with UnixCanBus(chan) as a:
         assert len(a.peers) == 1
         member.kill()
