@@ -151,12 +151,18 @@ def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario
           f"its first PLANT_ARM ({rearms} re-arms)")
     if armed >= 0.9:
         # the loop closed (at 4 ms on this 2-core machine, and at 1 ms on a faster one): it
-        # must track as in emulated time, and on a quiet machine lose no voltage at all
-        assert on_time, missed
+        # must track as in emulated time; where the plant kept its own period, at most 10 % of
+        # the voltages may have missed, and on a quiet machine none. (A plant process that
+        # fell behind, as in a fresh clone's CI run once: 534 of 1479 cycles, 605 misses on
+        # record, and the loop still tracked, 18.078 mrad against 18.081.)
         for live, emu in rms.values():
             assert live <= 1.5 * emu, report
-        if _kept_up(c) and _kept_up(p):
-            assert missed == 0, missed
+        if _kept_up(p):
+            assert on_time, missed
+            if _kept_up(c):
+                assert missed == 0, missed
+        else:
+            assert p["live"]["behind"]["count"] > 0
     else:
         # the loop did not close: a controller that needs more CPU than a cycle has (1 ms
         # here), or a machine too busy for it. Both records must say why: the controller's
