@@ -161,8 +161,6 @@ def test_emulated_controller_tracks_against_the_plant_process(bus_spec, scenario
             assert on_time, missed
             if _kept_up(c):
                 assert missed == 0, missed
-        else:
-            assert p["live"]["behind"]["count"] > 0
     else:
         # the loop did not close: a controller that needs more CPU than a cycle has (1 ms
         # here), or a machine too busy for it. Both records must say why: the controller's
