@@ -69,6 +69,10 @@ def main() -> int:
         pass
     finally:
         bus.shutdown()
+    if not sent:
+        print(f"pd_controller: error: no encoder frame from a plant on {args.bus} in "
+              f"{args.duration:g} s (is `rtemu plant --bus {args.bus}` running?)", file=sys.stderr)
+        return 1
     print(f"pd_controller: {sent} voltage frames sent; joint counts {last}", file=sys.stderr)
     return 0
 

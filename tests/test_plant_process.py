@@ -217,3 +217,18 @@ def test_report_draws_the_plant_trace(session) -> None:
     html = (session["out"] / "report.html").read_text()
     assert "The plant's trace" in html
     assert (session["out"] / "report_plant.png").stat().st_size > 10_000
+
+
+def test_example_pd_controller_says_so_when_no_plant_answers(tmp_path) -> None:
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    example = Path(__file__).parents[1] / "examples" / "pd_controller.py"
+    spec = f"unixcan:{tmp_path / 'bus'}"
+    got = subprocess.run([sys.executable, str(example), "--bus", spec, "--duration", "0.5"],
+                         capture_output=True, text=True, timeout=60)
+    assert got.returncode == 1
+    assert got.stderr.strip().splitlines() == [
+        f"pd_controller: error: no encoder frame from a plant on {spec} in 0.5 s (is `rtemu "
+        f"plant --bus {spec}` running?)"]
